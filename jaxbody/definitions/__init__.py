@@ -1,0 +1,1 @@
+"""Shipped measurement definitions (data files) and the scripts that derive them."""

@@ -1,0 +1,56 @@
+"""Shared fixtures. The SPRING reference files live beside the repository in ../shared."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "spring"
+
+
+@pytest.fixture(scope="session")
+def spring_dir() -> Path:
+    if not (SHARED / "female_mean.obj").exists():
+        pytest.fail(f"the SPRING reference files are missing from {SHARED}")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def spring_mean(spring_dir):
+    from jaxbody.mesh_io import read_obj
+
+    return read_obj(spring_dir / "female_mean.obj")
+
+
+@pytest.fixture(scope="session")
+def mini_female():
+    """A small synthesized Anny population (needs the anny extra)."""
+    from jaxbody.synth import synthesize
+
+    return synthesize("female", 20, seed=123, progress=False)
+
+
+def cylinder(radius=0.1, height=1.0, n=64, rings=8):
+    """A closed triangulated cylinder (V, 3), (F, 3) with outward faces."""
+    theta = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    zs = np.linspace(0, height, rings)
+    ring = np.stack([radius * np.cos(theta), radius * np.sin(theta)], 1)
+    v = np.concatenate([np.column_stack([ring, np.full(n, z)]) for z in zs])
+    f = []
+    for r in range(rings - 1):
+        for i in range(n):
+            a, b = r * n + i, r * n + (i + 1) % n
+            c, d = a + n, b + n
+            f += [(a, b, d), (a, d, c)]
+    v = np.concatenate([v, [[0, 0, 0], [0, 0, height]]])
+    bot, top = len(v) - 2, len(v) - 1
+    for i in range(n):
+        f.append((bot, (i + 1) % n, i))
+        f.append((top, (rings - 1) * n + i, (rings - 1) * n + (i + 1) % n))
+    return v, np.array(f)
