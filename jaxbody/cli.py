@@ -69,7 +69,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_EXTRA_COMMANDS: list = []
+def _cmd_train(args) -> int:
+    from jaxbody.train import train_from_config
+
+    paths = train_from_config(args.config, args.out_dir, progress=not args.quiet, n_override=args.n)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def _register_train(sub):
+    t = sub.add_parser("train", help="train the models of a config (both sexes) and write model files")
+    t.add_argument("--config", default="configs/default.toml")
+    t.add_argument("--out-dir", default=None, help="folder for model-<sex>.npz (default: the cache, ~/.cache/jaxbody)")
+    t.add_argument("--n", type=int, default=None, help="override the number of bodies per sex")
+    t.add_argument("--quiet", action="store_true")
+    t.set_defaults(func=_cmd_train)
+
+
+_EXTRA_COMMANDS: list = [_register_train]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,200 @@
+"""The trained model: everything the online stage needs, in one versioned file.
+
+A :class:`BodyModel` holds the template and faces, the measurement definition
+and statistics, the training measurements (the Imputer learns from them), the
+held-out split, and per method the per-facet affine maps Q(x) = Q0 + x W and
+the collapsed vertex basis B: because each method is affine in the
+standardized features x and the vertex solve is linear,
+
+    vertices = template + B [x; 1]       (B: (V, 3, D + 1))
+
+with B computed offline by one batched CG over D + 1 right-hand sides.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+from jaxbody.measure import MEASUREMENT_NAMES, MeasurementDefinition, _definition_from_arrays
+from jaxbody.mesh_io import atomic_write_bytes
+from jaxbody.solve import make_solver, right_hand_side, solve_displacements
+
+__all__ = ["BodyModel", "MethodMaps", "collapse", "save_model", "read_model", "load_model", "METHODS",
+           "FORMAT_VERSION", "default_model_path"]
+
+FORMAT_VERSION = 1
+METHODS = ("rfe", "spring", "global")
+_DEF_FIELDS = ("point_vertices", "point_weights", "point_next", "point_measurement", "plane_basis", "volume_faces")
+
+
+class MethodMaps(eqx.Module):
+    """One method's per-facet affine maps and its collapsed basis."""
+
+    w: jnp.ndarray  # (F, D, 9)
+    q0: jnp.ndarray  # (F, 9)
+    basis: jnp.ndarray  # (V, 3, D + 1) displacement from the template per feature, and constant
+
+
+class BodyModel(eqx.Module):
+    """A trained reshaping model for one sex (a PyTree: jit/vmap-friendly)."""
+
+    template: jnp.ndarray  # (V, 3) metres
+    faces: jnp.ndarray  # (F, 3)
+    masks: jnp.ndarray  # (F, 19) RFE relevance masks
+    spring_masks: jnp.ndarray  # (F, 19) part bindings
+    methods: dict  # name -> MethodMaps
+    feature_mean: jnp.ndarray  # (19,) of the raw features
+    feature_std: jnp.ndarray  # (19,)
+    train_measurements: jnp.ndarray  # (N_train, 19) mm, kg
+    test_measurements: jnp.ndarray  # (N_test, 19)
+    test_ids: tuple = eqx.field(static=True)
+    definition: MeasurementDefinition
+    sex: str = eqx.field(static=True)
+    config_json: str = eqx.field(static=True)  # the training config, as JSON (hashable)
+    dataset_hash: str = eqx.field(static=True)
+
+    @property
+    def n_vertices(self) -> int:
+        return self.template.shape[0]
+
+    @property
+    def config(self) -> dict:
+        return json.loads(self.config_json)
+
+
+def collapse(solver, w, q0, *, tol: float = 1e-9):
+    """The (V, 3, D + 1) vertex basis of an affine deformation model.
+
+    Column j < D is the displacement caused by feature j (deformation W_j,
+    linear part); column D the displacement of the constant part Q0 - I.
+    One CG solve in float64 over all 3 (D + 1) right-hand sides.
+    """
+    f, d, _ = w.shape
+    q = np.concatenate([np.transpose(w, (1, 0, 2)), (q0 - np.eye(3).reshape(1, 9))[None]], axis=0)
+    rhs = right_hand_side(solver, jnp.asarray(q.reshape(d + 1, f, 3, 3), jnp.float32))
+    disp, res = solve_displacements(solver, rhs, tol=tol, float64=True)
+    if res > 1e-6:
+        raise RuntimeError(f"the collapse solve did not converge (relative residual {res:.2e})")
+    return np.asarray(disp).reshape(-1, d + 1, 3).transpose(0, 2, 1).astype(np.float32)
+
+
+def build_methods(template, faces, fits: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict:
+    solver = make_solver(template, faces)
+    return {
+        name: MethodMaps(w=jnp.asarray(w), q0=jnp.asarray(q0), basis=jnp.asarray(collapse(solver, w, q0)))
+        for name, (w, q0) in fits.items()
+    }
+
+
+# --- Storage ------------------------------------------------------------------------
+
+def _digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        a = np.ascontiguousarray(arrays[k])
+        h.update(k.encode() + str(a.dtype).encode() + str(a.shape).encode() + a.tobytes())
+    return h.hexdigest()
+
+
+def save_model(model: BodyModel, path: str | Path) -> Path:
+    """Write the model atomically as one .npz with a JSON header and a checksum."""
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = dict(
+        template=np.asarray(model.template), faces=np.asarray(model.faces), masks=np.asarray(model.masks),
+        spring_masks=np.asarray(model.spring_masks), feature_mean=np.asarray(model.feature_mean),
+        feature_std=np.asarray(model.feature_std), train_measurements=np.asarray(model.train_measurements),
+        test_measurements=np.asarray(model.test_measurements), test_ids=np.asarray(model.test_ids, dtype=str),
+    )
+    for name, mm in model.methods.items():
+        for field in ("w", "q0", "basis"):
+            arrays[f"{name}.{field}"] = np.asarray(getattr(mm, field))
+    for field in _DEF_FIELDS:
+        arrays[f"definition.{field}"] = np.asarray(getattr(model.definition, field))
+    header = dict(
+        format="jaxbody.BodyModel", format_version=FORMAT_VERSION, sex=model.sex, methods=list(model.methods),
+        config=json.loads(model.config_json), dataset_hash=model.dataset_hash,
+        measurement_names=list(MEASUREMENT_NAMES),
+        definition=dict(n_vertices=model.definition.n_vertices, kinds=list(model.definition.kinds),
+                        density=model.definition.density, topology=model.definition.topology),
+        sha256=_digest(arrays),
+    )
+    buf = io.BytesIO()
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def read_model(path: str | Path) -> BodyModel:
+    """Load a model file, checking its format version and checksum."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no model file at {path}: train one with `jaxbody train`")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(str(z["header"]))
+            arrays = {k: z[k] for k in z.files if k != "header"}
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError, ValueError) as e:
+        raise ValueError(f"{path} is truncated or corrupt ({type(e).__name__}: {e}); train it again") from e
+    if header.get("format") != "jaxbody.BodyModel":
+        raise ValueError(f"{path} is not a jaxbody model file")
+    if header.get("format_version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{path} has model format version {header.get('format_version')}; this jaxbody reads version "
+            f"{FORMAT_VERSION}: retrain it with `jaxbody train`"
+        )
+    if _digest(arrays) != header.get("sha256"):
+        raise ValueError(f"{path} fails its checksum: the file is damaged or was modified; train it again")
+    definition = _definition_from_arrays(
+        header["definition"], {f: arrays[f"definition.{f}"] for f in _DEF_FIELDS}
+    )
+    methods = {m: MethodMaps(*(jnp.asarray(arrays[f"{m}.{f}"]) for f in ("w", "q0", "basis")))
+               for m in header["methods"]}
+    return BodyModel(
+        template=jnp.asarray(arrays["template"]), faces=jnp.asarray(arrays["faces"]),
+        masks=jnp.asarray(arrays["masks"]), spring_masks=jnp.asarray(arrays["spring_masks"]), methods=methods,
+        feature_mean=jnp.asarray(arrays["feature_mean"]), feature_std=jnp.asarray(arrays["feature_std"]),
+        train_measurements=jnp.asarray(arrays["train_measurements"]),
+        test_measurements=jnp.asarray(arrays["test_measurements"]), test_ids=tuple(arrays["test_ids"].tolist()),
+        definition=definition, sex=header["sex"], config_json=json.dumps(header["config"]),
+        dataset_hash=header["dataset_hash"],
+    )
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("JAXBODY_CACHE", Path.home() / ".cache" / "jaxbody"))
+
+
+def default_model_path(sex: str) -> Path:
+    return cache_dir() / f"model-{sex}.npz"
+
+
+def load_model(path: str | Path | None = None, sex: str | None = None) -> BodyModel:
+    """Load a trained model; with no path, the default one in the cache directory.
+
+    The cache is ``~/.cache/jaxbody`` (override with the JAXBODY_CACHE variable);
+    `jaxbody train --config configs/default.toml` (or `jaxbody demo`) fills it.
+    """
+    if sex not in (None, "female", "male"):
+        raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
+    if path is None:
+        sex = sex or "female"
+        path = default_model_path(sex)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"no default {sex} model at {path}: run `jaxbody train --config configs/default.toml` first"
+            )
+    model = read_model(path)
+    if sex is not None and model.sex != sex:
+        raise ValueError(f"{path} is a {model.sex} model, not {sex}")
+    return model
+
+

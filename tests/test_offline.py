@@ -1,0 +1,225 @@
+import json
+import os
+import subprocess
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxbody.deformation import deformation_gradients, deformation_gradients_batch, facet_frames
+from jaxbody.mapping import fit_facet_maps
+from jaxbody.selector import rfe_masks
+from jaxbody.solve import make_solver, normal_matrix, right_hand_side, solve_displacements, vertices_from_deformations
+
+
+def test_deformation_known_answers(spring_mean):
+    v, f = spring_mean
+    v = v.astype(np.float32)
+    inv = jnp.linalg.inv(facet_frames(jnp.asarray(v), jnp.asarray(f)))
+    q = np.asarray(deformation_gradients(jnp.asarray(v), inv, jnp.asarray(f)))
+    np.testing.assert_allclose(q, np.broadcast_to(np.eye(3), q.shape), atol=2e-3)
+    # A uniform scale s maps edges by s and the scaled normal by s too: Q = s I.
+    a = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]) * 1.2  # rotation by 90 deg, scale 1.2
+    q2 = deformation_gradients_batch((v @ a.T)[None], v, f)[0]
+    np.testing.assert_allclose(np.median(q2, axis=0), a, atol=2e-3)
+
+
+def test_cg_matches_sparse_lu(spring_mean):
+    import scipy.sparse.linalg as spla
+
+    v, f = spring_mean
+    solver = make_solver(v, f)
+    rng = np.random.default_rng(0)
+    q = np.eye(3) + 0.05 * rng.normal(size=(len(f), 3, 3))
+    rhs = np.asarray(right_hand_side(solver, jnp.asarray(q - np.eye(3), jnp.float32)))
+    d, res = solve_displacements(solver, rhs, tol=1e-10, float64=True)
+    assert res < 1e-8
+    lap, _ = normal_matrix(solver)
+    lu = spla.splu(lap)
+    ref = lu.solve(rhs.astype(np.float64))
+    ref -= ref.mean(0) - np.asarray(d).mean(0)  # same gauge (translation)
+    np.testing.assert_allclose(np.asarray(d), ref, atol=1e-7)
+
+
+def test_float32_residual_reported(spring_mean):
+    v, f = spring_mean
+    solver = make_solver(v, f)
+    q = np.eye(3) * 1.05 + np.zeros((len(f), 3, 3))
+    _, res = vertices_from_deformations(solver, jnp.asarray(q, jnp.float32), tol=1e-6)
+    assert 0 < res < 1e-4
+
+
+@pytest.mark.slow
+def test_round_trip_training_bodies(mini_female):
+    t = mini_female.mean_vertices()
+    solver = make_solver(t, mini_female.faces)
+    q = deformation_gradients_batch(mini_female.vertices[:4], t, mini_female.faces)
+    rhs = right_hand_side(solver, jnp.asarray(q) - jnp.eye(3))
+    d, res = solve_displacements(solver, rhs, tol=1e-6)
+    d = np.asarray(d).reshape(len(t), 4, 3).transpose(1, 0, 2)
+    for i in range(4):
+        rebuilt = t + d[i]
+        rebuilt += mini_female.vertices[i].mean(0) - rebuilt.mean(0)
+        rms = np.sqrt(((rebuilt - mini_female.vertices[i]) ** 2).sum(1).mean()) * 1000
+        assert rms < 0.1, rms
+
+
+def test_rfe_matches_sklearn():
+    from sklearn.feature_selection import RFE
+    from sklearn.linear_model import LinearRegression
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(150, 19)) @ rng.normal(size=(19, 19)) + rng.normal(size=(150, 19))
+    y = x @ rng.normal(size=(19, 250)) * rng.uniform(0, 1, size=(1, 250)) + rng.normal(size=(150, 250))
+    masks = rfe_masks(x, y, k=9)
+    xs = (x - x.mean(0)) / x.std(0)
+    for f in range(250):
+        ref = RFE(LinearRegression(), n_features_to_select=9).fit(xs, y[:, f]).support_
+        np.testing.assert_array_equal(masks[f], ref, err_msg=f"facet {f}")
+    assert (masks.sum(1) == 9).all()
+    with pytest.raises(ValueError, match="k must be"):
+        rfe_masks(x, y, k=0)
+
+
+def test_facet_maps_match_lstsq():
+    rng = np.random.default_rng(2)
+    n, d, f = 80, 19, 30
+    x = rng.normal(size=(n, d))
+    x = (x - x.mean(0)) / x.std(0)
+    q = rng.normal(size=(n, f, 3, 3))
+    masks = rng.uniform(size=(f, d)) < 0.5
+    w, q0 = fit_facet_maps(x, q, masks)
+    for i in range(f):
+        sel = np.nonzero(masks[i])[0]
+        design = np.column_stack([x[:, sel], np.ones(n)])
+        coef, *_ = np.linalg.lstsq(design, q[:, i].reshape(n, 9), rcond=None)
+        np.testing.assert_allclose(w[i, sel], coef[:-1], atol=1e-4)
+        np.testing.assert_allclose(w[i, ~masks[i]], 0, atol=1e-7)
+        np.testing.assert_allclose(q0[i], coef[-1], atol=1e-4)
+
+
+def test_global_baseline_matches_sklearn_pca():
+    from sklearn.decomposition import PCA
+
+    from jaxbody.baselines import fit_global
+
+    rng = np.random.default_rng(3)
+    n, f, d = 60, 40, 19
+    x = rng.normal(size=(n, d))
+    q = (x @ rng.normal(size=(d, f * 9)) + 0.1 * rng.normal(size=(n, f * 9))).reshape(n, f, 3, 3)
+    w, q0 = fit_global(x, q, n_components=5)
+    pca = PCA(5).fit(q.reshape(n, -1))
+    scores = pca.transform(q.reshape(n, -1))
+    design = np.column_stack([x, np.ones(n)])
+    coef, *_ = np.linalg.lstsq(design, scores, rcond=None)
+    expect = (design @ coef) @ pca.components_ + pca.mean_
+    got = (x @ w.transpose(1, 0, 2).reshape(d, -1) + q0.reshape(-1))
+    np.testing.assert_allclose(got, expect, atol=1e-3)
+
+
+def test_spring_parts_on_spring_topology(spring_dir, spring_mean):
+    from jaxbody.baselines import part_masks, spring_facet_parts
+
+    _, f = spring_mean
+    parts = spring_facet_parts(spring_dir / "body_part.obj", f)
+    assert sorted(np.unique(parts)) == list(range(16))
+    masks = part_masks(parts)
+    assert masks.shape == (25000, 19) and masks[:, 1].all()  # every part is bound to height
+
+
+def test_part_config_errors(tmp_path):
+    from jaxbody.baselines import part_config
+
+    bad = tmp_path / "p.toml"
+    bad.write_text('[parts.head]\nmeasurements = ["hat_size"]\nreason = "x"\n')
+    with pytest.raises(ValueError, match="hat_size"):
+        part_config(bad)
+    with pytest.raises(FileNotFoundError):
+        part_config(tmp_path / "none.toml")
+
+
+@pytest.mark.slow
+def test_anny_parts(mini_female):
+    from jaxbody.baselines import anny_facet_parts
+    from jaxbody.synth import anny_model
+
+    m = anny_model()
+    parts = anny_facet_parts(mini_female.faces, list(m.bone_labels), m.vertex_bone_indices.numpy(),
+                             m.vertex_bone_weights.numpy())
+    assert sorted(np.unique(parts)) == list(range(16))
+
+
+@pytest.mark.slow
+def test_collapsed_equals_reference(mini_model):
+    from jaxbody.reshape import features_of, reshape_vertices, reshape_vertices_reference
+
+    x = features_of(mini_model, mini_model.test_measurements[0])
+    for method in ("rfe", "spring", "global"):
+        a = np.asarray(reshape_vertices(mini_model, x, method))
+        b = reshape_vertices_reference(mini_model, np.asarray(x), method)
+        assert np.abs(a - b).max() * 1000 < 0.01, method
+
+
+@pytest.mark.slow
+def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
+    from jaxbody.model import load_model, read_model
+
+    m = read_model(mini_model_path)
+    assert m.sex == "female" and m.masks.shape == (27420, 19) and (np.asarray(m.masks).sum(1) == 9).all()
+    assert m.methods["rfe"].basis.shape == (13718, 3, 20)
+    assert len(m.test_ids) == 4 and m.train_measurements.shape == (36, 19)
+    assert load_model(mini_model_path, sex="female").dataset_hash == m.dataset_hash
+    with pytest.raises(ValueError, match="not male"):
+        load_model(mini_model_path, sex="male")
+    data = mini_model_path.read_bytes()
+    trunc = tmp_path / "t.npz"
+    trunc.write_bytes(data[: len(data) // 3])
+    with pytest.raises(ValueError, match="truncated or corrupt"):
+        read_model(trunc)
+    with np.load(mini_model_path) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    arrays["template"] = arrays["template"] + 1e-3
+    np.savez(tmp_path / "c.npz", header=np.array(json.dumps(header)), **arrays)
+    with pytest.raises(ValueError, match="checksum"):
+        read_model(tmp_path / "c.npz")
+    header["format_version"] = 0
+    np.savez(tmp_path / "v.npz", header=np.array(json.dumps(header)), **arrays)
+    with pytest.raises(ValueError, match="format version 0"):
+        read_model(tmp_path / "v.npz")
+
+
+def test_default_model_missing(tmp_path, monkeypatch):
+    from jaxbody.model import load_model
+
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="jaxbody train"):
+        load_model()
+
+
+_SHARD_SCRIPT = """
+import numpy as np, jax
+from jaxbody.selector import rfe_masks
+from jaxbody.mapping import fit_facet_maps
+rng = np.random.default_rng(5)
+x = rng.normal(size=(60, 19)); x = (x - x.mean(0)) / x.std(0)
+q = rng.normal(size=(60, 103, 3, 3)).astype(np.float32)
+m = rfe_masks(x, np.linalg.det(q), 9)
+w, q0 = fit_facet_maps(x, q, m)
+np.savez({out!r}, m=m, w=w, q0=q0, n=len(jax.devices()))
+"""
+
+
+@pytest.mark.slow
+def test_sharded_training_matches_single_device(tmp_path):
+    results = {}
+    for n in (1, 4):
+        out = tmp_path / f"r{n}.npz"
+        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}", JAX_PLATFORMS="cpu")
+        subprocess.run([sys.executable, "-c", _SHARD_SCRIPT.format(out=str(out))], env=env, check=True)
+        results[n] = np.load(out)
+    assert int(results[4]["n"]) == 4 and int(results[1]["n"]) == 1
+    np.testing.assert_array_equal(results[1]["m"], results[4]["m"])
+    np.testing.assert_allclose(results[1]["w"], results[4]["w"], atol=1e-5)
+    np.testing.assert_allclose(results[1]["q0"], results[4]["q0"], atol=1e-5)
