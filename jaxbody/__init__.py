@@ -6,7 +6,9 @@ The pipeline, one module per step:
 """
 
 from jaxbody.dataset import BodyDataset, load_dataset
+from jaxbody.imputer import Imputer
 from jaxbody.measure import LENGTH_NAMES, MEASUREMENT_NAMES, MeasurementDefinition, load_definition, measure
+from jaxbody.model import BodyModel, load_model
 
 __all__ = [
     "BodyDataset",
@@ -16,5 +18,8 @@ __all__ = [
     "MeasurementDefinition",
     "load_definition",
     "measure",
+    "Imputer",
+    "BodyModel",
+    "load_model",
 ]
 __version__ = "0.1.0"

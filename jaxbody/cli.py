@@ -87,7 +87,99 @@ def _register_train(sub):
     t.set_defaults(func=_cmd_train)
 
 
-_EXTRA_COMMANDS: list = [_register_train]
+def _cmd_impute(args) -> int:
+    from jaxbody.model import load_model
+    from jaxbody.units import check_plausible, parse_assignments
+
+    known = parse_assignments(args.values)
+    model = load_model(args.model, sex=args.sex)
+    raw = model.train_measurements
+    check_plausible(known, raw.mean(0), raw.std(0))
+    est, spread = model.imputer.impute(known, draws=args.draws) if args.draws else (model.imputer.impute(known), None)
+    out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
+    if spread:
+        out["spread"] = {k: round(v, 2) for k, v in spread.items() if k not in known}
+    print(json.dumps(out) if args.json else "\n".join(f"{k:30s} {v:9.1f}" for k, v in est.items()))
+    return 0
+
+
+def _cmd_reshape(args) -> int:
+    from jaxbody.mesh_io import write_mesh
+    from jaxbody.model import load_model
+    from jaxbody.units import parse_assignments
+
+    known = parse_assignments(args.values)
+    if args.output and Path(args.output).suffix.lower() not in (".obj", ".ply", ".glb", ".stl"):
+        raise ValueError(f"-o must end in .obj, .ply, .glb or .stl, got {args.output}")
+    model = load_model(args.model, sex=args.sex)
+    body = model.reshape(known, method=args.method)
+    if args.output:
+        write_mesh(args.output, body.vertices, body.faces)
+    if args.json:
+        print(json.dumps({"given": known, "used": body.used, "measured": body.measured}))
+    elif args.output:
+        print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from PIL import Image
+
+    from jaxbody.mesh_io import atomic_write_bytes, write_mesh
+    from jaxbody.model import default_model_path, load_model
+    from jaxbody.render import contact_sheet, render
+    from jaxbody.train import train_from_config
+
+    config = Path(__file__).resolve().parent.parent / "configs" / "default.toml"
+    if not default_model_path("female").exists() or not default_model_path("male").exists():
+        print("no trained default model in the cache: training it (first run only)")
+        train_from_config(config)
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    examples = [
+        ("female", {"height": 1600, "weight": 55}),
+        ("female", {"height": 1650, "weight": 75, "chest": 1050}),
+        ("female", {"height": 1720, "weight": 95, "natural_waist": 1000, "maximum_hip": 1250}),
+        ("male", {"height": 1750, "weight": 70}),
+        ("male", {"height": 1850, "weight": 100, "chest": 1150}),
+    ]
+    images = []
+    for i, (sex, values) in enumerate(examples):
+        body = load_model(sex=sex).reshape(values)
+        name = f"body{i}_{sex}.obj"
+        write_mesh(out / name, body.vertices, body.faces)
+        images.append(render(body.vertices, body.faces, height_px=400,
+                             extent=(-0.6, 0.6, -0.05, 2.0)))
+        print(f"{name}: " + ", ".join(f"{k}={v:g}" for k, v in values.items()))
+    import io
+
+    buf = io.BytesIO()
+    Image.fromarray(contact_sheet(images)).save(buf, format="PNG")
+    atomic_write_bytes(out / "contact_sheet.png", buf.getvalue())
+    print(f"wrote {len(examples)} bodies and {out / 'contact_sheet.png'}")
+    return 0
+
+
+def _register_online(sub):
+    for name, func, text in (("impute", _cmd_impute, "fill in the missing measurements (MICE)"),
+                             ("reshape", _cmd_reshape, "build a body from measurements")):
+        c = sub.add_parser(name, help=text)
+        c.add_argument("values", nargs="+", help="NAME=VALUE with units: height=170cm weight=65kg chest=36in")
+        c.add_argument("--sex", choices=["female", "male"], default="female")
+        c.add_argument("--model", default=None, help="model file (default: the cached default model)")
+        c.add_argument("--json", action="store_true")
+        c.set_defaults(func=func)
+        if name == "impute":
+            c.add_argument("--draws", type=int, default=None, help="stochastic imputations for a spread")
+        else:
+            c.add_argument("--method", choices=["rfe", "spring", "global"], default="rfe")
+            c.add_argument("-o", "--output", default=None)
+    d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
+    d.add_argument("--out-dir", default="demo_output")
+    d.set_defaults(func=_cmd_demo)
+
+
+_EXTRA_COMMANDS: list = [_register_train, _register_online]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -70,6 +70,19 @@ class BodyModel(eqx.Module):
     def config(self) -> dict:
         return json.loads(self.config_json)
 
+    def reshape(self, measurements: dict, method: str = "rfe", *, impute: bool = True, solver: str = "collapsed"):
+        """A body from measurements (mm, kg); see :func:`jaxbody.reshape.reshape`."""
+        from jaxbody.reshape import reshape
+
+        return reshape(self, measurements, method, impute=impute, solver=solver)
+
+    @property
+    def imputer(self):
+        """The Imputer fitted on this model's training measurements."""
+        from jaxbody.imputer import Imputer
+
+        return Imputer.fit(np.asarray(self.train_measurements))
+
 
 def collapse(solver, w, q0, *, tol: float = 1e-9):
     """The (V, 3, D + 1) vertex basis of an affine deformation model.

@@ -55,3 +55,79 @@ def reshape_vertices_reference(model: BodyModel, x: Float[np.ndarray, "19"], met
     solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
     v, res = vertices_from_deformations(solver, q, tol=1e-9 if float64 else 1e-6, float64=float64)
     return np.asarray(_on_floor(jnp.asarray(v, jnp.float32)))
+
+
+import dataclasses  # noqa: E402
+
+from jaxbody.imputer import Imputer  # noqa: E402
+from jaxbody.measure import MEASUREMENT_NAMES, measure  # noqa: E402
+from jaxbody.units import check_plausible  # noqa: E402
+
+
+@dataclasses.dataclass(frozen=True)
+class Body:
+    """A reshaped body (or a batch of them).
+
+    vertices: (V, 3) or (B, V, 3) metres; faces: (F, 3);
+    used: the 19 values the body was built from, after imputation (mm, kg);
+    measured: the 19 values measured on the output mesh.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    used: dict
+    measured: dict
+
+
+def imputer_of(model: BodyModel) -> Imputer:
+    """The Imputer fitted on the model's training measurements."""
+    return Imputer.fit(np.asarray(model.train_measurements))
+
+
+def reshape(model: BodyModel, measurements: dict, method: str = "rfe", *, impute: bool = True,
+            solver: str = "collapsed") -> Body:
+    """Build a body from measurements (mm, kg).
+
+    measurements: {name: value} for one person, or {name: array} of equal length
+    for many (a batch). Missing measurements are imputed (impute=True) or must all
+    be given (impute=False).
+    """
+    _check_method(model, method)
+    if solver not in ("collapsed", "reference"):
+        raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
+    arrays = {k: np.atleast_1d(np.asarray(v, np.float64)) for k, v in measurements.items()}
+    lengths = {len(a) for a in arrays.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"batched measurements must have equal lengths, got {sorted(lengths)}")
+    batch = not all(np.ndim(v) == 0 for v in measurements.values())
+    raw = np.asarray(model.train_measurements, np.float64)
+    mean, std = raw.mean(0), raw.std(0)
+    for k, a in arrays.items():
+        for v in a:
+            check_plausible({k: float(v)}, mean, std)
+    n = lengths.pop() if lengths else 1
+    rows = np.full((n, 19), np.nan)
+    for k, a in arrays.items():
+        rows[:, MEASUREMENT_NAMES.index(k)] = a
+    if np.isnan(rows).any():
+        if not impute:
+            missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
+            raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
+        rows = imputer_of(model).impute(rows)
+    x = features_of(model, jnp.asarray(rows, jnp.float32))
+    if solver == "collapsed":
+        verts = np.asarray(reshape_vertices(model, x, method))
+    else:
+        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method) for xi in x])
+    measured = np.asarray(_measure_batch(model.definition, jnp.asarray(verts)))
+    pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
+        lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
+    return Body(vertices=verts if batch else verts[0], faces=np.asarray(model.faces), used=pack(rows),
+                measured=pack(measured))
+
+
+@eqx.filter_jit
+def _measure_batch(definition, verts):
+    import jax
+
+    return jax.vmap(lambda v: measure(definition, v))(verts)

@@ -1,0 +1,165 @@
+"""The Imputer: multivariate imputation by chained equations (MICE), in JAX.
+
+Each missing measurement is regressed linearly (with intercept) on all the
+others, fitted on the training table plus the query row with its current
+imputed values; the missing entries are updated one after another, and the
+sweep repeats until no entry moves by more than ``tol`` (in standardized
+units). Known values are never altered.
+
+For one query the regressions need only the (D + 1)^2 sufficient statistics
+of the training table plus the query's own outer product, so a whole chained-
+equation run is a few hundred 19x19 solves: jit-compiled, vmap-ed over queries.
+
+With ``draws=m``, each of m runs adds to every update a draw of the
+regression's residual noise (MICE's "norm" predictive draw); the m completed
+rows are pooled with Rubin's rules: the estimate is their mean and the spread
+sqrt((1 + 1/m) B), B the between-draw variance (a single query's imputation
+has no within-draw variance).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from jaxbody.measure import MEASUREMENT_NAMES
+
+__all__ = ["Imputer", "as_table"]
+
+D = len(MEASUREMENT_NAMES)
+
+
+def as_table(table) -> np.ndarray:
+    """An (n, 19) float64 array from an array in MEASUREMENT_NAMES order or a {name: column} mapping."""
+    if isinstance(table, Mapping):
+        unknown = sorted(set(table) - set(MEASUREMENT_NAMES))
+        missing = sorted(set(MEASUREMENT_NAMES) - set(table))
+        if unknown or missing:
+            raise ValueError(f"a table mapping needs exactly the 19 keys; unknown {unknown}, missing {missing}")
+        table = np.column_stack([np.asarray(table[k], np.float64) for k in MEASUREMENT_NAMES])
+    table = np.asarray(table, np.float64)
+    if table.ndim != 2 or table.shape[1] != D:
+        raise ValueError(f"a table must have shape (n, 19), got {table.shape}")
+    return table
+
+
+class Imputer(eqx.Module):
+    """Chained-equation imputer fitted on a complete (n, 19) table (mm, kg).
+
+    Attributes:
+        mean, std: (19,) per-measurement statistics of the table.
+        gram: (20, 20) sum over rows of [z, 1][z, 1]^T, z the standardized row.
+        n: number of rows.
+    """
+
+    mean: Float[Array, "19"]
+    std: Float[Array, "19"]
+    gram: Float[Array, "20 20"]
+    n: int = eqx.field(static=True)
+
+    @staticmethod
+    def fit(table) -> "Imputer":
+        t = as_table(table)
+        if len(t) < D + 2:
+            raise ValueError(f"fitting needs at least {D + 2} complete rows, got {len(t)}")
+        if not np.isfinite(t).all():
+            raise ValueError("the table has NaN or infinite entries: fit on complete rows only")
+        mean, std = t.mean(0), t.std(0)
+        if (std <= 0).any():
+            constant = [MEASUREMENT_NAMES[i] for i in np.nonzero(std <= 0)[0]]
+            raise ValueError(f"constant columns cannot be regressed: {constant}")
+        z = np.column_stack([(t - mean) / std, np.ones(len(t))])
+        return Imputer(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32),
+                       jnp.asarray(z.T @ z, jnp.float32), len(t))
+
+    def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 500, tol: float = 1e-6):
+        """Fill the missing measurements.
+
+        Args:
+            known: a dict {name: value} for one person (returns a dict of all 19),
+                or an (m, 19) array with NaN for the unknowns (returns (m, 19)).
+            draws: None for the deterministic imputation; m >= 2 for m stochastic
+                imputations pooled by Rubin's rules, returning (estimate, spread).
+        """
+        single = isinstance(known, Mapping)
+        if single:
+            unknown = sorted(set(known) - set(MEASUREMENT_NAMES))
+            if unknown:
+                raise ValueError(f"unknown measurement names {unknown}; known names are {list(MEASUREMENT_NAMES)}")
+            rows = np.full((1, D), np.nan)
+            for k, v in known.items():
+                rows[0, MEASUREMENT_NAMES.index(k)] = float(v)
+        else:
+            rows = np.asarray(known, np.float64)
+            if rows.ndim == 1:
+                rows = rows[None]
+            if rows.ndim != 2 or rows.shape[1] != D:
+                raise ValueError(f"queries must have shape (m, 19) with NaN for unknowns, got {rows.shape}")
+        if np.isinf(rows).any():
+            raise ValueError("inf is not a measurement: use NaN for unknown values")
+        missing = np.isnan(rows)
+        z = np.where(missing, 0.0, (rows - np.asarray(self.mean)) / np.asarray(self.std))
+        if draws is None:
+            out = _impute_batch(self, jnp.asarray(z, jnp.float32), jnp.asarray(missing), None, max_iter, tol)
+            result = np.where(missing, np.asarray(out) * np.asarray(self.std) + np.asarray(self.mean), rows)
+            return _pack(result, single)
+        if draws < 2:
+            raise ValueError(f"draws must be at least 2 for Rubin's rules, got {draws}")
+        keys = jax.random.split(jax.random.PRNGKey(seed), draws)
+        outs = jnp.stack([_impute_batch(self, jnp.asarray(z, jnp.float32), jnp.asarray(missing), k, max_iter, tol)
+                          for k in keys])
+        vals = np.where(missing, np.asarray(outs) * np.asarray(self.std) + np.asarray(self.mean), rows)
+        est = vals.mean(0)
+        spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
+        return _pack(est, single), _pack(spread, single)
+
+
+def _pack(values, single):
+    return {k: float(v) for k, v in zip(MEASUREMENT_NAMES, values[0])} if single else values
+
+
+def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"], key, max_iter: int, tol: float):
+    """One query's chained-equation run, in standardized units."""
+    z = jnp.where(missing, 0.0, z)  # start at the mean
+    eye = jnp.eye(D + 1, dtype=z.dtype)
+
+    def update(j, state):
+        z, key = state
+        ze = jnp.append(z, 1.0)
+        g = imputer.gram + jnp.outer(ze, ze)  # training rows plus the query
+        m = 1.0 - eye[j]
+        a = g * m[:, None] * m[None, :] + jnp.diag(1.0 - m)
+        beta = jnp.linalg.solve(a, g[:, j] * m)
+        pred = ze @ beta
+        if key is not None:
+            key, sub = jax.random.split(key)
+            # Residual variance of the regression: (z_j^T z_j - beta^T X^T z_j) / (n - D).
+            resid = jnp.maximum(g[j, j] - beta @ g[:, j], 0.0) / (imputer.n + 1 - D)
+            pred = pred + jnp.sqrt(resid) * jax.random.normal(sub)
+        return jnp.where(missing[j], z.at[j].set(pred), z), key
+
+    def sweep(state):
+        z, key, _, it = state
+        new, key = jax.lax.fori_loop(0, D, update, (z, key))
+        return new, key, jnp.max(jnp.abs(new - z)), it + 1
+
+    def not_done(state):
+        _, _, delta, it = state
+        return (delta > tol) & (it < max_iter) if key is None else it < 20  # stochastic: fixed burn-in
+
+    init = (z, key, jnp.asarray(jnp.inf, z.dtype), 0)
+    z, *_ = jax.lax.while_loop(not_done, sweep, init)
+    return z
+
+
+@eqx.filter_jit
+def _impute_batch(imputer, z, missing, key, max_iter, tol):
+    if key is None:
+        return jax.vmap(lambda a, b: _chained(imputer, a, b, None, max_iter, tol))(z, missing)
+    keys = jax.random.split(key, z.shape[0])
+    return jax.vmap(lambda a, b, k: _chained(imputer, a, b, k, max_iter, tol))(z, missing, keys)

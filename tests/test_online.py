@@ -1,0 +1,125 @@
+import json
+
+import numpy as np
+import pytest
+
+from jaxbody.imputer import Imputer
+from jaxbody.measure import MEASUREMENT_NAMES
+from jaxbody.units import check_plausible, parse_assignments
+
+
+@pytest.fixture(scope="module")
+def gaussian():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(19, 19))
+    cov = a @ a.T / 19 + 0.1 * np.eye(19)
+    mu = rng.normal(size=19) * 10 + 100
+    x = rng.multivariate_normal(mu, cov, size=3000)
+    return x, Imputer.fit(x), rng
+
+
+def test_imputer_equals_conditional_mean(gaussian):
+    x, imp, rng = gaussian
+    mean, cov = x.mean(0), np.cov(x.T, bias=True)
+    q = x[:6] + rng.normal(size=(6, 19))
+    mask = rng.uniform(size=q.shape) < 0.6
+    out = imp.impute(np.where(mask, np.nan, q))
+    for i in range(len(q)):
+        m, k = mask[i], ~mask[i]
+        cond = mean[m] + cov[np.ix_(m, k)] @ np.linalg.solve(cov[np.ix_(k, k)], q[i, k] - mean[k])
+        np.testing.assert_allclose(out[i, m], cond, atol=1e-4 * np.abs(cond).max())
+        np.testing.assert_array_equal(out[i, k], q[i, k])  # known values never altered
+
+
+def test_imputer_none_and_all_known(gaussian):
+    x, imp, _ = gaussian
+    none = imp.impute(np.full((1, 19), np.nan))
+    np.testing.assert_allclose(none[0], x.mean(0), rtol=1e-5)
+    full = imp.impute(x[:3])
+    np.testing.assert_array_equal(full, x[:3])
+
+
+def test_imputer_dict_api_and_draws(gaussian):
+    x, imp, _ = gaussian
+    table = {k: x[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
+    imp2 = Imputer.fit(table)
+    a = imp2.impute({"height": float(x[0, 1]), "weight": float(x[0, 0])})
+    assert set(a) == set(MEASUREMENT_NAMES) and a["height"] == float(x[0, 1])
+    est, spread = imp2.impute({"height": float(x[0, 1])}, draws=8, seed=3)
+    assert spread["height"] == 0.0 and all(spread[k] > 0 for k in MEASUREMENT_NAMES if k != "height")
+    with pytest.raises(ValueError, match="unknown measurement"):
+        imp2.impute({"hat": 3.0})
+    with pytest.raises(ValueError, match="draws"):
+        imp2.impute({"height": 1.0}, draws=1)
+    with pytest.raises(ValueError, match="inf"):
+        imp2.impute(np.full((1, 19), np.inf))
+    with pytest.raises(ValueError, match="19 keys"):
+        Imputer.fit({"height": [1, 2]})
+    with pytest.raises(ValueError, match="NaN"):
+        Imputer.fit(np.where(np.eye(40, 19) > 0, np.nan, 1.0) + np.arange(19))
+
+
+def test_units():
+    v = parse_assignments(["height=170cm", "weight=143.3lb", "chest=36in", "neck=0.35m", "knee=380mm"])
+    assert v["height"] == pytest.approx(1700) and v["chest"] == pytest.approx(914.4)
+    assert v["weight"] == pytest.approx(65.0, abs=0.01) and v["neck"] == pytest.approx(350)
+    for bad, msg in (("height=170", "no unit"), ("hat=3cm", "unknown measurement"), ("weight=60cm", "not a weight"),
+                     ("height", "NAME=VALUE"), ("height=170kg", "not a length")):
+        with pytest.raises(ValueError, match=msg):
+            parse_assignments([bad])
+    with pytest.raises(ValueError, match="twice"):
+        parse_assignments(["height=1m", "height=2m"])
+
+
+def test_plausibility_messages():
+    mean, std = np.full(19, 1000.0), np.full(19, 50.0)
+    mean[0], std[0] = 70.0, 15.0
+    with pytest.raises(ValueError, match=r"height = 100 mm is outside .* \(is it in cm"):
+        check_plausible({"height": 100.0}, mean, std)
+    with pytest.raises(ValueError, match="lb"):
+        check_plausible({"weight": 200.0}, mean, std)
+    with pytest.raises(ValueError, match="not a number"):
+        check_plausible({"chest": float("nan")}, mean, std)
+    check_plausible({"chest": 1100.0}, mean, std)
+
+
+@pytest.mark.slow
+def test_reshape_api(mini_model):
+    truth = np.asarray(mini_model.test_measurements[0])
+    given = {"height": float(truth[1]), "weight": float(truth[0]), "chest": float(truth[3])}
+    body = mini_model.reshape(given)
+    assert body.vertices.shape == (13718, 3) and body.faces.shape == (27420, 3)
+    assert body.used["height"] == given["height"]
+    assert abs(body.measured["height"] - given["height"]) < 30
+    batch = mini_model.reshape({k: np.array([v, v]) for k, v in given.items()})
+    assert batch.vertices.shape == (2, 13718, 3)
+    np.testing.assert_allclose(batch.vertices[0], body.vertices, atol=1e-6)
+    ref = mini_model.reshape(given, solver="reference")
+    assert np.abs(ref.vertices - body.vertices).max() < 1e-5
+    full = {k: float(v) for k, v in zip(MEASUREMENT_NAMES, truth)}
+    assert mini_model.reshape(full, impute=False).used == pytest.approx(full)
+    with pytest.raises(ValueError, match="impute=False"):
+        mini_model.reshape(given, impute=False)
+    with pytest.raises(ValueError, match="in cm"):
+        mini_model.reshape({"height": 165.0})
+    with pytest.raises(ValueError, match="method"):
+        mini_model.reshape(given, method="pca")
+
+
+@pytest.mark.slow
+def test_cli_reshape_and_impute(mini_model_path, tmp_path, capsys):
+    from jaxbody.cli import main
+
+    out = tmp_path / "b.obj"
+    assert main(["reshape", "--model", str(mini_model_path), "height=165cm", "weight=60kg", "-o", str(out),
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert out.exists() and res["given"]["height"] == 1650.0 and len(res["measured"]) == 19
+    rejected = tmp_path / "r.obj"
+    assert main(["reshape", "--model", str(mini_model_path), "height=165", "-o", str(rejected)]) == 2
+    assert "no unit" in capsys.readouterr().err and not rejected.exists()
+    assert main(["reshape", "--model", str(mini_model_path), "height=16.5m", "-o", str(rejected)]) == 2
+    assert "plausible range" in capsys.readouterr().err and not rejected.exists()
+    assert main(["impute", "--model", str(mini_model_path), "height=165cm", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert "weight" in res["imputed"] and "height" not in res["imputed"]
