@@ -7,17 +7,22 @@ reference path goes through the per-facet maps and the CG vertex solve.
 
 from __future__ import annotations
 
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from jaxbody.features import standardize, transform
+from jaxbody.imputer import Imputer
 from jaxbody.mapping import apply_facet_maps
+from jaxbody.measure import MEASUREMENT_NAMES, measure
 from jaxbody.model import METHODS, BodyModel
 from jaxbody.solve import make_solver, vertices_from_deformations
+from jaxbody.units import check_plausible
 
-__all__ = ["features_of", "reshape_vertices", "reshape_vertices_reference"]
+__all__ = ["Body", "features_of", "imputer_of", "reshape", "reshape_vertices", "reshape_vertices_reference"]
 
 
 def features_of(model: BodyModel, measurements: Float[Array, "*B 19"]) -> Float[Array, "*B 19"]:
@@ -55,13 +60,6 @@ def reshape_vertices_reference(model: BodyModel, x: Float[np.ndarray, "19"], met
     solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
     v, res = vertices_from_deformations(solver, q, tol=1e-9 if float64 else 1e-6, float64=float64)
     return np.asarray(_on_floor(jnp.asarray(v, jnp.float32)))
-
-
-import dataclasses  # noqa: E402
-
-from jaxbody.imputer import Imputer  # noqa: E402
-from jaxbody.measure import MEASUREMENT_NAMES, measure  # noqa: E402
-from jaxbody.units import check_plausible  # noqa: E402
 
 
 @dataclasses.dataclass(frozen=True)
