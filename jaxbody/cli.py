@@ -93,8 +93,7 @@ def _cmd_impute(args) -> int:
 
     known = parse_assignments(args.values)
     model = load_model(args.model, sex=args.sex)
-    raw = model.train_measurements
-    check_plausible(known, raw.mean(0), raw.std(0))
+    check_plausible(known, model.imputer.mean, model.imputer.std)
     est, spread = model.imputer.impute(known, draws=args.draws) if args.draws else (model.imputer.impute(known), None)
     out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
     if spread:

@@ -15,6 +15,7 @@ import hashlib
 import io
 import json
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -180,7 +181,7 @@ def load_dataset(path: str | Path) -> BodyDataset:
                 raise ValueError("it has no jaxbody header")
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in z.files if k != "header"}
-    except (zipfile.BadZipFile, EOFError, OSError, KeyError, zlib_error()) as e:
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError, zlib.error) as e:
         raise ValueError(f"{path} is truncated or corrupt ({type(e).__name__}: {e}); write it again") from e
     except ValueError as e:
         raise ValueError(f"{path} is not a jaxbody dataset: {e}") from e
@@ -208,9 +209,3 @@ def load_dataset(path: str | Path) -> BodyDataset:
         provenance=header["provenance"],
         parameters=arrays.get("parameters"),
     )
-
-
-def zlib_error():
-    import zlib
-
-    return zlib.error

@@ -13,28 +13,22 @@ import numpy as np
 
 from jaxbody.measure import MEASUREMENT_NAMES
 
-__all__ = ["transform", "inverse_transform", "standardize", "WEIGHT"]
+__all__ = ["transform", "standardize", "WEIGHT"]
 
 WEIGHT = MEASUREMENT_NAMES.index("weight")
 
 
 def transform(measurements):
-    """(..., 19) measurements (mm, kg) -> (..., 19) raw features (weight -> cube root)."""
-    xp = jnp if not isinstance(measurements, np.ndarray) else np
-    m = xp.asarray(measurements)
-    return m.at[..., WEIGHT].set(xp.cbrt(m[..., WEIGHT])) if xp is jnp else _np_set(m, np.cbrt(m[..., WEIGHT]))
+    """(..., 19) measurements (mm, kg) -> (..., 19) raw features (weight -> cube root).
 
-
-def _np_set(m, w):
-    out = np.array(m, dtype=np.float64, copy=True)
-    out[..., WEIGHT] = w
-    return out
-
-
-def inverse_transform(features):
-    xp = jnp if not isinstance(features, np.ndarray) else np
-    f = xp.asarray(features)
-    return f.at[..., WEIGHT].set(f[..., WEIGHT] ** 3) if xp is jnp else _np_set(f, f[..., WEIGHT] ** 3)
+    numpy in (float64, offline fits) gives numpy out; anything else gives a JAX array.
+    """
+    if isinstance(measurements, np.ndarray):
+        out = np.array(measurements, dtype=np.float64)
+        out[..., WEIGHT] = np.cbrt(out[..., WEIGHT])
+        return out
+    m = jnp.asarray(measurements)
+    return m.at[..., WEIGHT].set(jnp.cbrt(m[..., WEIGHT]))
 
 
 def standardize(raw, mean, std):

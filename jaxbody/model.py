@@ -24,6 +24,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from jaxbody.imputer import Imputer
 from jaxbody.measure import MEASUREMENT_NAMES, MeasurementDefinition, _definition_from_arrays
 from jaxbody.mesh_io import atomic_write_bytes
 from jaxbody.solve import make_solver, right_hand_side, solve_displacements
@@ -56,6 +57,7 @@ class BodyModel(eqx.Module):
     feature_std: jnp.ndarray  # (19,)
     train_measurements: jnp.ndarray  # (N_train, 19) mm, kg
     test_measurements: jnp.ndarray  # (N_test, 19)
+    imputer: Imputer  # fitted on train_measurements (derived, not stored in the file)
     test_ids: tuple = eqx.field(static=True)
     definition: MeasurementDefinition
     sex: str = eqx.field(static=True)
@@ -75,13 +77,6 @@ class BodyModel(eqx.Module):
         from jaxbody.reshape import reshape
 
         return reshape(self, measurements, method, impute=impute, solver=solver)
-
-    @property
-    def imputer(self):
-        """The Imputer fitted on this model's training measurements."""
-        from jaxbody.imputer import Imputer
-
-        return Imputer.fit(np.asarray(self.train_measurements))
 
 
 def collapse(solver, w, q0, *, tol: float = 1e-9):
@@ -176,6 +171,7 @@ def read_model(path: str | Path) -> BodyModel:
         masks=jnp.asarray(arrays["masks"]), spring_masks=jnp.asarray(arrays["spring_masks"]), methods=methods,
         feature_mean=jnp.asarray(arrays["feature_mean"]), feature_std=jnp.asarray(arrays["feature_std"]),
         train_measurements=jnp.asarray(arrays["train_measurements"]),
+        imputer=Imputer.fit(arrays["train_measurements"]),
         test_measurements=jnp.asarray(arrays["test_measurements"]), test_ids=tuple(arrays["test_ids"].tolist()),
         definition=definition, sex=header["sex"], config_json=json.dumps(header["config"]),
         dataset_hash=header["dataset_hash"],

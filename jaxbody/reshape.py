@@ -15,14 +15,13 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from jaxbody.features import standardize, transform
-from jaxbody.imputer import Imputer
 from jaxbody.mapping import apply_facet_maps
 from jaxbody.measure import MEASUREMENT_NAMES, measure
 from jaxbody.model import METHODS, BodyModel
 from jaxbody.solve import make_solver, vertices_from_deformations
 from jaxbody.units import check_plausible
 
-__all__ = ["Body", "features_of", "imputer_of", "reshape", "reshape_vertices", "reshape_vertices_reference"]
+__all__ = ["Body", "features_of", "reshape", "reshape_vertices", "reshape_vertices_reference"]
 
 
 def features_of(model: BodyModel, measurements: Float[Array, "*B 19"]) -> Float[Array, "*B 19"]:
@@ -77,11 +76,6 @@ class Body:
     measured: dict
 
 
-def imputer_of(model: BodyModel) -> Imputer:
-    """The Imputer fitted on the model's training measurements."""
-    return Imputer.fit(np.asarray(model.train_measurements))
-
-
 def reshape(model: BodyModel, measurements: dict, method: str = "rfe", *, impute: bool = True,
             solver: str = "collapsed") -> Body:
     """Build a body from measurements (mm, kg).
@@ -98,11 +92,7 @@ def reshape(model: BodyModel, measurements: dict, method: str = "rfe", *, impute
     if len(lengths) > 1:
         raise ValueError(f"batched measurements must have equal lengths, got {sorted(lengths)}")
     batch = not all(np.ndim(v) == 0 for v in measurements.values())
-    raw = np.asarray(model.train_measurements, np.float64)
-    mean, std = raw.mean(0), raw.std(0)
-    for k, a in arrays.items():
-        for v in a:
-            check_plausible({k: float(v)}, mean, std)
+    check_plausible(arrays, model.imputer.mean, model.imputer.std)
     n = lengths.pop() if lengths else 1
     rows = np.full((n, 19), np.nan)
     for k, a in arrays.items():
@@ -111,7 +101,7 @@ def reshape(model: BodyModel, measurements: dict, method: str = "rfe", *, impute
         if not impute:
             missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
             raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
-        rows = imputer_of(model).impute(rows)
+        rows = model.imputer.impute(rows)
     x = features_of(model, jnp.asarray(rows, jnp.float32))
     if solver == "collapsed":
         verts = np.asarray(reshape_vertices(model, x, method))

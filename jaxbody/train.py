@@ -17,6 +17,7 @@ from jaxbody.baselines import anny_facet_parts, fit_global, part_config, part_ma
 from jaxbody.dataset import BodyDataset
 from jaxbody.deformation import deformation_gradients_batch
 from jaxbody.features import standardize, transform
+from jaxbody.imputer import Imputer
 from jaxbody.mapping import fit_facet_maps
 from jaxbody.measure import MeasurementDefinition, load_definition, measure_batch
 from jaxbody.model import BodyModel, build_methods, default_model_path, save_model
@@ -82,7 +83,8 @@ def train(
         template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
         spring_masks=jnp.asarray(spring), methods=methods,
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
-        train_measurements=jnp.asarray(measurements[tr]), test_measurements=jnp.asarray(measurements[te]),
+        train_measurements=jnp.asarray(measurements[tr]), imputer=Imputer.fit(measurements[tr]),
+        test_measurements=jnp.asarray(measurements[te]),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )

@@ -41,25 +41,32 @@ def parse_assignments(items: list[str]) -> dict[str, float]:
     return out
 
 
-def check_plausible(values: dict[str, float], mean, std, *, n_std: float = 5.0) -> None:
-    """Reject unknown names, NaN/inf and values beyond mean +- n_std std of the training population."""
-    for name, v in values.items():
+def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
+    """Reject unknown names, NaN/inf and values beyond mean +- n_std std of the training population.
+
+    values: {name: value} or {name: array of values}; the first bad value is reported.
+    """
+    for name, vals in values.items():
         if name not in MEASUREMENT_NAMES:
             raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
-        if not np.isfinite(v):
-            raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
+        vals = np.atleast_1d(np.asarray(vals, np.float64))
         i = MEASUREMENT_NAMES.index(name)
         lo, hi = float(mean[i] - n_std * std[i]), float(mean[i] + n_std * std[i])
-        if not lo <= v <= hi:
-            unit = "kg" if name == "weight" else "mm"
-            hint = ""
-            for factor, what in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
-                if name != "weight" and lo <= v * factor <= hi:
-                    hint = f" (is it in {what}? {v} {what} is {v * factor:.0f} mm)"
-                    break
-            if name == "weight" and lo <= v * 0.45359237 <= hi:
-                hint = f" (is it in lb? {v} lb is {v * 0.45359237:.1f} kg)"
-            raise ValueError(
-                f"{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
-                f"(training mean +- {n_std:g} std){hint}"
-            )
+        bad = ~np.isfinite(vals) | (vals < lo) | (vals > hi)
+        if not bad.any():
+            continue
+        v = float(vals[np.argmax(bad)])
+        if not np.isfinite(v):
+            raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
+        unit = "kg" if name == "weight" else "mm"
+        hint = ""
+        for factor, what in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
+            if name != "weight" and lo <= v * factor <= hi:
+                hint = f" (is it in {what}? {v} {what} is {v * factor:.0f} mm)"
+                break
+        if name == "weight" and lo <= v * 0.45359237 <= hi:
+            hint = f" (is it in lb? {v} lb is {v * 0.45359237:.1f} kg)"
+        raise ValueError(
+            f"{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
+            f"(training mean +- {n_std:g} std){hint}"
+        )
