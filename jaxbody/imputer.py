@@ -7,8 +7,10 @@ sweep repeats until no entry moves by more than ``tol`` (in standardized
 units). Known values are never altered.
 
 For one query the regressions need only the (D + 1)^2 sufficient statistics
-of the training table plus the query's own outer product, so a whole chained-
-equation run is a few hundred 19x19 solves: jit-compiled, vmap-ed over queries.
+of the training table plus the query's own outer product, a rank-one change:
+with the inverse of each variable's training-only system precomputed at fit
+time, each update is a Sherman-Morrison correction, O(D^2) instead of a fresh
+O(D^3) solve. A whole run is jit-compiled and vmap-ed over queries.
 
 With ``draws=m``, each of m runs adds to every update a draw of the
 regression's residual noise (MICE's "norm" predictive draw); the m completed
@@ -54,12 +56,15 @@ class Imputer(eqx.Module):
     Attributes:
         mean, std: (19,) per-measurement statistics of the table.
         gram: (20, 20) sum over rows of [z, 1][z, 1]^T, z the standardized row.
+        inverses: (19, 20, 20) inverse of the system regressing variable j on
+            the others (and the intercept), training rows only.
         n: number of rows.
     """
 
     mean: Float[Array, "19"]
     std: Float[Array, "19"]
     gram: Float[Array, "20 20"]
+    inverses: Float[Array, "19 20 20"]
     n: int = eqx.field(static=True)
 
     @staticmethod
@@ -74,8 +79,11 @@ class Imputer(eqx.Module):
             constant = [MEASUREMENT_NAMES[i] for i in np.nonzero(std <= 0)[0]]
             raise ValueError(f"constant columns cannot be regressed: {constant}")
         z = np.column_stack([(t - mean) / std, np.ones(len(t))])
+        gram = z.T @ z
+        masks = 1.0 - np.eye(D + 1)[:D]  # (D, D + 1): every column but j
+        systems = gram[None] * masks[:, :, None] * masks[:, None, :] + np.eye(D + 1)[None] * (1.0 - masks)[:, None]
         return Imputer(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32),
-                       jnp.asarray(z.T @ z, jnp.float32), len(t))
+                       jnp.asarray(gram, jnp.float32), jnp.asarray(np.linalg.inv(systems), jnp.float32), len(t))
 
     def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 500, tol: float = 1e-6):
         """Fill the missing measurements.
@@ -131,15 +139,20 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
     def update(j, state):
         z, key = state
         ze = jnp.append(z, 1.0)
-        g = imputer.gram + jnp.outer(ze, ze)  # training rows plus the query
         m = 1.0 - eye[j]
-        a = g * m[:, None] * m[None, :] + jnp.diag(1.0 - m)
-        beta = jnp.linalg.solve(a, g[:, j] * m)
+        # Regress j on the others over the training rows plus the query: the
+        # query adds u u^T (u = its masked row) to the training-only system.
+        u = ze * m
+        inv = imputer.inverses[j]
+        rhs = (imputer.gram[:, j] + ze * ze[j]) * m
+        x0, w = inv @ rhs, inv @ u
+        beta = x0 - w * (u @ x0) / (1.0 + u @ w)
         pred = ze @ beta
         if key is not None:
             key, sub = jax.random.split(key)
             # Residual variance of the regression: (z_j^T z_j - beta^T X^T z_j) / (n - D).
-            resid = jnp.maximum(g[j, j] - beta @ g[:, j], 0.0) / (imputer.n + 1 - D)
+            gjj = imputer.gram[j, j] + ze[j] ** 2
+            resid = jnp.maximum(gjj - beta @ rhs, 0.0) / (imputer.n + 1 - D)
             pred = pred + jnp.sqrt(resid) * jax.random.normal(sub)
         return jnp.where(missing[j], z.at[j].set(pred), z), key
 
