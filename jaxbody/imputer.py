@@ -21,6 +21,7 @@ has no within-draw variance).
 
 from __future__ import annotations
 
+import warnings
 from typing import Mapping
 
 import equinox as eqx
@@ -34,6 +35,11 @@ from jaxbody.measure import MEASUREMENT_NAMES
 __all__ = ["Imputer", "as_table"]
 
 D = len(MEASUREMENT_NAMES)
+# Over-relaxation of the deterministic sweeps. Body measurements are highly
+# collinear (the synthesized ones more so: condition number ~2e4), where plain
+# Gauss-Seidel sweeps contract by ~0.999 each; 1.5 converged fastest on both the
+# real CAESAR table and the Anny population. The fixed point is the same.
+OMEGA = 1.5
 
 
 def as_table(table) -> np.ndarray:
@@ -82,10 +88,10 @@ class Imputer(eqx.Module):
         gram = z.T @ z
         masks = 1.0 - np.eye(D + 1)[:D]  # (D, D + 1): every column but j
         systems = gram[None] * masks[:, :, None] * masks[:, None, :] + np.eye(D + 1)[None] * (1.0 - masks)[:, None]
-        return Imputer(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32),
-                       jnp.asarray(gram, jnp.float32), jnp.asarray(np.linalg.inv(systems), jnp.float32), len(t))
+        # Kept as float64 numpy: the chained equations run in float64 (see impute).
+        return Imputer(mean, std, gram, np.linalg.inv(systems), len(t))
 
-    def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 500, tol: float = 1e-6):
+    def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 5000, tol: float = 1e-5):
         """Fill the missing measurements.
 
         Args:
@@ -93,6 +99,13 @@ class Imputer(eqx.Module):
                 or an (m, 19) array with NaN for the unknowns (returns (m, 19)).
             draws: None for the deterministic imputation; m >= 2 for m stochastic
                 imputations pooled by Rubin's rules, returning (estimate, spread).
+            tol: stop when the estimated distance to the fixed point (the last
+                sweep's change times rho / (1 - rho), rho the observed contraction
+                per sweep) is below tol, in standardized units (1e-5 is about
+                1e-3 mm). A run that reaches max_iter sweeps first warns.
+
+        The chained equations run in float64: highly correlated measurements make
+        the sweeps contract slowly, and float32 stalls before the fixed point.
         """
         single = isinstance(known, Mapping)
         if single:
@@ -113,14 +126,16 @@ class Imputer(eqx.Module):
         missing = np.isnan(rows)
         z = np.where(missing, 0.0, (rows - np.asarray(self.mean)) / np.asarray(self.std))
         if draws is None:
-            out = _impute_batch(self, jnp.asarray(z, jnp.float32), jnp.asarray(missing), None, max_iter, tol)
+            out, sweeps = _run(self, z, missing, None, max_iter, tol)
+            if sweeps >= max_iter:
+                warnings.warn(f"the chained equations did not converge in {max_iter} sweeps (tol {tol:g}); "
+                              "the imputation may be off by more than tol", RuntimeWarning, stacklevel=2)
             result = np.where(missing, np.asarray(out) * np.asarray(self.std) + np.asarray(self.mean), rows)
             return _pack(result, single)
         if draws < 2:
             raise ValueError(f"draws must be at least 2 for Rubin's rules, got {draws}")
         keys = jax.random.split(jax.random.PRNGKey(seed), draws)
-        outs = jnp.stack([_impute_batch(self, jnp.asarray(z, jnp.float32), jnp.asarray(missing), k, max_iter, tol)
-                          for k in keys])
+        outs = np.stack([_run(self, z, missing, k, max_iter, tol)[0] for k in keys])
         vals = np.where(missing, np.asarray(outs) * np.asarray(self.std) + np.asarray(self.mean), rows)
         est = vals.mean(0)
         spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
@@ -133,6 +148,7 @@ def _pack(values, single):
 
 def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"], key, max_iter: int, tol: float):
     """One query's chained-equation run, in standardized units."""
+    omega = OMEGA
     z = jnp.where(missing, 0.0, z)  # start at the mean
     eye = jnp.eye(D + 1, dtype=z.dtype)
 
@@ -154,20 +170,37 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
             gjj = imputer.gram[j, j] + ze[j] ** 2
             resid = jnp.maximum(gjj - beta @ rhs, 0.0) / (imputer.n + 1 - D)
             pred = pred + jnp.sqrt(resid) * jax.random.normal(sub)
-        return jnp.where(missing[j], z.at[j].set(pred), z), key
+        # Over-relaxed update (omega = 1 is plain Gauss-Seidel); same fixed point.
+        step = z[j] + omega * (pred - z[j]) if key is None else pred
+        return jnp.where(missing[j], z.at[j].set(step), z), key
 
     def sweep(state):
-        z, key, _, it = state
+        z, key, delta, _, it = state
         new, key = jax.lax.fori_loop(0, D, update, (z, key))
-        return new, key, jnp.max(jnp.abs(new - z)), it + 1
+        return new, key, jnp.max(jnp.abs(new - z)), delta, it + 1
 
     def not_done(state):
-        _, _, delta, it = state
-        return (delta > tol) & (it < max_iter) if key is None else it < 20  # stochastic: fixed burn-in
+        _, _, delta, prev, it = state
+        if key is not None:
+            return it < 20  # stochastic: a fixed number of sweeps, as MICE's burn-in
+        rho = jnp.clip(delta / jnp.maximum(prev, 1e-300), 0.0, 1.0 - 1e-9)
+        remaining = delta * rho / (1.0 - rho)  # geometric tail of the sweeps to come
+        return ((remaining > tol) | (it < 2)) & (it < max_iter) & (delta > 0)
 
-    init = (z, key, jnp.asarray(jnp.inf, z.dtype), 0)
-    z, *_ = jax.lax.while_loop(not_done, sweep, init)
-    return z
+    inf = jnp.asarray(jnp.inf, z.dtype)
+    init = (z, key, inf, inf, 0)
+    z, _, _, _, sweeps = jax.lax.while_loop(not_done, sweep, init)
+    return z, sweeps
+
+
+def _run(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int]:
+    """Chained equations for (m, 19) standardized queries, in float64. Returns (values, most sweeps)."""
+    if len(z) == 0:
+        return np.zeros((0, D)), 0
+    with jax.enable_x64(True):
+        imp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), imputer)
+        out, sweeps = _impute_batch(imp, jnp.asarray(z, jnp.float64), jnp.asarray(missing), key, max_iter, tol)
+        return np.asarray(out), int(np.max(sweeps))
 
 
 @eqx.filter_jit

@@ -38,11 +38,30 @@ _DEF_FIELDS = ("point_vertices", "point_weights", "point_next", "point_measureme
 
 
 class MethodMaps(eqx.Module):
-    """One method's per-facet affine maps and its collapsed basis."""
+    """One method's per-facet affine maps and its collapsed basis.
+
+    ``linear`` and ``offset`` are the basis laid out for one matrix product,
+    vertices.ravel() = x @ linear + offset, the template folded into the offset;
+    ``*_by_axis`` are the same with the x, y, z coordinates in three contiguous
+    blocks, where the bounding box (floor placement) is a fast contiguous
+    reduction. All are derived from ``basis`` and the template, not stored.
+    """
 
     w: jnp.ndarray  # (F, D, 9)
     q0: jnp.ndarray  # (F, 9)
     basis: jnp.ndarray  # (V, 3, D + 1) displacement from the template per feature, and constant
+    linear: jnp.ndarray  # (D, 3V)
+    offset: jnp.ndarray  # (3V,)
+    linear_by_axis: jnp.ndarray  # (D, 3V), coordinate-major
+    offset_by_axis: jnp.ndarray  # (3V,)
+
+    @staticmethod
+    def of(w, q0, basis, template) -> "MethodMaps":
+        basis = jnp.asarray(basis)
+        full = jnp.transpose(basis, (2, 0, 1)).at[-1].add(jnp.asarray(template, basis.dtype))  # (D + 1, V, 3)
+        flat = full.reshape(full.shape[0], -1)
+        by_axis = jnp.transpose(full, (0, 2, 1)).reshape(full.shape[0], -1)
+        return MethodMaps(jnp.asarray(w), jnp.asarray(q0), basis, flat[:-1], flat[-1], by_axis[:-1], by_axis[-1])
 
 
 class BodyModel(eqx.Module):
@@ -98,7 +117,7 @@ def collapse(solver, w, q0, *, tol: float = 1e-9):
 def build_methods(template, faces, fits: dict[str, tuple[np.ndarray, np.ndarray]]) -> dict:
     solver = make_solver(template, faces)
     return {
-        name: MethodMaps(w=jnp.asarray(w), q0=jnp.asarray(q0), basis=jnp.asarray(collapse(solver, w, q0)))
+        name: MethodMaps.of(w, q0, collapse(solver, w, q0), template)
         for name, (w, q0) in fits.items()
     }
 
@@ -164,7 +183,7 @@ def read_model(path: str | Path) -> BodyModel:
     definition = _definition_from_arrays(
         header["definition"], {f: arrays[f"definition.{f}"] for f in _DEF_FIELDS}
     )
-    methods = {m: MethodMaps(*(jnp.asarray(arrays[f"{m}.{f}"]) for f in ("w", "q0", "basis")))
+    methods = {m: MethodMaps.of(*(arrays[f"{m}.{f}"] for f in ("w", "q0", "basis")), arrays["template"])
                for m in header["methods"]}
     return BodyModel(
         template=jnp.asarray(arrays["template"]), faces=jnp.asarray(arrays["faces"]),

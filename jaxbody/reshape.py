@@ -38,10 +38,16 @@ def _check_method(model, method):
 def reshape_vertices(model: BodyModel, x: Float[Array, "*B 19"], method: str = "rfe") -> Float[Array, "*B V 3"]:
     """Vertices (metres) from standardized features via the collapsed basis, feet on the floor."""
     _check_method(model, method)
-    basis = model.methods[method].basis  # (V, 3, D + 1)
-    xe = jnp.concatenate([x, jnp.ones(x.shape[:-1] + (1,), x.dtype)], axis=-1)
-    v = model.template + jnp.einsum("vcd,...d->...vc", basis, xe)
-    return _on_floor(v)
+    mm = model.methods[method]
+    n = model.template.shape[0]
+    # One (B, D) x (D, 3V) product gives the vertices (the template sits in the
+    # offset); a second, coordinate-major one gives the bounding box by
+    # contiguous reductions, far cheaper on CPU than reducing the (V, 3) layout.
+    v = (x @ mm.linear + mm.offset).reshape(x.shape[:-1] + (n, 3))
+    by_axis = (x @ mm.linear_by_axis + mm.offset_by_axis).reshape(x.shape[:-1] + (3, n))
+    lo, hi = by_axis.min(axis=-1), by_axis.max(axis=-1)
+    shift = jnp.concatenate([(lo[..., :2] + hi[..., :2]) / 2, lo[..., 2:]], axis=-1)
+    return v - shift[..., None, :]
 
 
 def _on_floor(v):
@@ -51,12 +57,16 @@ def _on_floor(v):
 
 
 def reshape_vertices_reference(model: BodyModel, x: Float[np.ndarray, "19"], method: str = "rfe",
-                               *, float64: bool = True) -> np.ndarray:
-    """The same body through per-facet deformations and a CG solve (the reference path)."""
+                               *, float64: bool = True, solver=None) -> np.ndarray:
+    """The same body through per-facet deformations and a CG solve (the reference path).
+
+    solver: a prebuilt ``make_solver(model.template, model.faces)``, to reuse across calls.
+    """
     _check_method(model, method)
     mm = model.methods[method]
     q = apply_facet_maps(mm.w, mm.q0, jnp.asarray(x, jnp.float32))
-    solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+    if solver is None:
+        solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
     v, res = vertices_from_deformations(solver, q, tol=1e-9 if float64 else 1e-6, float64=float64)
     return np.asarray(_on_floor(jnp.asarray(v, jnp.float32)))
 
@@ -106,7 +116,8 @@ def reshape(model: BodyModel, measurements: dict, method: str = "rfe", *, impute
     if solver == "collapsed":
         verts = np.asarray(reshape_vertices(model, x, method))
     else:
-        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method) for xi in x])
+        ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver) for xi in x])
     measured = np.asarray(_measure_batch(model.definition, jnp.asarray(verts)))
     pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
         lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})

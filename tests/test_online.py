@@ -123,3 +123,15 @@ def test_cli_reshape_and_impute(mini_model_path, tmp_path, capsys):
     assert main(["impute", "--model", str(mini_model_path), "height=165cm", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert "weight" in res["imputed"] and "height" not in res["imputed"]
+
+
+def test_imputer_batch_equals_single_and_warns(gaussian):
+    x, imp, _ = gaussian
+    q = np.where(np.arange(19) < 3, x[:4], np.nan)
+    batch = imp.impute(q)
+    for i in range(4):
+        one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])})
+        np.testing.assert_allclose([one[k] for k in MEASUREMENT_NAMES], batch[i], rtol=1e-9, atol=1e-6)
+    with pytest.warns(RuntimeWarning, match="did not converge in 2 sweeps"):
+        imp.impute(q, max_iter=2, tol=0.0)
+    assert imp.impute(np.zeros((0, 19))).shape == (0, 19)
