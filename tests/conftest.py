@@ -58,16 +58,16 @@ def cylinder(radius=0.1, height=1.0, n=64, rings=8):
 
 @pytest.fixture(scope="session")
 def mini_model_path(tmp_path_factory):
-    """A female model trained on 40 synthesized bodies, written to a file."""
+    """Models trained on 40 synthesized bodies per sex, written as model-<sex>.npz; returns the female one."""
     from jaxbody.train import train_from_config
 
     out = tmp_path_factory.mktemp("model")
     cfg = out / "mini.toml"
     cfg.write_text(
-        '[data]\nsource = "anny"\nn = 40\nseed_female = 7\n\n'
-        '[train]\nsexes = ["female"]\ntest_fraction = 0.1\nsplit_seed = 0\nk = 9\nridge = 0.0\npca_components = 10\n'
+        '[data]\nsource = "anny"\nn = 40\nseed_female = 7\nseed_male = 8\n\n'
+        '[train]\nsexes = ["female", "male"]\ntest_fraction = 0.1\nsplit_seed = 0\nk = 9\nridge = 0.0\npca_components = 10\n'
     )
-    (path,) = train_from_config(cfg, out, progress=False, log=lambda *a: None)
+    path, _ = train_from_config(cfg, out, progress=False, log=lambda *a: None)
     return path
 
 

@@ -135,3 +135,18 @@ def test_imputer_batch_equals_single_and_warns(gaussian):
     with pytest.warns(RuntimeWarning, match="did not converge in 2 sweeps"):
         imp.impute(q, max_iter=2, tol=0.0)
     assert imp.impute(np.zeros((0, 19))).shape == (0, 19)
+
+
+@pytest.mark.slow
+def test_demo(mini_model_path, tmp_path, monkeypatch, capsys):
+    from PIL import Image
+
+    from jaxbody.cli import main
+
+    monkeypatch.setenv("JAXBODY_CACHE", str(mini_model_path.parent))  # holds model-female and model-male
+    assert main(["demo", "--out-dir", str(tmp_path / "demo")]) == 0
+    assert "training" not in capsys.readouterr().out  # the cached models were used
+    objs = sorted((tmp_path / "demo").glob("*.obj"))
+    assert len(objs) == 5
+    sheet = np.asarray(Image.open(tmp_path / "demo" / "contact_sheet.png"))
+    assert sheet.shape[0] == 400 and (sheet < 250).mean() > 0.05  # bodies drawn, not a blank sheet
