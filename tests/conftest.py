@@ -65,7 +65,8 @@ def mini_model_path(tmp_path_factory):
     cfg = out / "mini.toml"
     cfg.write_text(
         '[data]\nsource = "anny"\nn = 40\nseed_female = 7\nseed_male = 8\n\n'
-        '[train]\nsexes = ["female", "male"]\ntest_fraction = 0.1\nsplit_seed = 0\nk = 9\nridge = 0.0\npca_components = 10\n'
+        '[train]\nsexes = ["female", "male"]\ntest_fraction = 0.1\nsplit_seed = 0\n'
+        'k = 9\nridge = 0.0\npca_components = 10\n'
     )
     path, _ = train_from_config(cfg, out, progress=False, log=lambda *a: None)
     return path

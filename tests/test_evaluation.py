@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def mini_setup(mini_model_path):
+    from jaxbody.model import read_model
+    from jaxbody.synth import synthesize
+
+    female = read_model(mini_model_path)
+    male = read_model(mini_model_path.parent / "model-male.npz")
+    data = {"female": synthesize("female", 40, 7, progress=False), "male": synthesize("male", 40, 8, progress=False)}
+    return {"female": female, "male": male}, data
+
+
+@pytest.mark.slow
+def test_run_evaluation_miniature(mini_setup, tmp_path):
+    from jaxbody.evaluation import run_evaluation
+
+    models, data = mini_setup
+    path = run_evaluation(models, data, tmp_path, n_train=10, n_refine=2, log=lambda *a: None)
+    text = path.read_text()
+    for heading in ("## Table 2", "## Locality", "## Teaser", "## Measurement-exact refinement", "## Goal"):
+        assert heading in text
+    for sex in ("female", "male"):
+        for fig in (f"locality_gluteal_hip_{sex}.png", f"locality_chest_{sex}.png", f"teaser_{sex}.png"):
+            assert (tmp_path / "figures" / fig).stat().st_size > 1000
+    import csv
+
+    with open(tmp_path / "results" / "table2.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 * 3 * 4  # sexes x methods x cases
+    assert all(np.isfinite(float(r["length_average_mm"])) for r in rows)
+
+
+@pytest.mark.slow
+def test_refinement_matches_measurements(mini_setup):
+    from jaxbody.evaluation import measure_many, rebuild, test_split
+    from jaxbody.refine import refine
+
+    models, data = mini_setup
+    model = models["female"]
+    test = test_split(model, data["female"])
+    truth = measure_many(model, test.vertices[:1])[0]
+    before = np.abs(measure_many(model, rebuild(model, truth[None], "rfe"))[0] - truth)[1:].mean()
+    r = refine(model, truth)
+    after = np.abs(measure_many(model, np.asarray(r.vertices)[None])[0] - truth)[1:].mean()
+    assert r.converged and after < 1.0 and after < before
+
+
+def test_test_split_checks_hash(mini_setup):
+    from jaxbody.evaluation import test_split
+
+    models, data = mini_setup
+    with pytest.raises(ValueError, match="not the one"):
+        test_split(models["female"], data["male"])
+    assert len(test_split(models["female"], data["female"])) == 4
+
+
+@pytest.mark.slow
+def test_notebook_runs(mini_model_path, monkeypatch):
+    from pathlib import Path
+
+    import nbformat
+    from nbclient import NotebookClient
+
+    monkeypatch.setenv("JAXBODY_CACHE", str(mini_model_path.parent))
+    path = Path(__file__).resolve().parents[1] / "notebooks" / "explore.ipynb"
+    nb = nbformat.read(path, as_version=4)
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert sum("image/png" in o.get("data", {}) for o in outputs) == 2
