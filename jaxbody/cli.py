@@ -178,7 +178,50 @@ def _register_online(sub):
     d.set_defaults(func=_cmd_demo)
 
 
-_EXTRA_COMMANDS: list = [_register_train, _register_online]
+def _cmd_fit_scan(args) -> int:
+    import numpy as np
+
+    from jaxbody.inverse import ScanError, fit_scan
+    from jaxbody.mesh_io import read_points, write_mesh
+    from jaxbody.model import load_model
+
+    if args.output and Path(args.output).suffix.lower() not in (".obj", ".ply", ".glb", ".stl"):
+        raise ValueError(f"-o must end in .obj, .ply, .glb or .stl, got {args.output}")
+    points = read_points(args.scan) * {"m": 1.0, "cm": 0.01, "mm": 0.001}[args.scan_units]
+    model = load_model(args.model, sex=args.sex)
+    try:
+        fit = fit_scan(model, points, method=args.method)
+    except ScanError as e:
+        print(f"jaxbody fit-scan: {e}", file=sys.stderr)
+        return 3
+    if args.output:
+        write_mesh(args.output, fit.vertices, fit.faces)
+    out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
+           "uncertainty": {k: round(v, 2) for k, v in fit.uncertainty.items()},
+           "residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
+           "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist()}
+    if args.json:
+        print(json.dumps(out))
+    else:
+        for k, v in fit.measurements.items():
+            print(f"{k:30s} {v:9.1f} +- {fit.uncertainty[k]:.1f}")
+        print(f"residual {fit.residual_mm:.2f} mm")
+    return 0
+
+
+def _register_inverse(sub):
+    f = sub.add_parser("fit-scan", help="measurements and a complete body from a scan or partial mesh")
+    f.add_argument("scan", help="a .ply, .obj, .stl, .off or .xyz file (any topology, points in metres)")
+    f.add_argument("--sex", choices=["female", "male"], default="female")
+    f.add_argument("--model", default=None)
+    f.add_argument("--method", choices=["rfe", "spring", "global"], default="rfe")
+    f.add_argument("--scan-units", choices=["m", "cm", "mm"], default="m", help="units of the scan's coordinates")
+    f.add_argument("--json", action="store_true")
+    f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl)")
+    f.set_defaults(func=_cmd_fit_scan)
+
+
+_EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_mesh", "read_obj", "write_mesh", "atomic_write_bytes"]
+__all__ = ["read_mesh", "read_obj", "read_points", "write_mesh", "atomic_write_bytes"]
 
 
 def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -66,6 +66,35 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if faces.ndim != 2 or (faces.size and faces.shape[1] != 3):
         raise ValueError(f"{path}: jaxbody needs a triangle mesh")
     return np.asarray(mesh.vertices, dtype=np.float64), faces.astype(np.int32)
+
+
+def read_points(path: str | Path) -> np.ndarray:
+    """(N, 3) points of a scan file: a mesh's vertices or a point cloud (.ply, .obj, .stl, .off, .xyz)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no scan file at {path}")
+    if path.suffix.lower() == ".obj":
+        return read_obj_points(path)
+    if path.suffix.lower() == ".xyz":
+        return np.loadtxt(path, usecols=(0, 1, 2), ndmin=2)
+    import trimesh
+
+    try:
+        loaded = trimesh.load(path, process=False)
+    except Exception as e:  # trimesh raises many types for unreadable files
+        raise ValueError(f"{path} could not be read as a scan ({type(e).__name__}: {e})") from e
+    if isinstance(loaded, trimesh.Scene):
+        loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
+    return np.asarray(loaded.vertices, dtype=np.float64)
+
+
+def read_obj_points(path: Path) -> np.ndarray:
+    """The vertices of an OBJ file, whatever its faces (quads and n-gons allowed)."""
+    verts = [ln.split()[1:4] for ln in open(path, errors="replace") if ln.startswith("v ")]
+    try:
+        return np.asarray(verts, dtype=np.float64).reshape(-1, 3)
+    except ValueError as e:
+        raise ValueError(f"{path}: malformed vertex line ({e})") from e
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

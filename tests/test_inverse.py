@@ -1,0 +1,94 @@
+import json
+
+import numpy as np
+import pytest
+
+from jaxbody.inverse import ScanError, check_scan, fit_scan
+from jaxbody.measure import MEASUREMENT_NAMES
+
+
+def body_like_points(n=3000, seed=0):
+    """A rough standing-body-sized point cloud (an ellipsoid 1.7 m tall)."""
+    rng = np.random.default_rng(seed)
+    p = rng.normal(size=(n, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    return p * [0.2, 0.12, 0.85] + [0, 0, 0.85]
+
+
+def test_bad_scans():
+    with pytest.raises(ScanError, match="at least 200"):
+        check_scan(np.zeros((0, 3)))
+    with pytest.raises(ScanError, match="shape"):
+        check_scan(np.zeros((500, 2)))
+    with pytest.raises(ScanError, match="NaN"):
+        check_scan(np.full((500, 3), np.nan))
+    flat = body_like_points()
+    flat[:, 1] = 0.0
+    with pytest.raises(ScanError, match="degenerate"):
+        check_scan(flat)
+    with pytest.raises(ScanError, match="millimetres.*--scan-units mm"):
+        check_scan(body_like_points() * 1000)
+    with pytest.raises(ScanError, match="centimetres"):
+        check_scan(body_like_points() * 100)
+    with pytest.raises(ScanError, match="too small"):
+        check_scan(body_like_points() * 0.1)
+    check_scan(body_like_points())
+
+
+@pytest.fixture(scope="module")
+def scanned(mini_model_path):
+    from jaxbody.evaluation import measure_many, test_split
+    from jaxbody.model import read_model
+    from jaxbody.synth import synthesize
+
+    model = read_model(mini_model_path)
+    test = test_split(model, synthesize("female", 40, 7, progress=False))
+    v = test.vertices[0].astype(np.float64)
+    a = 1.1
+    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    t = np.array([0.3, -1.2, 0.05])
+    scan = v @ r.T + t + np.random.default_rng(0).normal(size=v.shape) * 0.002
+    return model, scan, v @ r.T + t, measure_many(model, test.vertices[:1])[0]
+
+
+@pytest.mark.slow
+def test_fit_scan_end_to_end(scanned):
+    model, scan, placed, truth = scanned
+    fit = fit_scan(model, scan)
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    assert fit.converged and fit.residual_mm < 6.0
+    assert np.abs(est - truth)[1:].mean() < 25.0 and abs(est[0] - truth[0]) < 3.0
+    assert np.abs(est[1] - truth[1]) < 15.0  # height
+    d = np.linalg.norm(fit.vertices - placed, axis=1) * 1000  # completion, in the scan's frame
+    assert d.mean() < 25.0
+    assert all(np.isfinite(v) and v >= 0 for v in fit.uncertainty.values())
+    # The rotation found undoes the scan's placement (about the vertical).
+    assert np.allclose(fit.rotation @ fit.rotation.T, np.eye(3), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_fit_scan_reports_non_convergence(mini_model_path):
+    from jaxbody.model import read_model
+
+    with pytest.raises(ScanError, match="did not converge"):
+        fit_scan(read_model(mini_model_path), body_like_points(), rounds=3)
+
+
+@pytest.mark.slow
+def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
+    import trimesh
+
+    from jaxbody.cli import main
+
+    _, scan, _, truth = scanned
+    mm_scan = tmp_path / "scan_mm.ply"
+    trimesh.PointCloud(scan * 1000).export(mm_scan)
+    assert main(["fit-scan", str(mm_scan), "--model", str(mini_model_path), "--json"]) == 3
+    assert "millimetres" in capsys.readouterr().err
+    out = tmp_path / "done.obj"
+    assert main(["fit-scan", str(mm_scan), "--model", str(mini_model_path), "--scan-units", "mm", "--json",
+                 "-o", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["measurements"]) == set(MEASUREMENT_NAMES) and out.exists()
+    assert abs(res["measurements"]["height"] - truth[1]) < 15.0
+    assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
