@@ -221,7 +221,39 @@ def _register_inverse(sub):
     f.set_defaults(func=_cmd_fit_scan)
 
 
-_EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse]
+def _cmd_app(args) -> int:
+    import time
+
+    from jaxbody.app import BodyApp
+    from jaxbody.model import default_model_path, load_model
+
+    if args.model:
+        model = load_model(args.model)
+        models = {model.sex: model}
+    else:
+        models = {s: load_model(sex=s) for s in ("female", "male") if default_model_path(s).exists()}
+        if not models:
+            raise FileNotFoundError("no trained model in the cache: run `jaxbody demo` or `jaxbody train` first")
+    app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map)
+    print(f"jaxbody app: open {app.url} in a browser (Ctrl-C stops)", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        app.stop()
+    return 0
+
+
+def _register_app(sub):
+    a = sub.add_parser("app", help="the interactive reshaping app in the browser (viser)")
+    a.add_argument("--model", default=None, help="one model file (default: the cached default models)")
+    a.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
+    a.add_argument("--port", type=int, default=8080)
+    a.add_argument("--no-environment-map", action="store_true", help="plain lighting (fast under software WebGL)")
+    a.set_defaults(func=_cmd_app)
+
+
+_EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, _register_app]
 
 
 def main(argv: list[str] | None = None) -> int:

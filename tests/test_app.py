@@ -1,0 +1,110 @@
+"""Browser tests of the viser app: real headless Chromium (Debian's), driven by Playwright."""
+
+import os
+import shutil
+import socket
+import time
+
+import numpy as np
+import pytest
+
+CHROMIUM_FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def chromium_path():
+    path = shutil.which("chromium")
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("Debian's chromium is missing: .ci/run installs it with apt-get")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    return path
+
+
+@pytest.fixture(scope="module")
+def app(mini_model_path):
+    from jaxbody.app import BodyApp
+    from jaxbody.model import read_model
+
+    models = {"female": read_model(mini_model_path), "male": read_model(mini_model_path.parent / "model-male.npz")}
+    app = BodyApp(models, port=free_port(), environment_map=False)
+    yield app
+    app.stop()
+
+
+def test_binds_loopback_by_default(app):
+    assert app.server.get_host() == "127.0.0.1"
+
+
+@pytest.mark.slow
+def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium_path(), args=CHROMIUM_FLAGS, headless=True)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(app.url)
+        page.wait_for_function("document.querySelectorAll('[role=slider]').length >= 19", timeout=120_000)
+        page.wait_for_function(
+            "(() => { const c = document.querySelector('canvas[data-engine]');"
+            " return c && getComputedStyle(c).opacity === '1'; })()", timeout=120_000)
+        (session,) = app.sessions.values()
+        # Wait until the first frames with the body are drawn.
+        page.wait_for_timeout(0)
+        shot1 = tmp_path / "before.png"
+        deadline = time.time() + 60
+        while True:
+            page.screenshot(path=str(shot1))
+            img = np.asarray(Image.open(shot1).convert("L"), float)
+            if img.std() > 5 or time.time() > deadline:
+                break
+        assert img.std() > 5, "the page is blank"
+        renders = session.renders
+
+        # Drag the height slider's thumb to the right.
+        thumb = page.locator("[role=slider]").nth(1)
+        box = thumb.bounding_box()
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        page.mouse.down()
+        page.mouse.move(box["x"] + box["width"] / 2 + 60, box["y"] + box["height"] / 2, steps=8)
+        page.mouse.up()
+        deadline = time.time() + 30
+        while session.renders == renders and time.time() < deadline:
+            time.sleep(0.1)
+        assert session.renders > renders, "the slider's callback did not fire"
+        assert session.last_render_ms < 50.0
+        shot2 = tmp_path / "after.png"
+        deadline = time.time() + 30
+        while True:
+            page.screenshot(path=str(shot2))
+            img2 = np.asarray(Image.open(shot2).convert("L"), float)
+            if np.abs(img2 - img).mean() > 0.2 or time.time() > deadline:
+                break
+        assert np.abs(img2 - img).mean() > 0.2, "the body on screen did not change"
+        if os.environ.get("JAXBODY_SCREENSHOT"):
+            shutil.copy(shot2, os.environ["JAXBODY_SCREENSHOT"])
+
+        # Typed input: a bad value shows a message in the page; a good one predicts the body.
+        form = page.locator("input[value='height=165cm weight=60kg']").element_handle()
+        form.fill("height=170 weight=60kg")
+        form.press("Enter")
+        page.get_by_role("button", name="Predict").click()
+        page.get_by_text("Could not read the input").wait_for(timeout=30_000)
+        assert "no unit" in page.content()
+        form.fill("height=172cm weight=68kg")
+        form.press("Enter")
+        page.get_by_role("button", name="Predict").click()
+        deadline = time.time() + 30
+        while abs(session.values[1] - 1720.0) > 1e-3 and time.time() < deadline:
+            time.sleep(0.1)
+        assert session.values[1] == pytest.approx(1720.0) and session.values[0] == pytest.approx(68.0)
+        assert session.spread is not None and session.spread[2] > 0  # uncertainty of an imputed one
+        page.get_by_text("Predicted from height, weight").wait_for(timeout=30_000)
+        browser.close()
