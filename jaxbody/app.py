@@ -223,7 +223,7 @@ class BodyApp:
             verts, _ = self._render_values(m, s.method, s.values)
             data = trimesh.Trimesh(verts, np.asarray(m.faces), process=False).export(file_type=suffix)
             client.send_file_download(f"jaxbody_{s.sex}_{s.method}.{suffix}",
-                                      data if isinstance(data, bytes) else data.encode())
+                                      data if isinstance(data, bytes) else data.encode(), save_immediately=True)
 
         obj_btn.on_click(lambda event: download("obj"))
         glb_btn.on_click(lambda event: download("glb"))

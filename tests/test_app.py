@@ -107,4 +107,23 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
         assert session.values[1] == pytest.approx(1720.0) and session.values[0] == pytest.approx(68.0)
         assert session.spread is not None and session.spread[2] > 0  # uncertainty of an imputed one
         page.get_by_text("Predicted from height, weight").wait_for(timeout=30_000)
+
+        # Export: the OBJ button sends a file download of the current body.
+        with page.expect_download(timeout=60_000) as download:
+            page.get_by_role("button", name="Download OBJ").click()
+        path = tmp_path / download.value.suggested_filename
+        download.value.save_as(path)
+        from jaxbody.mesh_io import read_obj
+
+        verts, faces = read_obj(path)
+        assert verts.shape == (13718, 3) and faces.shape == (27420, 3)
+        assert verts[:, 2].max() - verts[:, 2].min() == pytest.approx(1.72, abs=0.05)
+
+        # A second tab has its own state: its body is the mean one, the first tab's stays predicted.
+        page2 = browser.new_page(viewport={"width": 1280, "height": 800})
+        page2.goto(app.url)
+        page2.wait_for_function("document.querySelectorAll('[role=slider]').length >= 19", timeout=120_000)
+        assert len(app.sessions) == 2
+        other = next(x for x in app.sessions.values() if x is not session)
+        assert other.values[1] != pytest.approx(1720.0) and session.values[1] == pytest.approx(1720.0)
         browser.close()
