@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # (crop, noise in mm, conform to the scan surface): the one case without conforming
 # is the ablation that shows what the last step buys.
 CASES = [("whole", 0.0, True), ("whole", 2.0, True), ("whole", 2.0, False), ("whole", 5.0, True),
+         ("whole, any orientation", 2.0, True),
          ("back half removed", 2.0, True), ("arms removed", 2.0, True), ("50 % of points", 2.0, True)]
 
 
@@ -76,18 +77,27 @@ def main():
              f"default female model, each scanned as {SCAN_POINTS} points sampled evenly over its true surface, "
              "cropped, with Gaussian noise, a random rotation about the vertical and a random translation of about "
              "0.5 m, then fitted by `jaxbody fit-scan`'s `fit_scan`. \"back half removed\" keeps the front half "
-             "of the surface (the points in front of the median depth). Length-average MAE of the 18 recovered "
+             "of the surface (the points in front of the median depth); \"any orientation\" turns the whole scan "
+             "by a rotation drawn uniformly from all rotations instead. Length-average MAE of the 18 recovered "
              "lengths (mm), weight MAE (kg), and the per-vertex error of the completed body against the true one "
-             "(mm; vertex-weighted, so the finely meshed face and hands count most).", "",
+             "(mm; vertex-weighted, so the finely meshed face and hands count most). \"within 2 std\" is how "
+             "often a recovered measurement lies within two of its reported standard deviations of the truth "
+             "(about 95 % if the uncertainty were calibrated).", "",
              "| scan | noise (mm) | conformed | fitted | length MAE (mm) | weight MAE (kg) | vertex mean (mm) | "
-             "vertex p95 (mm) | residual (mm) | time per fit (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "vertex p95 (mm) | residual (mm) | within 2 std (%) | time per fit (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     summary, per_measurement = {}, {}
     for name, noise, conform_surface in CASES:
-        errs, werrs, verts, res, times, failed = [], [], [], [], [], 0
+        errs, werrs, verts, res, times, covered, failed = [], [], [], [], [], [], 0
         for i in range(args.bodies):
             v = test.vertices[i].astype(np.float64)
-            a = rng.uniform(0, 2 * np.pi)
-            r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+            if name.endswith("any orientation"):  # uniform over all rotations: lying, y-up, upside down
+                from scipy.spatial.transform import Rotation
+
+                r = Rotation.random(random_state=int(rng.integers(2**31))).as_matrix()
+            else:
+                a = rng.uniform(0, 2 * np.pi)
+                r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
             t = rng.normal(size=3) * 0.5
             pts = scan_of(v, faces, name, arm, rng) @ r.T + t
             pts = pts + rng.normal(size=pts.shape) * noise / 1000
@@ -102,6 +112,8 @@ def main():
             errs.append(np.abs(est - truth[i])[1:].mean())
             per_measurement.setdefault((name, noise, conform_surface), []).append(np.abs(est - truth[i]))
             werrs.append(abs(est[0] - truth[i][0]))
+            std = np.array([fit.uncertainty[k] for k in MEASUREMENT_NAMES])
+            covered.append(np.abs(est - truth[i]) <= 2 * std)
             d = np.linalg.norm(fit.vertices - (v @ r.T + t), axis=1) * 1000
             verts.append((d.mean(), np.percentile(d, 95)))
             res.append(fit.residual_mm)
@@ -111,11 +123,11 @@ def main():
             lines.append(f"| {name} | {noise:.0f} | {'yes' if conform_surface else 'no'} | {n_ok}/{args.bodies} | "
                          f"{np.mean(errs):.2f} | "
                          f"{np.mean(werrs):.2f} | {vm[0]:.1f} | {vm[1]:.1f} | {np.mean(res):.2f} | "
-                         f"{np.mean(times):.0f} |")
+                         f"{100 * np.mean(covered):.0f} | {np.mean(times):.0f} |")
             summary[(name, noise, conform_surface)] = np.mean(errs)
         else:
             lines.append(f"| {name} | {noise:.0f} | {'yes' if conform_surface else 'no'} | 0/{args.bodies} | "
-                         "- | - | - | - | - | - |")
+                         "- | - | - | - | - | - | - |")
         print(lines[-1], flush=True)
     w, b = summary.get(("whole", 2.0, True)), summary.get(("back half removed", 2.0, True))
     lines += ["",
@@ -134,15 +146,23 @@ def main():
         lines.append(f"| {m} | " + " | ".join(f"{np.mean(per_measurement[k], axis=0)[j]:.1f}" for k in keep) + " |")
     lines += ["",
               "How the fit works: the scan is thinned evenly over space (a voxel grid, so that densely sampled "
-              "regions do not dominate); a coarse search over the rotation about the vertical and three depth "
-              "offsets (a partial scan's centroid is not the body's) places the mean body; then an ICP loop pairs "
-              "each scan point with its nearest model vertex and solves for pose, the 19 features and 24 smooth "
-              "Laplacian modes with Optimistix's Levenberg-Marquardt, under a Gaussian prior with the training "
-              "population's covariance and a prior against tilt, starting stiff (prior and robust kernel both "
-              "wide) and relaxing round by round. Last, the fitted body is conformed to the scan: each vertex "
-              "moves along its normal by a smooth offset field fitted to the point-to-triangle distances "
+              "regions do not dominate) and stood up both ways (its longest axis turned onto the vertical, head up "
+              "and head down); a coarse search over the rotation about the vertical and three depth offsets (a "
+              "partial scan's centroid is not the body's) places the mean body rigidly, all starts in one batched "
+              "solve; the three best distinct placements are fitted with shape on a few hundred points and the best "
+              "is kept (a rigid mean body cannot always tell front from back); then an ICP loop pairs "
+              "each scan point with its nearest model vertex and solves for pose, the 19 features and the model's "
+              f"{model.residual_modes.shape[0]} residual shape modes (principal components of the training bodies "
+              "beyond their measurements, `jaxbody.residual`) with Optimistix's Levenberg-Marquardt, under the "
+              "training population's Gaussian prior and a prior against tilt, starting stiff (prior and robust "
+              "kernel both wide) and relaxing round by round. Last, the fitted body is conformed to the scan: each "
+              "vertex moves along its normal by a smooth offset field fitted to the point-to-triangle distances "
               "(`jaxbody.conform`), and the measurements are taken on that surface. Where the scan has no points "
-              "the offset field is the smooth continuation of the seen part."]
+              "the offset field is the smooth continuation of the seen part.", "",
+              "The test bodies are held out from training but drawn from the same synthetic population (Anny), "
+              "whose shape space the residual modes span almost entirely; a real scan lies partly outside it, "
+              "and there the conforming step, not the modes, has to carry the difference. These figures are "
+              "therefore a best case for real scans."]
     (ROOT / "docs" / "inverse.md").write_text("\n".join(lines) + "\n")
 
 

@@ -133,6 +133,13 @@ def _cmd_demo(args) -> int:
     if not default_model_path("female").exists() or not default_model_path("male").exists():
         print("no trained default model in the cache: training it (first run only)")
         train_from_config(config)
+    else:
+        try:
+            for sex in ("female", "male"):
+                load_model(sex=sex)
+        except ValueError as e:  # an older format version, or a damaged file
+            print(f"the cached default model cannot be used ({e}): training it again")
+            train_from_config(config)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     examples = [

@@ -8,7 +8,9 @@ standardized features x and the vertex solve is linear,
 
     vertices = template + B [x; 1]       (B: (V, 3, D + 1))
 
-with B computed offline by one batched CG over D + 1 right-hand sides.
+with B computed offline by one batched CG over D + 1 right-hand sides. It also
+holds the principal modes of what the features leave unexplained
+(:mod:`jaxbody.residual`), the shape space of the inverse fit.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from jaxbody.solve import make_solver, right_hand_side, solve_displacements
 __all__ = ["BodyModel", "MethodMaps", "collapse", "save_model", "read_model", "load_model", "METHODS",
            "FORMAT_VERSION", "default_model_path"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: residual_modes
 METHODS = ("rfe", "spring", "global")
 _DEF_FIELDS = ("point_vertices", "point_weights", "point_next", "point_measurement", "plane_basis", "volume_faces")
 
@@ -76,6 +78,7 @@ class BodyModel(eqx.Module):
     feature_std: jnp.ndarray  # (19,)
     train_measurements: jnp.ndarray  # (N_train, 19) mm, kg
     test_measurements: jnp.ndarray  # (N_test, 19)
+    residual_modes: jnp.ndarray  # (K, V, 3) metres: the population beyond the features (jaxbody.residual)
     imputer: Imputer  # fitted on train_measurements (derived, not stored in the file)
     test_ids: tuple = eqx.field(static=True)
     definition: MeasurementDefinition
@@ -140,6 +143,7 @@ def save_model(model: BodyModel, path: str | Path) -> Path:
         spring_masks=np.asarray(model.spring_masks), feature_mean=np.asarray(model.feature_mean),
         feature_std=np.asarray(model.feature_std), train_measurements=np.asarray(model.train_measurements),
         test_measurements=np.asarray(model.test_measurements), test_ids=np.asarray(model.test_ids, dtype=str),
+        residual_modes=np.asarray(model.residual_modes),
     )
     for name, mm in model.methods.items():
         for field in ("w", "q0", "basis"):
@@ -191,7 +195,8 @@ def read_model(path: str | Path) -> BodyModel:
         feature_mean=jnp.asarray(arrays["feature_mean"]), feature_std=jnp.asarray(arrays["feature_std"]),
         train_measurements=jnp.asarray(arrays["train_measurements"]),
         imputer=Imputer.fit(arrays["train_measurements"]),
-        test_measurements=jnp.asarray(arrays["test_measurements"]), test_ids=tuple(arrays["test_ids"].tolist()),
+        test_measurements=jnp.asarray(arrays["test_measurements"]),
+        residual_modes=jnp.asarray(arrays["residual_modes"]), test_ids=tuple(arrays["test_ids"].tolist()),
         definition=definition, sex=header["sex"], config_json=json.dumps(header["config"]),
         dataset_hash=header["dataset_hash"],
     )

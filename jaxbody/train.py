@@ -21,11 +21,12 @@ from jaxbody.imputer import Imputer
 from jaxbody.mapping import fit_facet_maps
 from jaxbody.measure import MeasurementDefinition, load_definition, measure_batch
 from jaxbody.model import BodyModel, build_methods, default_model_path, save_model
+from jaxbody.residual import residual_modes
 from jaxbody.selector import rfe_masks
 
 __all__ = ["train", "train_from_config", "split", "load_config"]
 
-DEFAULTS = dict(test_fraction=0.1, split_seed=0, k=9, ridge=0.0, pca_components=10)
+DEFAULTS = dict(test_fraction=0.1, split_seed=0, k=9, ridge=0.0, pca_components=10, residual_modes=64)
 
 
 def split(n: int, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -50,7 +51,7 @@ def train(
     sexes = set(dataset.sex)
     if len(sexes) != 1:
         raise ValueError(f"train one sex at a time; the dataset has {sorted(sexes)}")
-    sex = sexes.pop()
+    sex = str(sexes.pop())  # a numpy scalar would be a static array leaf of the model
     t0 = time.perf_counter()
     measurements = measure_batch(definition, dataset.vertices)
     tr, te = split(len(dataset), cfg["test_fraction"], cfg["split_seed"])
@@ -77,6 +78,9 @@ def train(
     log(f"[{sex}] per-facet and global maps ({time.perf_counter() - t0:.1f}s)")
     methods = build_methods(template, dataset.faces, fits)
     log(f"[{sex}] collapsed bases ({time.perf_counter() - t0:.1f}s)")
+    rfe = methods["rfe"]
+    modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
+    log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
     import jax.numpy as jnp
 
     return BodyModel(
@@ -84,7 +88,7 @@ def train(
         spring_masks=jnp.asarray(spring), methods=methods,
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
         train_measurements=jnp.asarray(measurements[tr]), imputer=Imputer.fit(measurements[tr]),
-        test_measurements=jnp.asarray(measurements[te]),
+        test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from jaxbody.inverse import ScanError, check_scan, fit_scan
+from jaxbody.inverse import ScanError, check_scan, fit_scan, upright_rotations
 from jaxbody.measure import MEASUREMENT_NAMES
 
 
@@ -33,6 +33,30 @@ def test_bad_scans():
     with pytest.raises(ScanError, match="too small"):
         check_scan(body_like_points() * 0.1)
     check_scan(body_like_points())
+
+
+def rotation_about(axis, angle):
+    k = np.cross(np.eye(3), np.asarray(axis, float) / np.linalg.norm(axis))
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def test_upright_rotations():
+    body = body_like_points()
+    ident, over = upright_rotations(body)
+    assert np.allclose(ident, np.eye(3)) and np.allclose(over @ [0, 0, 1.0], [0, 0, -1.0])
+    tilted = body @ rotation_about([1, 0, 0], np.radians(20)).T  # within 30 degrees: keeps its vertical
+    assert np.allclose(upright_rotations(tilted)[0], np.eye(3))
+    r = rotation_about([1, 2, 0.5], 1.3)
+    lying = body @ r.T
+    candidates = upright_rotations(lying)
+    assert len(candidates) == 2
+    for c in candidates:
+        assert np.allclose(c @ c.T, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(c), 1.0)
+        # Each stands the body's long axis on z, one of them head up.
+        stood = (lying - lying.mean(0)) @ c.T
+        assert np.ptp(stood[:, 2]) > 1.6
+    heads = [np.sign(((r @ [0, 0, 1.0]) @ c.T)[2]) for c in candidates]
+    assert sorted(heads) == [-1.0, 1.0]
 
 
 @pytest.fixture(scope="module")
@@ -97,3 +121,17 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
     assert set(res["measurements"]) == set(MEASUREMENT_NAMES) and out.exists()
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
+
+
+@pytest.mark.slow
+def test_fit_scan_any_up_axis(scanned):
+    """A y-up file (the common OBJ convention), turned about y too: found, measured and placed back."""
+    model, scan, placed, truth = scanned
+    r = rotation_about([0, 1, 0], 0.7) @ rotation_about([1, 0, 0], -np.pi / 2)
+    fit = fit_scan(model, scan @ r.T)
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    assert abs(est[1] - truth[1]) < 15.0 and np.abs(est - truth)[1:].mean() < 25.0
+    # The found rotation takes the scan's up axis (r's image of z) back to z.
+    np.testing.assert_allclose(fit.rotation @ (r @ [0, 0, 1.0]), [0, 0, 1.0], atol=0.05)
+    d = np.linalg.norm(fit.vertices - placed @ r.T, axis=1) * 1000
+    assert d.mean() < 25.0

@@ -169,6 +169,7 @@ def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
     assert m.sex == "female" and m.masks.shape == (27420, 19) and (np.asarray(m.masks).sum(1) == 9).all()
     assert m.methods["rfe"].basis.shape == (13718, 3, 20)
     assert len(m.test_ids) == 4 and m.train_measurements.shape == (36, 19)
+    assert m.residual_modes.shape == (35, 13718, 3)  # 36 training bodies span 35 residual directions
     assert load_model(mini_model_path, sex="female").dataset_hash == m.dataset_hash
     with pytest.raises(ValueError, match="not male"):
         load_model(mini_model_path, sex="male")

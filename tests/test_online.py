@@ -150,3 +150,35 @@ def test_demo(mini_model_path, tmp_path, monkeypatch, capsys):
     assert len(objs) == 5
     sheet = np.asarray(Image.open(tmp_path / "demo" / "contact_sheet.png"))
     assert sheet.shape[0] == 400 and (sheet < 250).mean() > 0.05  # bodies drawn, not a blank sheet
+
+
+@pytest.mark.slow
+def test_demo_retrains_an_outdated_cache(mini_model_path, tmp_path, monkeypatch, capsys):
+    """A cached model of an older format version is retrained, not a crash."""
+    import json
+    import shutil
+
+    import jaxbody.train
+    from jaxbody.cli import main
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    with np.load(mini_model_path) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    header["format_version"] = 1
+    for sex in ("female", "male"):
+        np.savez(cache / f"model-{sex}.npz", header=np.array(json.dumps(header)), **arrays)
+    calls = []
+
+    def train_from_config(config, *args, **kwargs):  # stands in for the 2-minute training
+        calls.append(config)
+        for sex in ("female", "male"):
+            shutil.copy(mini_model_path.parent / f"model-{sex}.npz", cache / f"model-{sex}.npz")
+
+    monkeypatch.setattr(jaxbody.train, "train_from_config", train_from_config)
+    monkeypatch.setenv("JAXBODY_CACHE", str(cache))
+    assert main(["demo", "--out-dir", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    assert len(calls) == 1 and "format version 1" in out and "training it again" in out
+    assert len(list((tmp_path / "demo").glob("*.obj"))) == 5
