@@ -264,13 +264,16 @@ def _definition_from_arrays(header: Mapping, arrays: Mapping) -> MeasurementDefi
     )
 
 
-def load_definition(name_or_path: str | Path = "anny") -> MeasurementDefinition:
+def load_definition(name_or_path: str | Path = "anny", mesh: tuple | None = None) -> MeasurementDefinition:
     """Load a measurement definition.
 
     Args:
         name_or_path: ``"anny"`` for the shipped Anny-topology definition, a
             path to a saved definition (.npz), or a path to a SPRING-release
             control-point file (``body_control_points.txt``).
+        mesh: ``(vertices, faces)`` of a body of the topology (metres), needed
+            for a control-point file only: the file names vertices, and the
+            weight needs the faces.
     """
     if str(name_or_path) == "anny":
         path = Path(__file__).parent / "definitions" / "anny.npz"
@@ -283,7 +286,11 @@ def load_definition(name_or_path: str | Path = "anny") -> MeasurementDefinition:
         if path.suffix != ".npz":
             from jaxbody.spring import read_control_points
 
-            return read_control_points(path)
+            if mesh is None:
+                raise ValueError(f"{path} is a control-point file: it needs the mesh it is measured on, "
+                                 "load_definition(path, mesh=(vertices, faces))")
+            vertices, faces = mesh
+            return read_control_points(path, faces, vertices)
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))

@@ -168,6 +168,18 @@ def test_load_definition_errors(tmp_path):
         load_definition(bad)
 
 
+def test_load_control_point_file(spring_dir, spring_mean):
+    """A control-point file loads through load_definition, given its mesh, as read_control_points reads it."""
+    vertices, faces = spring_mean
+    path = spring_dir / "body_control_points.txt"
+    with pytest.raises(ValueError, match="needs the mesh"):
+        load_definition(path)
+    d = load_definition(path, mesh=(vertices, faces))
+    ref = read_control_points(path, faces, vertices)
+    assert d.n_vertices == len(vertices)
+    np.testing.assert_array_equal(np.asarray(measure(d, vertices)), np.asarray(measure(ref, vertices)))
+
+
 @pytest.mark.slow
 def test_anny_population_measurements(mini_female):
     d = load_definition("anny")
