@@ -7,7 +7,9 @@ evenly (as a scanner would), turned and moved, and fitted by `fit_scan`. There
 is no ground truth on the Anny topology, so the report is how close the
 completed body lies to the SPRING surface, region by region, and the recovered
 measurements beside the SPRING mesh's own (measured with the release's control
-points: the same names, not always the same paths). Writes docs/inverse_spring.md.
+points: the same names, not always the same paths). The fit turns each arm about
+its shoulder, which is what lets it follow the SPRING mesh's arm pose. Writes
+docs/inverse_spring.md.
 
     python benchmarks/inverse_spring.py [--spring-dir ../shared/spring]
 """
@@ -76,8 +78,10 @@ def main():
              f"points within 3 cm, converged, {seconds:.0f} s.", "",
              "Distance from the completed body's vertices to the SPRING surface, by region (mm):", "",
              "| region | vertices | mean | p95 |", "|---|---|---|---|"]
+    region_mean = {}
     for name, ids in REGIONS.items():
         sel = np.isin(vertex_part, ids)
+        region_mean[name] = dist[sel].mean()
         lines.append(f"| {name} | {sel.sum()} | {dist[sel].mean():.1f} | {np.percentile(dist[sel], 95):.1f} |")
     lines += ["", "Recovered measurements beside the SPRING mesh's own (mm, kg). The SPRING column uses the "
               "release's control-point paths, the fitted column jaxbody's Anny definition "
@@ -91,18 +95,27 @@ def main():
     comparable = ("height", "chest", "gluteal_hip", "maximum_hip", "knee", "maximum_thigh")
     own_of = dict(zip(MEASUREMENT_NAMES, own))
     expected = model.imputer.impute({k: float(own_of[k]) for k in comparable + ("natural_waist",)})["weight"]
-    worst = max(abs(fit.measurements[k] - own_of[k]) for k in comparable)
+
+    def diff(name):
+        return fit.measurements[name] - own_of[name]
+
+    worst = max(abs(diff(k)) for k in comparable)
     lines += ["", f"For height and the girths the two definitions place most alike (chest, both hips, knee, thigh) the "
               f"recovered values are "
               f"within {worst:.0f} mm of the SPRING mesh's. The waist girths differ more; how much of that is "
               "where each definition puts its loop and how much is the fit, this run cannot tell.", "",
               "What this shows: the torso and legs, whose shape the model spans, lie within a few millimetres of "
-              "the SPRING surface. The model has no pose parameters: the arms, held at another angle in the "
-              "SPRING mesh than in Anny's A-pose, are where the fit is off, increasingly towards the hands, so the "
-              "arm measurements of a scan in another arm pose are not to be trusted. The weight is "
-              f"{fit.measurements['weight'] - own_of['weight']:+.1f} kg off the SPRING mesh's own (volume x 1026 "
-              "kg/m^3 in both). Part of that is the body models: given the SPRING mesh's height and girths, the "
-              f"model's imputer (the Anny population) expects {expected:.1f} kg. The rest this run does not explain."]
+              "the SPRING surface. The SPRING mesh holds its arms at another angle than Anny's A-pose; the fit "
+              "turns each arm about its shoulder (`jaxbody.articulation`), and the arms then lie "
+              f"{region_mean['upper arms and forearms']:.1f} mm from the scan on average, the hands "
+              f"{region_mean['hands']:.1f} mm (the fit cannot bend wrists or fingers). The sleeve lengths "
+              f"(neck-shoulder-elbow-wrist {diff('neck_shoulder_elbow_wrist'):+.0f} mm, "
+              f"shoulder to midhand {diff('shoulder_to_midhand'):+.0f} mm) "
+              f"agree; the upper-arm girth does not ({diff('upper_arm'):+.0f} mm: the two "
+              "definitions' loops, or the turned arm's blend into the shoulder; this run cannot tell). The weight "
+              f"is {diff('weight'):+.1f} kg off the SPRING mesh's own (volume x 1026 "
+              "kg/m^3 in both); given only the SPRING mesh's height and girths, the model's imputer (the Anny "
+              f"population) would expect {expected:.1f} kg."]
     (ROOT / "docs" / "inverse_spring.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

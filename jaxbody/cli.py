@@ -206,7 +206,8 @@ def _cmd_fit_scan(args) -> int:
     out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
            "uncertainty": {k: round(v, 2) for k, v in fit.uncertainty.items()},
            "residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
-           "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist()}
+           "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
+           "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist()}
     if args.json:
         print(json.dumps(out))
     else:

@@ -2,13 +2,15 @@
 
 The scan (points, any topology, holes, noise, arbitrary placement, metres) is
 brought into the model's frame by a rigid motion (rotation vector w,
-translation t), and the model body v(x, z) = x @ linear + offset + z @ modes
-(affine in the 19 standardized features x, plus the population's residual
-shape modes of :mod:`jaxbody.residual`, z their coefficients in population
-standard deviations) is fitted:
+translation t), and the model body v(x, z, theta) = A(x @ linear + offset +
+z @ modes; theta) (affine in the 19 standardized features x, plus the
+population's residual shape modes of :mod:`jaxbody.residual`, z their
+coefficients in population standard deviations, with each arm then turned
+about its shoulder by rotation vector theta_s, :mod:`jaxbody.articulation`:
+scans do not hold their arms at the training pose's angle) is fitted:
 
-    min_{w, t, x, z}  sum_i rho( n_i . (R(w) p_i + t - v_{j_i}(x, z)) )
-                      + lam^2 (x^T C^-1 x + ||z||^2) + tau^2 ||w_xy||^2
+    min_{w, t, x, z, theta}  sum_i rho( n_i . (R(w) p_i + t - v_{j_i}(x, z, theta)) )
+                             + lam^2 (x^T C^-1 x + ||z||^2) + tau^2 ||w_xy||^2 + kappa^2 ||theta||^2
 
 C the training population's covariance of x (the measurements are strongly
 correlated, so an isotropic prior would admit bodies nobody has) and w_xy the
@@ -50,6 +52,8 @@ import numpy as np
 import optimistix as optx
 from scipy.spatial import cKDTree
 
+from jaxbody.articulation import articulate, articulate_about
+from jaxbody.articulation import rotation_matrix as _rotation
 from jaxbody.conform import conform, vertex_normals
 from jaxbody.measure import MEASUREMENT_NAMES, measure
 from jaxbody.model import BodyModel
@@ -63,6 +67,7 @@ COARSE_HUBER = (0.1, 0.05, 0.03, 0.02)
 HUBER_START = 0.04
 PRIOR = 0.005  # weight of the population prior x^T C^-1 x + ||z||^2, in metres-equivalent residual units
 PRIOR_START = 0.2  # the first rounds start stiff and halve the prior weight each round down to PRIOR
+POSE_PRIOR = 0.02  # weight of the arms' rotations (radians) about the shoulders, theta
 TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
 # A partial scan's centroid is not the body's: a front-only scan's lies ~10 cm ahead of
 # it. The coarse search also tries the model shifted back and forth by these (metres).
@@ -90,6 +95,7 @@ class ScanFit:
     rotation: np.ndarray  # (3, 3) scan -> model frame
     translation: np.ndarray  # (3,)
     converged: bool
+    arm_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the arms about their shoulders
 
 
 def check_scan(points: np.ndarray) -> None:
@@ -116,31 +122,51 @@ def check_scan(points: np.ndarray) -> None:
         raise ScanError(f"the scan is only {extent:.2f} m across: too small for a body (wrong units?)")
 
 
-def _rotation(w):
-    """Rodrigues: rotation matrix of rotation vector w (smooth at 0)."""
-    theta2 = jnp.sum(w * w)
-    theta = jnp.sqrt(theta2 + 1e-24)
-    k = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    a = jnp.where(theta2 > 1e-12, jnp.sin(theta) / theta, 1.0 - theta2 / 6)
-    b = jnp.where(theta2 > 1e-12, (1 - jnp.cos(theta)) / theta2, 0.5 - theta2 / 24)
-    return jnp.eye(3) + a * k + b * (k @ k)
-
-
-def _body(model, method, x, z=None):
+def _body(model, method, x, z=None, theta=None):
     mm = model.methods[method]
     v = (x @ mm.linear + mm.offset).reshape(-1, 3)
-    return v if z is None else v + jnp.tensordot(z, model.residual_modes, axes=1)
+    if z is not None:
+        v = v + jnp.tensordot(z, model.residual_modes, axes=1)
+    return v if theta is None else articulate(v, model.arm_shares, model.shoulder_rings, theta)
+
+
+def _rows(model, method, idx):
+    """The body's affine map restricted to vertices idx: (D, n, 3), (n, 3), (K, n, 3)."""
+    mm = model.methods[method]
+    idx = jnp.asarray(idx)
+    return (mm.linear.reshape(mm.linear.shape[0], -1, 3)[:, idx], mm.offset.reshape(-1, 3)[idx],
+            model.residual_modes[:, idx])
+
+
+def _rows_body(rows, x, z):
+    linear, offset, modes = rows
+    return jnp.einsum("d,dnk->nk", x, linear) + offset + jnp.tensordot(z, modes, axes=1)
+
+
+def _paired(model, method, pairs):
+    """What a solve needs of the body at the paired vertices and the shoulder rings only.
+
+    Evaluating the body at the few thousand paired vertices instead of all of them
+    makes each Levenberg-Marquardt step several times cheaper.
+    """
+    ring = np.nonzero(np.asarray(model.shoulder_rings).sum(0) > 0)[0]
+    return (_rows(model, method, pairs), model.arm_shares[:, jnp.asarray(pairs)], _rows(model, method, ring),
+            model.shoulder_rings[:, jnp.asarray(ring)])
 
 
 @eqx.filter_jit
-def _solve(model, method, params, points, pairs, normals, weights, whitening, prior, max_steps):
+def _solve(paired, params, points, normals, weights, whitening, prior, max_steps):
+    rows, shares, ring_rows, ring_weights = paired
+
     def residuals(y, _):
-        w, t, x, z = y
+        w, t, x, z, theta = y
         q = points @ _rotation(w).T + t
-        d = q - _body(model, method, x, z)[pairs]
+        centres = ring_weights @ _rows_body(ring_rows, x, z)
+        d = q - articulate_about(_rows_body(rows, x, z), shares, centres, theta)
         plane = jnp.sum(d * normals, axis=1)
         r = weights * jnp.concatenate([plane, 0.1 * d.ravel()])
-        return jnp.concatenate([r, prior * (whitening @ x), prior * z, TILT_PRIOR * w[:2]])
+        return jnp.concatenate([r, prior * (whitening @ x), prior * z, TILT_PRIOR * w[:2],
+                                POSE_PRIOR * theta.ravel()])
 
     solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-7)
     return optx.least_squares(residuals, solver, params, max_steps=max_steps, throw=False)
@@ -166,8 +192,8 @@ def _solve_rigid(w, t, body, points, pairs, normals, weights, max_steps):
 
 
 def _pair(model, method, params, points):
-    w, t, x, z = (np.asarray(p) for p in params)
-    v = np.asarray(_body(model, method, jnp.asarray(x), jnp.asarray(z)))
+    w, t, x, z, theta = (np.asarray(p) for p in params)
+    v = np.asarray(_body(model, method, jnp.asarray(x), jnp.asarray(z), jnp.asarray(theta)))
     n = vertex_normals(v, np.asarray(model.faces)).astype(np.float32)
     q = points @ np.asarray(_rotation(jnp.asarray(w))).T + np.asarray(t)
     dist, idx = cKDTree(v).query(q)
@@ -264,6 +290,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     points = np.asarray(points, np.float64)
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
+    theta0 = jnp.zeros((2, 3), jnp.float32)
     rng = np.random.default_rng(seed)
     sub = even_subsample(points, MAX_POINTS, rng)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
@@ -294,7 +321,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         w, t = _solve_rigid(w, t, jnp.asarray(mean_v), jnp.asarray(stood), jnp.asarray(idx),
                             jnp.asarray(normals[idx]), weights, 30)
     costs = np.mean(np.minimum(plane, COARSE_HUBER[-1]) ** 2, axis=1)
-    starts = [(float(c), (w[s], t[s], jnp.asarray(x0), z0), u) for s, (c, (u, _, _)) in enumerate(zip(costs, combos))]
+    starts = [(float(cost), (w[s], t[s], jnp.asarray(x0), z0, theta0), combo[0])
+              for s, (cost, combo) in enumerate(zip(costs, combos))]
 
     # A rigid mean body cannot always tell a body's front from its back; the best
     # few distinct placements are fitted with shape, on the coarse points, and the
@@ -310,18 +338,18 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     # Full fit: pose and shape, re-pairing each round.
     params, _, converged = _icp(model, method, params, sub, whitening, rounds)
     idx, n, dist, plane = _pair(model, method, params, sub)
-    w, t, x, z = (np.asarray(p) for p in params)
+    w, t, x, z, theta = (np.asarray(p) for p in params)
     inliers = plane < 3 * HUBER_M
     residual_mm = float(np.sqrt(np.mean(plane[inliers] ** 2)) * 1000) if inliers.any() else float("inf")
 
-    body = _body(model, method, jnp.asarray(x), jnp.asarray(z))
+    body = _body(model, method, jnp.asarray(x), jnp.asarray(z), jnp.asarray(theta))
     rot = np.asarray(_rotation(jnp.asarray(w)), np.float64) @ upright  # scan -> model frame, all of it
     if conform_surface:
         dense = even_subsample(points, CONFORM_POINTS, rng) @ rot.T + np.asarray(t, np.float64)
         body, _ = conform(np.asarray(body, np.float64), faces, dense)
         body = jnp.asarray(body, jnp.float32)
     values = np.asarray(measure(model.definition, body))
-    unc = _uncertainty(model, method, x, z, np.asarray(whitening, np.float64),
+    unc = _uncertainty(model, method, x, z, theta, np.asarray(whitening, np.float64),
                        sub[inliers] @ np.asarray(_rotation(jnp.asarray(w))).T + t, idx[inliers], n[inliers],
                        plane[inliers])
     scan_frame = (np.asarray(body, np.float64) - t) @ rot  # inverse rigid motion
@@ -330,7 +358,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         uncertainty={k: float(v) for k, v in zip(MEASUREMENT_NAMES, unc)},
         vertices=scan_frame, faces=np.asarray(model.faces), residual_mm=residual_mm,
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64),
-        converged=bool(converged),
+        converged=bool(converged), arm_rotation=np.asarray(theta, np.float64),
     )
     if not converged or inliers.mean() < 0.5 or residual_mm > 15.0:
         raise ScanError(
@@ -359,7 +387,7 @@ def _icp(model, method, params, points, whitening, rounds):
             break
         prev = cost
         wts = jnp.asarray(_huber_weights(plane, max(HUBER_M, HUBER_START * 0.5**k)), jnp.float32)
-        sol = _solve(model, method, params, pts, jnp.asarray(idx), jnp.asarray(n, jnp.float32),
+        sol = _solve(_paired(model, method, idx), params, pts, jnp.asarray(n, jnp.float32),
                      jnp.concatenate([wts, jnp.repeat(wts, 3)]), whitening, jnp.float32(prior), 60)
         params, ok = sol.value, sol.result == optx.RESULTS.successful
     else:
@@ -383,14 +411,14 @@ def _distinct(starts, k):
     return chosen
 
 
-def _uncertainty(model, method, x, z, whitening, q, idx, normals, plane):
-    """One std per measurement from the Gauss-Newton covariance of (x, z) at the fit."""
+def _uncertainty(model, method, x, z, arms, whitening, q, idx, normals, plane):
+    """One std per measurement from the Gauss-Newton covariance of (x, z) at the fit (arms held as fitted)."""
     idx, normals, q = jnp.asarray(idx), jnp.asarray(normals, jnp.float32), jnp.asarray(q, jnp.float32)
     theta = jnp.concatenate([jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32)])
     d = len(x)
 
     def body(th):
-        return _body(model, method, th[:d], th[d:])
+        return _body(model, method, th[:d], th[d:], jnp.asarray(arms, jnp.float32))
 
     def resid(th):
         return jnp.sum((q - body(th)[idx]) * normals, axis=1)

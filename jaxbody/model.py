@@ -10,7 +10,9 @@ standardized features x and the vertex solve is linear,
 
 with B computed offline by one batched CG over D + 1 right-hand sides. It also
 holds the principal modes of what the features leave unexplained
-(:mod:`jaxbody.residual`), the shape space of the inverse fit.
+(:mod:`jaxbody.residual`), the shape space of the inverse fit, and the arms'
+vertex shares and shoulder rings that let that fit turn the arms
+(:mod:`jaxbody.articulation`).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from jaxbody.solve import make_solver, right_hand_side, solve_displacements
 __all__ = ["BodyModel", "MethodMaps", "collapse", "save_model", "read_model", "load_model", "METHODS",
            "FORMAT_VERSION", "default_model_path"]
 
-FORMAT_VERSION = 2  # 2: residual_modes
+FORMAT_VERSION = 3  # 2: residual_modes; 3: arm_shares, shoulder_rings
 METHODS = ("rfe", "spring", "global")
 _DEF_FIELDS = ("point_vertices", "point_weights", "point_next", "point_measurement", "plane_basis", "volume_faces")
 
@@ -79,6 +81,8 @@ class BodyModel(eqx.Module):
     train_measurements: jnp.ndarray  # (N_train, 19) mm, kg
     test_measurements: jnp.ndarray  # (N_test, 19)
     residual_modes: jnp.ndarray  # (K, V, 3) metres: the population beyond the features (jaxbody.residual)
+    arm_shares: jnp.ndarray  # (2, V) each vertex's share of the left and right arm (jaxbody.articulation)
+    shoulder_rings: jnp.ndarray  # (2, V) weights whose product with the vertices is each shoulder's centre
     imputer: Imputer  # fitted on train_measurements (derived, not stored in the file)
     test_ids: tuple = eqx.field(static=True)
     definition: MeasurementDefinition
@@ -143,7 +147,8 @@ def save_model(model: BodyModel, path: str | Path) -> Path:
         spring_masks=np.asarray(model.spring_masks), feature_mean=np.asarray(model.feature_mean),
         feature_std=np.asarray(model.feature_std), train_measurements=np.asarray(model.train_measurements),
         test_measurements=np.asarray(model.test_measurements), test_ids=np.asarray(model.test_ids, dtype=str),
-        residual_modes=np.asarray(model.residual_modes),
+        residual_modes=np.asarray(model.residual_modes), arm_shares=np.asarray(model.arm_shares),
+        shoulder_rings=np.asarray(model.shoulder_rings),
     )
     for name, mm in model.methods.items():
         for field in ("w", "q0", "basis"):
@@ -196,7 +201,8 @@ def read_model(path: str | Path) -> BodyModel:
         train_measurements=jnp.asarray(arrays["train_measurements"]),
         imputer=Imputer.fit(arrays["train_measurements"]),
         test_measurements=jnp.asarray(arrays["test_measurements"]),
-        residual_modes=jnp.asarray(arrays["residual_modes"]), test_ids=tuple(arrays["test_ids"].tolist()),
+        residual_modes=jnp.asarray(arrays["residual_modes"]), arm_shares=jnp.asarray(arrays["arm_shares"]),
+        shoulder_rings=jnp.asarray(arrays["shoulder_rings"]), test_ids=tuple(arrays["test_ids"].tolist()),
         definition=definition, sex=header["sex"], config_json=json.dumps(header["config"]),
         dataset_hash=header["dataset_hash"],
     )

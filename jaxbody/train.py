@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxbody.articulation import arm_weights
 from jaxbody.baselines import anny_facet_parts, fit_global, part_config, part_masks, spring_facet_parts
 from jaxbody.dataset import BodyDataset
 from jaxbody.deformation import deformation_gradients_batch
@@ -81,6 +82,7 @@ def train(
     rfe = methods["rfe"]
     modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
     log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
+    shares, rings = arm_weights(dataset.faces, facet_parts, dataset.vertices.shape[1])
     import jax.numpy as jnp
 
     return BodyModel(
@@ -89,6 +91,7 @@ def train(
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
         train_measurements=jnp.asarray(measurements[tr]), imputer=Imputer.fit(measurements[tr]),
         test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
+        arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )

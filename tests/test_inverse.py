@@ -119,6 +119,7 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
                  "-o", str(out)]) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res["measurements"]) == set(MEASUREMENT_NAMES) and out.exists()
+    assert np.asarray(res["arm_rotation_rad"]).shape == (2, 3)
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
 
@@ -135,3 +136,29 @@ def test_fit_scan_any_up_axis(scanned):
     np.testing.assert_allclose(fit.rotation @ (r @ [0, 0, 1.0]), [0, 0, 1.0], atol=0.05)
     d = np.linalg.norm(fit.vertices - placed @ r.T, axis=1) * 1000
     assert d.mean() < 25.0
+
+
+@pytest.mark.slow
+def test_fit_scan_follows_turned_arms(scanned):
+    """A scan whose arms are held at another angle: the fit turns the model's arms to match."""
+    import jax.numpy as jnp
+
+    from jaxbody.articulation import articulate
+    from jaxbody.evaluation import test_split
+    from jaxbody.synth import synthesize
+
+    model, _, _, truth = scanned
+
+    v = test_split(model, synthesize("female", 40, 7, progress=False)).vertices[0]
+    theta = np.array([[0.0, -0.3, 0.0], [0.0, 0.3, 0.0]])  # both arms turned 17 degrees, mirror-symmetrically
+    posed = np.asarray(articulate(jnp.asarray(v), model.arm_shares, model.shoulder_rings,
+                                  jnp.asarray(theta, jnp.float32)), np.float64)
+    scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
+    fit = fit_scan(model, scan)
+    np.testing.assert_allclose(fit.rotation @ fit.rotation.T, np.eye(3), atol=1e-5)
+    turned = np.einsum("ij,sj->si", fit.rotation.T, fit.arm_rotation)  # rotation vectors in the scan's frame
+    np.testing.assert_allclose(turned, theta, atol=0.08)
+    d = np.linalg.norm(fit.vertices - posed, axis=1) * 1000
+    assert d.mean() < 15.0
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    assert abs(est[1] - truth[1]) < 15.0

@@ -1,0 +1,67 @@
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from jaxbody.articulation import ARM_PARTS, TORSO_PART, arm_weights, articulate, rotation_matrix
+
+
+@pytest.fixture(scope="module")
+def spring_arms(spring_dir, spring_mean):
+    from jaxbody.baselines import spring_facet_parts
+
+    v, f = spring_mean
+    parts = spring_facet_parts(spring_dir / "body_part.obj", f)
+    shares, rings = arm_weights(f, parts, len(v))
+    return np.asarray(v, np.float32), np.asarray(f), parts, shares, rings
+
+
+def test_rotation_matrix_matches_scipy():
+    rng = np.random.default_rng(0)
+    for w in [*rng.normal(size=(5, 3)), np.zeros(3), np.array([1e-8, 0, 0])]:
+        np.testing.assert_allclose(np.asarray(rotation_matrix(jnp.asarray(w, jnp.float32))),
+                                   Rotation.from_rotvec(w).as_matrix(), atol=1e-6)
+
+
+def test_arm_weights_on_the_spring_topology(spring_arms):
+    v, f, parts, shares, rings = spring_arms
+    assert shares.shape == rings.shape == (2, len(v))
+    assert shares.min() >= 0 and shares.max() <= 1
+    np.testing.assert_allclose(rings.sum(1), 1.0, rtol=1e-5)
+    for side, arm in enumerate(ARM_PARTS):
+        hand = np.unique(f[parts == arm[2]])
+        assert np.all(shares[side, hand] > 0.999)  # the hand is all arm
+        torso_only = np.setdiff1d(np.unique(f[parts == TORSO_PART]), np.unique(f[np.isin(parts, arm)]))
+        far = torso_only[np.linalg.norm(v[torso_only] - rings[side] @ v, axis=1) > 0.15]
+        assert np.all(shares[side, far] < 1e-3)  # the body away from the shoulder is not
+    centres = rings @ v
+    # Two shoulders, a shoulder width apart, at shoulder height.
+    assert 0.2 < np.linalg.norm(centres[0] - centres[1]) < 0.5
+    height = v[:, 2].max() - v[:, 2].min()
+    assert np.all((centres[:, 2] - v[:, 2].min()) / height > 0.7)
+
+
+def test_articulate_is_rigid_on_the_arm_and_still_elsewhere(spring_arms):
+    v, _, _, shares, rings = spring_arms
+    theta = np.array([[0.1, -0.2, 0.3], [0.0, 0.25, -0.1]], np.float32)
+    np.testing.assert_allclose(np.asarray(articulate(jnp.asarray(v), jnp.asarray(shares), jnp.asarray(rings),
+                                                     jnp.zeros((2, 3)))), v, atol=1e-6)
+    out = np.asarray(articulate(jnp.asarray(v), jnp.asarray(shares), jnp.asarray(rings), jnp.asarray(theta)))
+    for side in range(2):
+        c = rings[side] @ v
+        arm = shares[side] == 1.0  # wholly on the arm
+        expected = Rotation.from_rotvec(theta[side]).apply(v[arm] - c) + c  # an independent rotation
+        np.testing.assert_allclose(out[arm], expected, atol=1e-5)
+    still = (shares.max(0) < 1e-6)
+    np.testing.assert_allclose(out[still], v[still], atol=1e-6)
+
+
+def test_arm_weights_errors(spring_mean):
+    v, f = spring_mean
+    with pytest.raises(ValueError, match="one entry per face"):
+        arm_weights(f, np.zeros(3, int), len(v))
+    with pytest.raises(ValueError, match="lack arms"):
+        arm_weights(f, np.zeros(len(f), int), len(v))
+    parts = np.where(np.arange(len(f)) % 2 == 0, 4, 5)  # arms everywhere, no torso
+    with pytest.raises(ValueError, match="do not meet the torso"):
+        arm_weights(f, parts, len(v))
