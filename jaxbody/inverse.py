@@ -24,9 +24,11 @@ current residuals, and solves the weighted least-squares problem with
 Optimistix's Levenberg-Marquardt. The scan is first thinned evenly over space,
 so densely sampled regions do not outweigh the rest, and stood up both ways
 (its longest axis turned onto z head up and head down, see
-:func:`upright_rotations`); the fit starts from the mean body after a coarse rigid search over the rotation
-about the vertical and a few depth offsets, with a wide robust kernel and a stiff prior that both
-narrow round by round (far from the answer every pair is an outlier of a 1 cm
+:func:`upright_rotations`); the fit starts from the mean body after a coarse
+rigid search over the rotation about the vertical and a few depth offsets (the
+best few distinct placements then get a short shape fit, and the best is
+kept), with a wide robust kernel and a stiff prior that both narrow round by
+round (far from the answer every pair is an outlier of a 1 cm
 kernel, and one unconstrained step lands on extreme bodies).
 
 Last, the fitted body is conformed to the scan surface along its normals
@@ -143,15 +145,19 @@ def _rows_body(rows, x, z):
     return jnp.einsum("d,dnk->nk", x, linear) + offset + jnp.tensordot(z, modes, axes=1)
 
 
-def _paired(model, method, pairs):
-    """What a solve needs of the body at the paired vertices and the shoulder rings only.
+def _ring(model, method):
+    """The body's map and ring weights at the shoulder-ring vertices only (they do not change with the pairing)."""
+    ring = jnp.asarray(np.nonzero(np.asarray(model.shoulder_rings).sum(0) > 0)[0])
+    return _rows(model, method, ring), model.shoulder_rings[:, ring]
+
+
+def _paired(model, method, pairs, ring):
+    """What a solve needs of the body: its map at the paired vertices and at the shoulder rings.
 
     Evaluating the body at the few thousand paired vertices instead of all of them
     makes each Levenberg-Marquardt step several times cheaper.
     """
-    ring = np.nonzero(np.asarray(model.shoulder_rings).sum(0) > 0)[0]
-    return (_rows(model, method, pairs), model.arm_shares[:, jnp.asarray(pairs)], _rows(model, method, ring),
-            model.shoulder_rings[:, jnp.asarray(ring)])
+    return (_rows(model, method, pairs), model.arm_shares[:, jnp.asarray(pairs)], *ring)
 
 
 @eqx.filter_jit
@@ -377,6 +383,7 @@ def _icp(model, method, params, points, whitening, rounds):
     between re-pairings once the prior is at PRIOR, with a successful inner solve.
     """
     pts = jnp.asarray(points, jnp.float32)
+    ring = _ring(model, method)
     converged, prev, ok = False, np.inf, False
     for k in range(rounds):
         idx, n, dist, plane = _pair(model, method, params, points)
@@ -387,7 +394,7 @@ def _icp(model, method, params, points, whitening, rounds):
             break
         prev = cost
         wts = jnp.asarray(_huber_weights(plane, max(HUBER_M, HUBER_START * 0.5**k)), jnp.float32)
-        sol = _solve(_paired(model, method, idx), params, pts, jnp.asarray(n, jnp.float32),
+        sol = _solve(_paired(model, method, idx, ring), params, pts, jnp.asarray(n, jnp.float32),
                      jnp.concatenate([wts, jnp.repeat(wts, 3)]), whitening, jnp.float32(prior), 60)
         params, ok = sol.value, sol.result == optx.RESULTS.successful
     else:
