@@ -10,8 +10,8 @@ import socket
 import time
 from pathlib import Path
 
-from jaxbody.app import BodyApp
-from jaxbody.model import load_model
+from jaxbody.app.server import BodyApp
+from jaxbody.model.file import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 FLAGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",

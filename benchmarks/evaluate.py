@@ -1,7 +1,7 @@
 """Regenerate every number and figure of docs/results.md (the paper's experiments).
 
 Loads the default models (training them if none are cached), re-synthesizes
-their datasets from configs/default.toml (checked against the models' dataset
+their datasets from the default config (checked against the models' dataset
 hashes), and runs jaxbody.evaluation.run_evaluation.
 
     python benchmarks/evaluate.py [--n-refine 30] [--n-train 300]
@@ -12,17 +12,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jaxbody.evaluation import run_evaluation
-from jaxbody.model import default_model_path, load_model
-from jaxbody.synth import synthesize
-from jaxbody.train import load_config, train_from_config
+from jaxbody.data.synth import synthesize
+from jaxbody.evaluation.report import run_evaluation
+from jaxbody.model.file import default_model_path, load_model
+from jaxbody.training.pipeline import load_config, train_from_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--config", default=str(ROOT / "configs" / "default.toml"))
+    ap.add_argument("--config", default="default")
     ap.add_argument("--n-refine", type=int, default=30)
     ap.add_argument("--n-train", type=int, default=300)
     ap.add_argument("--docs", default=str(ROOT / "docs"))
@@ -34,7 +34,8 @@ def main():
     models = {s: load_model(sex=s) for s in sexes}
     datasets = {s: synthesize(s, int(cfg["data"]["n"]), int(cfg["data"][f"seed_{s}"]), progress=False)
                 for s in sexes}
-    print(run_evaluation(models, datasets, args.docs, n_train=args.n_train, n_refine=args.n_refine))
+    print(run_evaluation(models, datasets, args.docs, n_train=args.n_train, n_refine=args.n_refine,
+                         paper_table=ROOT.parent / "shared" / "paper" / "table2.csv"))
 
 
 if __name__ == "__main__":

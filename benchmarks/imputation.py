@@ -28,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxbody.imputer import Imputer
-from jaxbody.measure import MEASUREMENT_NAMES
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.online.imputer import Imputer
 
 ROOT = Path(__file__).resolve().parents[1]
 INPUT_SETS = {

@@ -8,6 +8,17 @@ measurements and the vertex error of the completed body (in the scan's frame).
 Writes docs/inverse.md.
 
     python benchmarks/inverse_fit.py [--bodies 3]
+
+History (what earlier runs of this script found; the report itself holds only this run's numbers):
+- Session 2: the scans were the true mesh's vertices, which crowd on Anny's face, hands and feet; they are now
+  30 000 points sampled evenly over the surface, and the fit thins any scan evenly (voxel grid).
+- Session 3: the fit's shape space became the population's residual modes (jaxbody.training.residual) instead of
+  24 smooth Laplacian modes (whole scan, 2 mm noise: 1.60 mm instead of 5.77 mm; back half removed: 4.79 instead
+  of 14.18), and each arm turns about its shoulder (jaxbody.deformation.articulation). That arm rotation is held
+  only by its prior when the scan has no arm points: with the arms removed the error rose to 12.99 mm (vertex
+  p95 435 mm) from 7.08 mm at commit ebabfb2.
+- The coarse search passes its three best distinct placements to a short shape fit, after one of five whole
+  scans was once fitted back to front.
 """
 
 from __future__ import annotations
@@ -18,12 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxbody.evaluation import measure_many, test_split
-from jaxbody.inverse import ScanError, fit_scan
-from jaxbody.measure import MEASUREMENT_NAMES
-from jaxbody.model import load_model
-from jaxbody.synth import synthesize
-from jaxbody.train import load_config
+from jaxbody.data.synth import synthesize
+from jaxbody.errors import ConvergenceError
+from jaxbody.evaluation.experiments import test_split
+from jaxbody.inverse.fit import fit_scan
+from jaxbody.inverse.scan import ScanError
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.measurements.measure import measure_batch
+from jaxbody.model.file import load_model
+from jaxbody.training.pipeline import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 # (crop, noise in mm, conform to the scan surface): the one case without conforming
@@ -37,8 +51,8 @@ SCAN_POINTS = 30000
 
 
 def arm_faces(faces):
-    from jaxbody.baselines import anny_facet_parts
-    from jaxbody.synth import anny_model
+    from jaxbody.data.synth import anny_model
+    from jaxbody.training.body_parts import anny_facet_parts
 
     m = anny_model()
     parts = anny_facet_parts(faces, list(m.bone_labels), m.vertex_bone_indices.numpy(), m.vertex_bone_weights.numpy())
@@ -64,11 +78,11 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bodies", type=int, default=3)
     args = ap.parse_args()
-    cfg = load_config(ROOT / "configs" / "default.toml")
+    cfg = load_config("default")
     model = load_model(sex="female")
     test = test_split(model, synthesize("female", int(cfg["data"]["n"]), int(cfg["data"]["seed_female"]),
                                         progress=False))
-    truth = measure_many(model, test.vertices[: args.bodies])
+    truth = measure_batch(model.definition, test.vertices[: args.bodies])
     faces = np.asarray(model.faces)
     arm = arm_faces(faces)
     rng = np.random.default_rng(0)
@@ -104,7 +118,8 @@ def main():
             t0 = time.perf_counter()
             try:
                 fit = fit_scan(model, pts, conform_surface=conform_surface)
-            except ScanError:
+            except (ScanError, ConvergenceError) as e:
+                print(f"  {name}, body {i}: not fitted ({e})", flush=True)
                 failed += 1
                 continue
             times.append(time.perf_counter() - t0)
@@ -153,13 +168,13 @@ def main():
               "is kept (a rigid mean body cannot always tell front from back); then an ICP loop pairs "
               "each scan point with its nearest model vertex and solves for pose, the 19 features and the model's "
               f"{model.residual_modes.shape[0]} residual shape modes (principal components of the training bodies "
-              "beyond their measurements, `jaxbody.residual`) and a rotation of each arm about its shoulder "
-              "(`jaxbody.articulation`) with Optimistix's Levenberg-Marquardt, under the "
+              "beyond their measurements, `jaxbody.training.residual`) and a rotation of each arm about its "
+              "shoulder (`jaxbody.deformation.articulation`) with Optimistix's Levenberg-Marquardt, under the "
               "training population's Gaussian prior and a prior against tilt, starting stiff (prior and robust "
               "kernel both wide) and relaxing round by round. Last, the fitted body is conformed to the scan: each "
               "vertex moves along its normal by a smooth offset field fitted to the point-to-triangle distances "
-              "(`jaxbody.conform`), and the measurements are taken on that surface. Where the scan has no points "
-              "the offset field is the smooth continuation of the seen part.", "",
+              "(`jaxbody.inverse.conform`), and the measurements are taken on that surface. Where the scan has no "
+              "points the offset field is the smooth continuation of the seen part.", "",
               "The test bodies are held out from training but drawn from the same synthetic population (Anny), "
               "whose shape space the residual modes span almost entirely; a real scan lies partly outside it, "
               "and there the conforming step, not the modes, has to carry the difference. These figures are "

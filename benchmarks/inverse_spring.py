@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxbody.inverse import fit_scan
-from jaxbody.measure import MEASUREMENT_NAMES, load_definition, measure
-from jaxbody.mesh_io import read_obj
-from jaxbody.model import load_model
+from jaxbody.data.mesh_io import read_obj
+from jaxbody.inverse.fit import fit_scan
+from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure
+from jaxbody.model.file import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
-# Anny facet parts (jaxbody.baselines.anny_facet_parts) grouped into regions.
+# Anny facet parts (jaxbody.training.body_parts.anny_facet_parts) grouped into regions.
 REGIONS = {"head": (0,), "torso": (1, 2, 3), "upper arms and forearms": (4, 5, 6, 7), "hands": (8, 9),
            "thighs and calves": (10, 11, 12, 13), "feet": (14, 15)}
 
@@ -37,8 +37,8 @@ def main():
     import trimesh
     from scipy.spatial import cKDTree
 
-    from jaxbody.baselines import anny_facet_parts
-    from jaxbody.synth import anny_model
+    from jaxbody.data.synth import anny_model
+    from jaxbody.training.body_parts import anny_facet_parts
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
@@ -100,24 +100,35 @@ def main():
         return fit.measurements[name] - own_of[name]
 
     worst = max(abs(diff(k)) for k in comparable)
+    waists = max(abs(diff(k)) for k in ("natural_waist", "belly_button_waist"))
     lines += ["", f"For height and the girths the two definitions place most alike (chest, both hips, knee, thigh) the "
-              f"recovered values are "
-              f"within {worst:.0f} mm of the SPRING mesh's. The waist girths differ more; how much of that is "
-              "where each definition puts its loop and how much is the fit, this run cannot tell.", "",
+              f"recovered values are within {worst:.0f} mm of the SPRING mesh's; the waist girths are within "
+              f"{waists:.0f} mm. How much of each difference is where each definition puts its loop and how much "
+              "is the fit, this run cannot tell.", "",
               "What this shows: the torso and legs, whose shape the model spans, lie within a few millimetres of "
               "the SPRING surface. The SPRING mesh holds its arms at another angle than Anny's A-pose; the fit "
-              "turns each arm about its shoulder (`jaxbody.articulation`), and the arms then lie "
+              "turns each arm about its shoulder (`jaxbody.deformation.articulation`), and the arms then lie "
               f"{region_mean['upper arms and forearms']:.1f} mm from the scan on average, the hands "
-              f"{region_mean['hands']:.1f} mm (the fit cannot bend wrists or fingers). The sleeve lengths "
-              f"(neck-shoulder-elbow-wrist {diff('neck_shoulder_elbow_wrist'):+.0f} mm, "
-              f"shoulder to midhand {diff('shoulder_to_midhand'):+.0f} mm) "
-              f"agree; the upper-arm girth does not ({diff('upper_arm'):+.0f} mm: the two "
+              f"{region_mean['hands']:.1f} mm (the fit cannot bend wrists or fingers). The sleeve lengths differ "
+              f"by {diff('neck_shoulder_elbow_wrist'):+.0f} mm (neck-shoulder-elbow-wrist) and "
+              f"{diff('shoulder_to_midhand'):+.0f} mm (shoulder to midhand), "
+              f"{_agreement(diff('neck_shoulder_elbow_wrist'), diff('shoulder_to_midhand'))}; the upper-arm girth "
+              f"by {diff('upper_arm'):+.0f} mm, {_agreement(diff('upper_arm'))} (where they differ: the two "
               "definitions' loops, or the turned arm's blend into the shoulder; this run cannot tell). The weight "
               f"is {diff('weight'):+.1f} kg off the SPRING mesh's own (volume x 1026 "
               "kg/m^3 in both); given only the SPRING mesh's height and girths, the model's imputer (the Anny "
               f"population) would expect {expected:.1f} kg."]
     (ROOT / "docs" / "inverse_spring.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+AGREE_MM = 15.0  # below this, two definitions' paths on two body models are said to agree
+
+
+def _agreement(*diffs: float) -> str:
+    """How the text reads a difference: said from the numbers, not written in advance."""
+    return (f"within {AGREE_MM:.0f} mm, so they agree" if all(abs(d) <= AGREE_MM for d in diffs)
+            else f"more than {AGREE_MM:.0f} mm apart, so they do not agree")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxbody.measure import MEASUREMENT_NAMES, load_definition, measure_batch
-from jaxbody.synth import synthesize
+from jaxbody.data.synth import synthesize
+from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 # Measurements whose Anny definition differs in meaning from the release's path,

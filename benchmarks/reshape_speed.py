@@ -39,14 +39,15 @@ def best_time(fn, repeat=20):
 def main():
     import scipy.sparse.linalg as spla
 
-    from jaxbody.model import default_model_path, load_model
-    from jaxbody.reshape import features_of, reshape_vertices, reshape_vertices_reference
-    from jaxbody.solve import make_solver, normal_matrix
+    from jaxbody.deformation.vertex_solve import make_solver, normal_matrix
+    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.online.maps import features_of, reshape_vertices
+    from jaxbody.online.reshape import reshape_vertices_reference
 
     if not default_model_path("female").exists():
-        from jaxbody.train import train_from_config
+        from jaxbody.training.pipeline import train_from_config
 
-        train_from_config(ROOT / "configs" / "default.toml")
+        train_from_config("default")
     model = load_model(sex="female")
     truth = np.asarray(model.test_measurements)
     x1 = features_of(model, truth[0])

@@ -1,19 +1,49 @@
-"""The ``jaxbody`` command line: synth, measure, train, impute, reshape, demo."""
+"""The ``jaxbody`` command line: synth, measure, train, impute, reshape, demo, fit-scan, app.
+
+Every expected failure (bad input, a missing or damaged file, a solve that did
+not converge, a scan that cannot be fitted) ends as one line on stderr and a
+non-zero exit: 2 for input and files, 3 for a solve or fit that failed. Output
+paths are checked before any work is done.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
+from jaxbody.errors import ConvergenceError
+
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
+MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
+
+
+def _check_output(path: str | None, suffixes: tuple[str, ...]) -> None:
+    """Refuse an output path that cannot be written, before the work that would fill it."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ValueError(f"-o must end in {', '.join(suffixes)}, got {path}")
+    if p.is_dir():
+        raise ValueError(f"-o {path} is a folder: name a file inside it")
+    parent = p.parent if str(p.parent) else Path(".")
+    for ancestor in (parent, *parent.parents):
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise ValueError(f"cannot write {path}: {ancestor} is a file, not a folder")
+            if not os.access(ancestor, os.W_OK | os.X_OK):
+                raise ValueError(f"cannot write {path}: no permission to write in {ancestor}")
+            break
+
 
 def _cmd_synth(args) -> int:
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
 
+    _check_output(args.output, (".npz",))
     out = Path(args.output)
-    if out.suffix != ".npz":
-        raise ValueError(f"-o must name a .npz file, got {out}")
     ds = synthesize(args.sex, args.n, args.seed, progress=not args.quiet)
     ds.save(out)
     print(f"wrote {len(ds)} {args.sex} bodies to {out} (sha256 {ds.content_hash[:12]})")
@@ -23,18 +53,16 @@ def _cmd_synth(args) -> int:
 def _cmd_measure(args) -> int:
     import numpy as np
 
-    from jaxbody.measure import as_dict, load_definition, measure
-    from jaxbody.mesh_io import read_mesh
+    from jaxbody.data.mesh_io import read_mesh
+    from jaxbody.measurements.loading import load_definition
+    from jaxbody.measurements.measure import as_dict, measure
 
+    if Path(args.mesh).is_dir():
+        raise ValueError(f"{args.mesh} is a folder: name a mesh file")
     vertices, faces = read_mesh(args.mesh)
     if not np.all(np.isfinite(vertices)):
         raise ValueError(f"{args.mesh} has NaN or infinite vertex coordinates")
-    if args.definition == "anny":
-        definition = load_definition("anny")
-    else:
-        from jaxbody.spring import read_control_points
-
-        definition = read_control_points(args.definition, faces, vertices)
+    definition = load_definition(args.definition, mesh=(vertices, faces))
     values = as_dict(measure(definition, vertices, tape=args.tape))
     values = {k: round(v, 3) for k, v in values.items()}
     if args.json:
@@ -70,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_train(args) -> int:
-    from jaxbody.train import train_from_config
+    from jaxbody.training.pipeline import train_from_config
 
     paths = train_from_config(args.config, args.out_dir, progress=not args.quiet, n_override=args.n)
     for p in paths:
@@ -80,7 +108,8 @@ def _cmd_train(args) -> int:
 
 def _register_train(sub):
     t = sub.add_parser("train", help="train the models of a config (both sexes) and write model files")
-    t.add_argument("--config", default="configs/default.toml")
+    t.add_argument("--config", default="default",
+                   help="a shipped config (default, quick, spring) or the path of a TOML config")
     t.add_argument("--out-dir", default=None, help="folder for model-<sex>.npz (default: the cache, ~/.cache/jaxbody)")
     t.add_argument("--n", type=int, default=None, help="override the number of bodies per sex")
     t.add_argument("--quiet", action="store_true")
@@ -88,9 +117,11 @@ def _register_train(sub):
 
 
 def _cmd_impute(args) -> int:
-    from jaxbody.model import load_model
-    from jaxbody.units import check_plausible, parse_assignments
+    from jaxbody.measurements.units import check_plausible, parse_assignments
+    from jaxbody.model.file import load_model
 
+    if args.draws is not None and not 2 <= args.draws <= MAX_DRAWS:
+        raise ValueError(f"--draws must be from 2 to {MAX_DRAWS} (Rubin's rules need at least 2), got {args.draws}")
     known = parse_assignments(args.values)
     model = load_model(args.model, sex=args.sex)
     check_plausible(known, model.imputer.mean, model.imputer.std)
@@ -103,13 +134,12 @@ def _cmd_impute(args) -> int:
 
 
 def _cmd_reshape(args) -> int:
-    from jaxbody.mesh_io import write_mesh
-    from jaxbody.model import load_model
-    from jaxbody.units import parse_assignments
+    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.measurements.units import parse_assignments
+    from jaxbody.model.file import load_model
 
     known = parse_assignments(args.values)
-    if args.output and Path(args.output).suffix.lower() not in (".obj", ".ply", ".glb", ".stl"):
-        raise ValueError(f"-o must end in .obj, .ply, .glb or .stl, got {args.output}")
+    _check_output(args.output, MESH_SUFFIXES)
     model = load_model(args.model, sex=args.sex)
     body = model.reshape(known, method=args.method)
     if args.output:
@@ -124,22 +154,25 @@ def _cmd_reshape(args) -> int:
 def _cmd_demo(args) -> int:
     from PIL import Image
 
-    from jaxbody.mesh_io import atomic_write_bytes, write_mesh
-    from jaxbody.model import default_model_path, load_model
-    from jaxbody.render import contact_sheet, render
-    from jaxbody.train import train_from_config
+    from jaxbody.data.atomic import atomic_write_bytes
+    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.errors import FileFormatError
+    from jaxbody.evaluation.render import contact_sheet, render
+    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.training.pipeline import load_config, train_from_config
 
-    config = Path(__file__).resolve().parent.parent / "configs" / "default.toml"
+    load_config(args.config)  # a bad config is refused before anything is trained
     if not default_model_path("female").exists() or not default_model_path("male").exists():
-        print("no trained default model in the cache: training it (first run only)")
-        train_from_config(config)
+        print(f"no trained model in the cache ({default_model_path('female').parent}): training it from "
+              f"the {args.config!r} config (first run only)")
+        train_from_config(args.config)
     else:
         try:
             for sex in ("female", "male"):
                 load_model(sex=sex)
-        except ValueError as e:  # an older format version, or a damaged file
-            print(f"the cached default model cannot be used ({e}): training it again")
-            train_from_config(config)
+        except FileFormatError as e:  # an older format version, or a damaged file
+            print(f"the cached model cannot be used ({e}): training it again")
+            train_from_config(args.config)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     examples = [
@@ -176,31 +209,31 @@ def _register_online(sub):
         c.add_argument("--json", action="store_true")
         c.set_defaults(func=func)
         if name == "impute":
-            c.add_argument("--draws", type=int, default=None, help="stochastic imputations for a spread")
+            c.add_argument("--draws", type=int, default=None,
+                           help=f"stochastic imputations for a spread (2 to {MAX_DRAWS})")
         else:
             c.add_argument("--method", choices=["rfe", "spring", "global"], default="rfe")
             c.add_argument("-o", "--output", default=None)
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output")
+    d.add_argument("--config", default="default",
+                   help="the config trained when the cache has no model: a shipped name (default, quick) or a path")
     d.set_defaults(func=_cmd_demo)
 
 
 def _cmd_fit_scan(args) -> int:
     import numpy as np
 
-    from jaxbody.inverse import ScanError, fit_scan
-    from jaxbody.mesh_io import read_points, write_mesh
-    from jaxbody.model import load_model
+    from jaxbody.data.mesh_io import read_points, write_mesh
+    from jaxbody.inverse.fit import fit_scan
+    from jaxbody.model.file import load_model
 
-    if args.output and Path(args.output).suffix.lower() not in (".obj", ".ply", ".glb", ".stl"):
-        raise ValueError(f"-o must end in .obj, .ply, .glb or .stl, got {args.output}")
+    _check_output(args.output, MESH_SUFFIXES)
+    if Path(args.scan).is_dir():
+        raise ValueError(f"{args.scan} is a folder: name a scan file")
     points = read_points(args.scan) * {"m": 1.0, "cm": 0.01, "mm": 0.001}[args.scan_units]
     model = load_model(args.model, sex=args.sex)
-    try:
-        fit = fit_scan(model, points, method=args.method, conform_surface=not args.no_conform)
-    except ScanError as e:
-        print(f"jaxbody fit-scan: {e}", file=sys.stderr)
-        return 3
+    fit = fit_scan(model, points, method=args.method, conform_surface=not args.no_conform)
     if args.output:
         write_mesh(args.output, fit.vertices, fit.faces)
     out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
@@ -234,8 +267,8 @@ def _register_inverse(sub):
 def _cmd_app(args) -> int:
     import time
 
-    from jaxbody.app import BodyApp
-    from jaxbody.model import default_model_path, load_model
+    from jaxbody.app.server import BodyApp
+    from jaxbody.model.file import default_model_path, load_model
 
     if args.model:
         model = load_model(args.model)
@@ -267,10 +300,15 @@ _EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, _
 
 
 def main(argv: list[str] | None = None) -> int:
+    from jaxbody.inverse.scan import ScanError
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, ImportError) as e:
+    except (ConvergenceError, ScanError) as e:
+        print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
+        return 3
+    except (ValueError, TypeError, OSError, ImportError) as e:  # OSError: missing files, permissions, full disks
         print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
         return 2
 

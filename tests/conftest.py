@@ -1,4 +1,9 @@
-"""Shared fixtures. The SPRING reference files live beside the repository in ../shared."""
+"""Shared fixtures.
+
+The SPRING reference files live beside a checkout in ../shared (CI has them); a
+user's clone does not, and the tests that need them skip with the reason. The
+numeric oracles also run on meshes built here (a cylinder, an icosphere).
+"""
 
 from __future__ import annotations
 
@@ -17,13 +22,13 @@ SHARED = ROOT.parent / "shared" / "spring"
 @pytest.fixture(scope="session")
 def spring_dir() -> Path:
     if not (SHARED / "female_mean.obj").exists():
-        pytest.fail(f"the SPRING reference files are missing from {SHARED}")
+        pytest.skip(f"needs the SPRING reference files of ../shared, not found at {SHARED}")
     return SHARED
 
 
 @pytest.fixture(scope="session")
 def spring_mean(spring_dir):
-    from jaxbody.mesh_io import read_obj
+    from jaxbody.data.mesh_io import read_obj
 
     return read_obj(spring_dir / "female_mean.obj")
 
@@ -31,9 +36,17 @@ def spring_mean(spring_dir):
 @pytest.fixture(scope="session")
 def mini_female():
     """A small synthesized Anny population (needs the anny extra)."""
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
 
     return synthesize("female", 20, seed=123, progress=False)
+
+
+def icosphere(subdivisions=3, radius=0.3):
+    """A closed triangulated sphere (V, 3), (F, 3), outward faces, centred at z = radius."""
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(m.vertices) + [0.0, 0.0, radius], np.asarray(m.faces)
 
 
 def cylinder(radius=0.1, height=1.0, n=64, rings=8):
@@ -59,21 +72,15 @@ def cylinder(radius=0.1, height=1.0, n=64, rings=8):
 @pytest.fixture(scope="session")
 def mini_model_path(tmp_path_factory):
     """Models trained on 40 synthesized bodies per sex, written as model-<sex>.npz; returns the female one."""
-    from jaxbody.train import train_from_config
+    from jaxbody.training.pipeline import train_from_config
 
     out = tmp_path_factory.mktemp("model")
-    cfg = out / "mini.toml"
-    cfg.write_text(
-        '[data]\nsource = "anny"\nn = 40\nseed_female = 7\nseed_male = 8\n\n'
-        '[train]\nsexes = ["female", "male"]\ntest_fraction = 0.1\nsplit_seed = 0\n'
-        'k = 9\nridge = 0.0\npca_components = 10\n'
-    )
-    path, _ = train_from_config(cfg, out, progress=False, log=lambda *a: None)
+    path, _ = train_from_config("quick", out, progress=False, log=lambda *a: None)
     return path
 
 
 @pytest.fixture(scope="session")
 def mini_model(mini_model_path):
-    from jaxbody.model import read_model
+    from jaxbody.model.file import read_model
 
     return read_model(mini_model_path)

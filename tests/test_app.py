@@ -29,8 +29,8 @@ def chromium_path():
 
 @pytest.fixture(scope="module")
 def app(mini_model_path):
-    from jaxbody.app import BodyApp
-    from jaxbody.model import read_model
+    from jaxbody.app.server import BodyApp
+    from jaxbody.model.file import read_model
 
     models = {"female": read_model(mini_model_path), "male": read_model(mini_model_path.parent / "model-male.npz")}
     app = BodyApp(models, port=free_port(), environment_map=False)
@@ -113,7 +113,7 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
             page.get_by_role("button", name="Download OBJ").click()
         path = tmp_path / download.value.suggested_filename
         download.value.save_as(path)
-        from jaxbody.mesh_io import read_obj
+        from jaxbody.data.mesh_io import read_obj
 
         verts, faces = read_obj(path)
         assert verts.shape == (13718, 3) and faces.shape == (27420, 3)

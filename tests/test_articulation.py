@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from jaxbody.articulation import ARM_PARTS, TORSO_PART, arm_weights, articulate, rotation_matrix
+from jaxbody.deformation.articulation import ARM_PARTS, TORSO_PART, arm_weights, articulate, rotation_matrix
 
 
 @pytest.fixture(scope="module")
 def spring_arms(spring_dir, spring_mean):
-    from jaxbody.baselines import spring_facet_parts
+    from jaxbody.training.body_parts import spring_facet_parts
 
     v, f = spring_mean
     parts = spring_facet_parts(spring_dir / "body_part.obj", f)

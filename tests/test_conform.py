@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxbody.conform import conform, main_part, vertex_normals
-from jaxbody.inverse import even_subsample, population_whitening
+from jaxbody.data.mesh_graph import largest_part, vertex_normals
+from jaxbody.inverse.body import population_whitening
+from jaxbody.inverse.conform import conform
+from jaxbody.inverse.scan import even_subsample
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +58,7 @@ def test_main_part_skips_inner_parts(sphere):
     inner = trimesh.creation.icosphere(subdivisions=1, radius=0.02)
     vv = np.concatenate([v, inner.vertices])
     ff = np.concatenate([f, inner.faces + len(v)])
-    part = main_part(ff, len(vv))
+    part = largest_part(ff, len(vv))
     assert part[: len(v)].all() and not part[len(v):].any()
     # Scan points on the inner part do not pull the outer surface in.
     scan = np.concatenate([surface_points(v, f, 20000, 3), surface_points(inner.vertices, inner.faces, 5000, 4)])
@@ -79,9 +81,19 @@ def test_even_subsample_evens_out_density():
 
 
 def test_population_whitening_whitens(mini_model):
-    from jaxbody.reshape import features_of
+    from jaxbody.online.maps import features_of
 
     p = population_whitening(mini_model)
     x = np.asarray(features_of(mini_model, mini_model.train_measurements), np.float64)
     white = (x - x.mean(0)) @ p.T
     np.testing.assert_allclose(np.cov(white, rowvar=False), np.eye(x.shape[1]), atol=1e-2)  # up to its small ridge
+
+
+def test_conform_raises_when_its_solve_does_not_converge(sphere):
+    from jaxbody.errors import ConvergenceError
+
+    v, f = sphere
+    n = vertex_normals(v, f)
+    with pytest.raises(ConvergenceError, match="conform did not converge") as info:
+        conform(v - 0.004 * n, f, surface_points(v, f, 5000, 3), maxiter=1)
+    assert info.value.residual > info.value.tolerance

@@ -3,8 +3,10 @@ import shutil
 import numpy as np
 import pytest
 
-from jaxbody.dataset import BodyDataset, load_dataset, place_on_floor
-from jaxbody.spring import load_spring_folder
+from jaxbody.data.dataset import BodyDataset, load_dataset
+from jaxbody.data.mesh_graph import place_on_floor
+from jaxbody.data.spring import load_spring_folder
+from jaxbody.errors import FileFormatError
 
 
 def small_dataset(n=3, v=10):
@@ -48,20 +50,37 @@ def test_corrupt_contents_fail_hash(tmp_path):
     arrays["vertices"] = arrays["vertices"].copy()
     arrays["vertices"][0, 0, 0] += 1.0
     np.savez(path, header=np.array(header), **arrays)
-    with pytest.raises(ValueError, match="content hash"):
+    with pytest.raises(FileFormatError, match="does not match its checksum"):
         load_dataset(path)
     header = json.loads(header)
+    # An edited header (the provenance) with the old arrays is caught the same way.
+    arrays["vertices"][0, 0, 0] -= 1.0
+    edited = dict(header, provenance=dict(header["provenance"], source="edited"))
+    np.savez(path, header=np.array(json.dumps(edited)), **arrays)
+    with pytest.raises(FileFormatError, match="does not match its checksum"):
+        load_dataset(path)
     header["format_version"] = 99
     np.savez(path, header=np.array(json.dumps(header)), **arrays)
-    with pytest.raises(ValueError, match="format version 99"):
+    with pytest.raises(FileFormatError, match="format version 99"):
         load_dataset(path)
 
 
 def test_not_a_dataset(tmp_path):
     p = tmp_path / "x.npz"
     np.savez(p, a=np.zeros(3))
-    with pytest.raises(ValueError, match="not a jaxbody dataset"):
+    with pytest.raises(FileFormatError, match="not a jaxbody.BodyDataset file"):
         load_dataset(p)
+    np.save(tmp_path / "bare.npy", np.zeros(3))
+    (tmp_path / "bare.npz").write_bytes((tmp_path / "bare.npy").read_bytes())
+    with pytest.raises(FileFormatError, match="bare array"):
+        load_dataset(tmp_path / "bare.npz")
+    np.savez(p, header=np.array([1, 2]), a=np.array([object()], dtype=object))
+    with pytest.raises(FileFormatError, match="not a readable") as info:
+        load_dataset(p)
+    assert "allow_pickle" not in str(info.value)
+    (tmp_path / "rand.npz").write_bytes(np.random.default_rng(0).bytes(4000))
+    with pytest.raises(FileFormatError, match="truncated or corrupt"):
+        load_dataset(tmp_path / "rand.npz")
     with pytest.raises(FileNotFoundError):
         load_dataset(tmp_path / "missing.npz")
 
@@ -131,7 +150,7 @@ def test_spring_folder_errors(tmp_path):
 
 
 def test_obj_reader_rejects_quads_and_nan(tmp_path):
-    from jaxbody.mesh_io import read_obj
+    from jaxbody.data.mesh_io import read_obj
 
     p = tmp_path / "q.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
@@ -144,7 +163,7 @@ def test_obj_reader_rejects_quads_and_nan(tmp_path):
 
 @pytest.mark.slow
 def test_synth_deterministic_and_sane(mini_female, tmp_path):
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
 
     again = synthesize("female", 20, seed=123, progress=False)
     np.testing.assert_array_equal(again.vertices, mini_female.vertices)
@@ -159,12 +178,14 @@ def test_synth_deterministic_and_sane(mini_female, tmp_path):
 
 
 def test_synth_argument_errors():
-    from jaxbody.synth import sample_parameters
+    from jaxbody.data.synth import sample_parameters
 
     with pytest.raises(ValueError, match="sex"):
         sample_parameters("other", 3, 0)
-    with pytest.raises(ValueError, match="at least 1"):
+    with pytest.raises(ValueError, match="from 1 to"):
         sample_parameters("female", 0, 0)
+    with pytest.raises(ValueError, match="from 1 to"):
+        sample_parameters("female", 10**9, 0)
     pheno, local = sample_parameters("female", 500, 0)
     assert (pheno[:, 0] == 1.0).all()  # Anny's gender 1.0 is female
     assert (np.abs(local) <= 1).all() and (pheno[:, 2:] >= 0).all() and (pheno[:, 2:] <= 1).all()

@@ -4,8 +4,8 @@ import pytest
 
 @pytest.fixture(scope="module")
 def mini_setup(mini_model_path):
-    from jaxbody.model import read_model
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
+    from jaxbody.model.file import read_model
 
     female = read_model(mini_model_path)
     male = read_model(mini_model_path.parent / "model-male.npz")
@@ -15,7 +15,7 @@ def mini_setup(mini_model_path):
 
 @pytest.mark.slow
 def test_run_evaluation_miniature(mini_setup, tmp_path):
-    from jaxbody.evaluation import run_evaluation
+    from jaxbody.evaluation.report import run_evaluation
 
     models, data = mini_setup
     path = run_evaluation(models, data, tmp_path, n_train=10, n_refine=2, log=lambda *a: None)
@@ -34,22 +34,38 @@ def test_run_evaluation_miniature(mini_setup, tmp_path):
 
 
 @pytest.mark.slow
+def test_refine_raises_when_it_does_not_converge(mini_setup):
+    from jaxbody.errors import ConvergenceError
+    from jaxbody.online.refine import refine
+
+    models, _ = mini_setup
+    model = models["female"]
+    target = np.asarray(model.test_measurements[0]) + 30.0  # far from the start: one step cannot reach it
+    with pytest.raises(ConvergenceError, match="refine did not converge") as info:
+        refine(model, target, max_steps=1)
+    assert info.value.residual > 1.0
+    result = refine(model, target, max_steps=1, throw=False)
+    assert not result.converged and result.residual > 1.0
+
+
+@pytest.mark.slow
 def test_refinement_matches_measurements(mini_setup):
-    from jaxbody.evaluation import measure_many, rebuild, test_split
-    from jaxbody.refine import refine
+    from jaxbody.evaluation.experiments import rebuild, test_split
+    from jaxbody.measurements.measure import measure_batch
+    from jaxbody.online.refine import refine
 
     models, data = mini_setup
     model = models["female"]
     test = test_split(model, data["female"])
-    truth = measure_many(model, test.vertices[:1])[0]
-    before = np.abs(measure_many(model, rebuild(model, truth[None], "rfe"))[0] - truth)[1:].mean()
+    truth = measure_batch(model.definition, test.vertices[:1])[0]
+    before = np.abs(measure_batch(model.definition, rebuild(model, truth[None], "rfe"))[0] - truth)[1:].mean()
     r = refine(model, truth)
-    after = np.abs(measure_many(model, np.asarray(r.vertices)[None])[0] - truth)[1:].mean()
+    after = np.abs(measure_batch(model.definition, np.asarray(r.vertices)[None])[0] - truth)[1:].mean()
     assert r.converged and after < 1.0 and after < before
 
 
 def test_test_split_checks_hash(mini_setup):
-    from jaxbody.evaluation import test_split
+    from jaxbody.evaluation.experiments import test_split
 
     models, data = mini_setup
     with pytest.raises(ValueError, match="not the one"):

@@ -3,8 +3,10 @@ import json
 import numpy as np
 import pytest
 
-from jaxbody.inverse import ScanError, check_scan, fit_scan, upright_rotations
-from jaxbody.measure import MEASUREMENT_NAMES
+from jaxbody.errors import ConvergenceError
+from jaxbody.inverse.fit import fit_scan
+from jaxbody.inverse.scan import ScanError, check_scan, upright_rotations
+from jaxbody.measurements import MEASUREMENT_NAMES
 
 
 def body_like_points(n=3000, seed=0):
@@ -61,9 +63,10 @@ def test_upright_rotations():
 
 @pytest.fixture(scope="module")
 def scanned(mini_model_path):
-    from jaxbody.evaluation import measure_many, test_split
-    from jaxbody.model import read_model
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
+    from jaxbody.evaluation.experiments import test_split
+    from jaxbody.measurements.measure import measure_batch
+    from jaxbody.model.file import read_model
 
     model = read_model(mini_model_path)
     test = test_split(model, synthesize("female", 40, 7, progress=False))
@@ -72,7 +75,7 @@ def scanned(mini_model_path):
     r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
     t = np.array([0.3, -1.2, 0.05])
     scan = v @ r.T + t + np.random.default_rng(0).normal(size=v.shape) * 0.002
-    return model, scan, v @ r.T + t, measure_many(model, test.vertices[:1])[0]
+    return model, scan, v @ r.T + t, measure_batch(model.definition, test.vertices[:1])[0]
 
 
 @pytest.mark.slow
@@ -97,10 +100,11 @@ def test_fit_scan_end_to_end(scanned):
 
 @pytest.mark.slow
 def test_fit_scan_reports_non_convergence(mini_model_path):
-    from jaxbody.model import read_model
+    from jaxbody.model.file import read_model
 
-    with pytest.raises(ScanError, match="did not converge"):
+    with pytest.raises(ConvergenceError, match="fit_scan did not converge") as info:
         fit_scan(read_model(mini_model_path), body_like_points(), rounds=3)
+    assert info.value.solve == "fit_scan" and info.value.residual > 0
 
 
 @pytest.mark.slow
@@ -143,9 +147,9 @@ def test_fit_scan_follows_turned_arms(scanned):
     """A scan whose arms are held at another angle: the fit turns the model's arms to match."""
     import jax.numpy as jnp
 
-    from jaxbody.articulation import articulate
-    from jaxbody.evaluation import test_split
-    from jaxbody.synth import synthesize
+    from jaxbody.data.synth import synthesize
+    from jaxbody.deformation.articulation import articulate
+    from jaxbody.evaluation.experiments import test_split
 
     model, _, _, truth = scanned
 

@@ -3,16 +3,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxbody.measure import (
-    MEASUREMENT_NAMES,
-    MeasurementDefinition,
-    closed_surface,
-    enclosed_volume,
-    load_definition,
-    measure,
-    measure_batch,
-)
-from jaxbody.spring import parse_control_points, read_control_points
+from jaxbody.data.mesh_graph import closed_surface
+from jaxbody.errors import FileFormatError
+from jaxbody.measurements import MEASUREMENT_NAMES, MeasurementDefinition, load_definition, measure, measure_batch
+from jaxbody.measurements.control_points import parse_control_points, read_control_points
+from jaxbody.measurements.definition import read_definition, save_definition
+from jaxbody.measurements.measure import enclosed_volume
 
 from .conftest import cylinder
 
@@ -93,7 +89,7 @@ def test_spring_control_points_match_numpy(spring_dir, spring_mean):
     d = read_control_points(spring_dir / "body_control_points.txt", f, v)
     got = np.asarray(measure(d, v))
     raw = parse_control_points(spring_dir / "body_control_points.txt")
-    from jaxbody.spring import RELEASE_NAMES
+    from jaxbody.measurements.control_points import RELEASE_NAMES
 
     for name, rows in raw.items():
         pts = np.array([sum(w * v[i] for i, w in zip(idx, ws)) for idx, ws in rows])
@@ -164,8 +160,21 @@ def test_load_definition_errors(tmp_path):
         load_definition(tmp_path / "nope.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="not a readable"):
+    with pytest.raises(FileFormatError, match="truncated or corrupt"):
         load_definition(bad)
+    d = load_definition("anny")
+    good = tmp_path / "d.npz"
+    save_definition(d, good)
+    assert read_definition(good).n_vertices == d.n_vertices
+    import json
+
+    with np.load(good) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    header["density"] = 1.0  # an edited header fails the checksum that covers it
+    np.savez(good, header=np.array(json.dumps(header)), **arrays)
+    with pytest.raises(FileFormatError, match="checksum"):
+        load_definition(good)
 
 
 def test_load_control_point_file(spring_dir, spring_mean):
@@ -201,7 +210,7 @@ def test_mirror_symmetry(mini_female):
 
     from scipy.spatial import cKDTree
 
-    from jaxbody.synth import mean_body
+    from jaxbody.data.synth import mean_body
 
     d = load_definition("anny")
     t = mean_body("female")

@@ -7,14 +7,31 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxbody.deformation import deformation_gradients, deformation_gradients_batch, facet_frames
-from jaxbody.mapping import fit_facet_maps
-from jaxbody.selector import rfe_masks
-from jaxbody.solve import make_solver, normal_matrix, right_hand_side, solve_displacements, vertices_from_deformations
+from jaxbody.deformation.gradients import deformation_gradients, deformation_gradients_batch, facet_frames
+from jaxbody.deformation.vertex_solve import (
+    make_solver,
+    normal_matrix,
+    right_hand_side,
+    solve_displacements,
+    vertices_from_deformations,
+)
+from jaxbody.errors import ConvergenceError
+from jaxbody.training.facet_maps import fit_facet_maps
+from jaxbody.training.selector import rfe_masks
+
+from .conftest import cylinder, icosphere
 
 
-def test_deformation_known_answers(spring_mean):
-    v, f = spring_mean
+@pytest.fixture(params=["icosphere", "cylinder", "spring"])
+def oracle_mesh(request):
+    """The numeric oracles run on meshes the suite builds, and on the SPRING mean mesh where ../shared has it."""
+    if request.param == "spring":
+        return request.getfixturevalue("spring_mean")
+    return icosphere(4) if request.param == "icosphere" else cylinder(n=48, rings=24)
+
+
+def test_deformation_known_answers(oracle_mesh):
+    v, f = oracle_mesh
     v = v.astype(np.float32)
     inv = jnp.linalg.inv(facet_frames(jnp.asarray(v), jnp.asarray(f)))
     q = np.asarray(deformation_gradients(jnp.asarray(v), inv, jnp.asarray(f)))
@@ -25,10 +42,10 @@ def test_deformation_known_answers(spring_mean):
     np.testing.assert_allclose(np.median(q2, axis=0), a, atol=2e-3)
 
 
-def test_cg_matches_sparse_lu(spring_mean):
+def test_cg_matches_sparse_lu(oracle_mesh):
     import scipy.sparse.linalg as spla
 
-    v, f = spring_mean
+    v, f = oracle_mesh
     solver = make_solver(v, f)
     rng = np.random.default_rng(0)
     q = np.eye(3) + 0.05 * rng.normal(size=(len(f), 3, 3))
@@ -42,12 +59,54 @@ def test_cg_matches_sparse_lu(spring_mean):
     np.testing.assert_allclose(np.asarray(d), ref, atol=1e-7)
 
 
-def test_float32_residual_reported(spring_mean):
-    v, f = spring_mean
+def test_float32_residual_reported(oracle_mesh):
+    v, f = oracle_mesh
     solver = make_solver(v, f)
     q = np.eye(3) * 1.05 + np.zeros((len(f), 3, 3))
-    _, res = vertices_from_deformations(solver, jnp.asarray(q, jnp.float32), tol=1e-6)
+    out, res = vertices_from_deformations(solver, jnp.asarray(q, jnp.float32), tol=1e-6)
     assert 0 < res < 1e-4
+    assert isinstance(out, jnp.ndarray) and out.dtype == jnp.float32
+
+
+def test_vertex_solve_raises_when_it_does_not_converge():
+    v, f = icosphere(4)
+    solver = make_solver(v, f)
+    q = np.eye(3) + 0.05 * np.random.default_rng(1).normal(size=(len(f), 3, 3))
+    rhs = right_hand_side(solver, jnp.asarray(q - np.eye(3), jnp.float32))
+    with pytest.raises(ConvergenceError, match="vertex solve did not converge") as info:
+        solve_displacements(solver, rhs, maxiter=2)
+    assert info.value.solve == "vertex solve" and info.value.residual > info.value.tolerance
+    _, res = solve_displacements(solver, rhs, maxiter=2, throw=False)  # reported, not raised
+    assert res == pytest.approx(info.value.residual, rel=1e-5)
+    for float64 in (False, True):  # one return type whatever the precision
+        d, _ = solve_displacements(solver, rhs, float64=float64)
+        assert isinstance(d, jnp.ndarray) and d.dtype == jnp.float32
+
+
+def test_collapse_raises_when_it_does_not_converge():
+    from jaxbody.training.collapse import collapse
+
+    v, f = icosphere(3)
+    solver = make_solver(v, f)
+    rng = np.random.default_rng(2)
+    w = 0.01 * rng.normal(size=(len(f), 3, 9)).astype(np.float32)
+    q0 = (np.eye(3).reshape(1, 9) + 0.01 * rng.normal(size=(len(f), 9))).astype(np.float32)
+    with pytest.raises(ConvergenceError, match="vertex solve"):
+        collapse(solver, w, q0, maxiter=3)
+    basis = collapse(solver, w, q0)
+    assert basis.shape == (len(v), 3, 4) and basis.dtype == np.float32
+
+
+def test_round_trip_on_a_built_mesh():
+    """Deformation gradients of a deformed icosphere, solved back to vertices, give the deformed mesh."""
+    v, f = icosphere(4)
+    target = v * [1.3, 0.8, 1.1]
+    target[:, 0] += 0.2 * target[:, 2] ** 2  # a bend: not one affine map
+    solver = make_solver(v, f)
+    q = deformation_gradients_batch(target[None], v, f)[0]
+    out, res = vertices_from_deformations(solver, jnp.asarray(q), tol=1e-10, float64=True)
+    out = np.asarray(out) + (target.mean(0) - np.asarray(out).mean(0))
+    assert res < 1e-6 and np.abs(out - target).max() < 1e-5
 
 
 @pytest.mark.slow
@@ -102,7 +161,7 @@ def test_facet_maps_match_lstsq():
 def test_global_baseline_matches_sklearn_pca():
     from sklearn.decomposition import PCA
 
-    from jaxbody.baselines import fit_global
+    from jaxbody.training.global_map import fit_global
 
     rng = np.random.default_rng(3)
     n, f, d = 60, 40, 19
@@ -119,7 +178,7 @@ def test_global_baseline_matches_sklearn_pca():
 
 
 def test_spring_parts_on_spring_topology(spring_dir, spring_mean):
-    from jaxbody.baselines import part_masks, spring_facet_parts
+    from jaxbody.training.body_parts import part_masks, spring_facet_parts
 
     _, f = spring_mean
     parts = spring_facet_parts(spring_dir / "body_part.obj", f)
@@ -129,7 +188,7 @@ def test_spring_parts_on_spring_topology(spring_dir, spring_mean):
 
 
 def test_part_config_errors(tmp_path):
-    from jaxbody.baselines import part_config
+    from jaxbody.training.body_parts import part_config
 
     bad = tmp_path / "p.toml"
     bad.write_text('[parts.head]\nmeasurements = ["hat_size"]\nreason = "x"\n')
@@ -141,8 +200,8 @@ def test_part_config_errors(tmp_path):
 
 @pytest.mark.slow
 def test_anny_parts(mini_female):
-    from jaxbody.baselines import anny_facet_parts
-    from jaxbody.synth import anny_model
+    from jaxbody.data.synth import anny_model
+    from jaxbody.training.body_parts import anny_facet_parts
 
     m = anny_model()
     parts = anny_facet_parts(mini_female.faces, list(m.bone_labels), m.vertex_bone_indices.numpy(),
@@ -152,7 +211,8 @@ def test_anny_parts(mini_female):
 
 @pytest.mark.slow
 def test_collapsed_equals_reference(mini_model):
-    from jaxbody.reshape import features_of, reshape_vertices, reshape_vertices_reference
+    from jaxbody.online.maps import features_of, reshape_vertices
+    from jaxbody.online.reshape import reshape_vertices_reference
 
     x = features_of(mini_model, mini_model.test_measurements[0])
     for method in ("rfe", "spring", "global"):
@@ -163,7 +223,8 @@ def test_collapsed_equals_reference(mini_model):
 
 @pytest.mark.slow
 def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
-    from jaxbody.model import load_model, read_model
+    from jaxbody.errors import FileFormatError
+    from jaxbody.model.file import FORMAT_VERSION, load_model, read_model
 
     m = read_model(mini_model_path)
     assert m.sex == "female" and m.masks.shape == (27420, 19) and (np.asarray(m.masks).sum(1) == 9).all()
@@ -187,12 +248,42 @@ def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
         read_model(tmp_path / "c.npz")
     header["format_version"] = 0
     np.savez(tmp_path / "v.npz", header=np.array(json.dumps(header)), **arrays)
-    with pytest.raises(ValueError, match="format version 0"):
+    with pytest.raises(FileFormatError, match="format version 0"):
         read_model(tmp_path / "v.npz")
+    arrays["template"] = arrays["template"] - 1e-3
+    header["format_version"] = FORMAT_VERSION
+    # An edited header (another sex, another density) fails the checksum, which covers it.
+    for edit in (dict(sex="male"), dict(definition=dict(header["definition"], density=1.0))):
+        np.savez(tmp_path / "h.npz", header=np.array(json.dumps(dict(header, **edit))), **arrays)
+        with pytest.raises(FileFormatError, match="checksum"):
+            read_model(tmp_path / "h.npz")
+    # With the checksum recomputed, every field is still checked: NaN, shapes, missing arrays, header types.
+    from jaxbody.data.container import digest
+
+    def forged(name, **changes):
+        a = {k: v for k, v in {**arrays, **changes}.items() if v is not None}
+        h = dict(header, sha256=None)
+        h["sha256"] = digest(a, h)
+        np.savez(tmp_path / name, header=np.array(json.dumps(h)), **a)
+        return tmp_path / name
+
+    bad_basis = arrays["rfe.basis"].copy()
+    bad_basis[0, 0, 0] = np.nan
+    with pytest.raises(FileFormatError, match="NaN"):
+        read_model(forged("nan.npz", **{"rfe.basis": bad_basis}))
+    with pytest.raises(FileFormatError, match="missing arrays"):
+        read_model(forged("missing.npz", residual_modes=None))
+    with pytest.raises(FileFormatError, match="shape"):
+        read_model(forged("shape.npz", masks=arrays["masks"][:10]))
+    np.savez(tmp_path / "list.npz", header=np.array(json.dumps([1, 2])), **arrays)
+    with pytest.raises(FileFormatError, match="JSON object"):
+        read_model(tmp_path / "list.npz")
+    with pytest.raises(TypeError, match="file path"):
+        load_model(123)
 
 
 def test_default_model_missing(tmp_path, monkeypatch):
-    from jaxbody.model import load_model
+    from jaxbody.model.file import load_model
 
     monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="jaxbody train"):
@@ -201,8 +292,8 @@ def test_default_model_missing(tmp_path, monkeypatch):
 
 _SHARD_SCRIPT = """
 import numpy as np, jax
-from jaxbody.selector import rfe_masks
-from jaxbody.mapping import fit_facet_maps
+from jaxbody.training.selector import rfe_masks
+from jaxbody.training.facet_maps import fit_facet_maps
 rng = np.random.default_rng(5)
 x = rng.normal(size=(60, 19)); x = (x - x.mean(0)) / x.std(0)
 q = rng.normal(size=(60, 103, 3, 3)).astype(np.float32)

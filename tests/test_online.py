@@ -3,9 +3,10 @@ import json
 import numpy as np
 import pytest
 
-from jaxbody.imputer import Imputer
-from jaxbody.measure import MEASUREMENT_NAMES
-from jaxbody.units import check_plausible, parse_assignments
+from jaxbody.errors import ConvergenceError
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.measurements.units import check_plausible, parse_assignments
+from jaxbody.online.imputer import Imputer
 
 
 @pytest.fixture(scope="module")
@@ -125,15 +126,18 @@ def test_cli_reshape_and_impute(mini_model_path, tmp_path, capsys):
     assert "weight" in res["imputed"] and "height" not in res["imputed"]
 
 
-def test_imputer_batch_equals_single_and_warns(gaussian):
+def test_imputer_batch_equals_single_and_raises(gaussian):
     x, imp, _ = gaussian
     q = np.where(np.arange(19) < 3, x[:4], np.nan)
     batch = imp.impute(q)
     for i in range(4):
         one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])})
         np.testing.assert_allclose([one[k] for k in MEASUREMENT_NAMES], batch[i], rtol=1e-9, atol=1e-6)
-    with pytest.warns(RuntimeWarning, match="did not converge in 2 sweeps"):
-        imp.impute(q, max_iter=2, tol=0.0)
+    with pytest.raises(ConvergenceError, match="imputer did not converge") as info:
+        imp.impute(q, max_iter=1, tol=0.0)
+    assert info.value.residual > 0.0
+    loose = imp.impute(q, max_iter=1, tol=0.0, throw=False)  # what it reached, not raised
+    assert np.isfinite(loose).all()
     assert imp.impute(np.zeros((0, 19))).shape == (0, 19)
 
 
@@ -158,7 +162,7 @@ def test_demo_retrains_an_outdated_cache(mini_model_path, tmp_path, monkeypatch,
     import json
     import shutil
 
-    import jaxbody.train
+    import jaxbody.training.pipeline
     from jaxbody.cli import main
 
     cache = tmp_path / "cache"
@@ -176,7 +180,7 @@ def test_demo_retrains_an_outdated_cache(mini_model_path, tmp_path, monkeypatch,
         for sex in ("female", "male"):
             shutil.copy(mini_model_path.parent / f"model-{sex}.npz", cache / f"model-{sex}.npz")
 
-    monkeypatch.setattr(jaxbody.train, "train_from_config", train_from_config)
+    monkeypatch.setattr(jaxbody.training.pipeline, "train_from_config", train_from_config)
     monkeypatch.setenv("JAXBODY_CACHE", str(cache))
     assert main(["demo", "--out-dir", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from jaxbody.residual import residual_modes
+from jaxbody.training.residual import residual_modes
 
 
 def population(n=60, v=50, d=4, seed=0):
@@ -76,10 +76,10 @@ def test_model_carries_its_modes(mini_model):
     """The trained model's modes span the training bodies' residual about their own RFE body."""
     import jax.numpy as jnp
 
-    from jaxbody.measure import measure_batch
-    from jaxbody.reshape import features_of
-    from jaxbody.synth import synthesize
-    from jaxbody.train import split
+    from jaxbody.data.synth import synthesize
+    from jaxbody.measurements import measure_batch
+    from jaxbody.online.maps import features_of
+    from jaxbody.training.pipeline import split
 
     ds = synthesize("female", 40, 7, progress=False)  # the mini model's training data (conftest)
     tr, _ = split(40, 0.1, 0)

@@ -1,0 +1,10 @@
+"""The interactive app (the paper's Fig. 2) in the browser, with viser: ``jaxbody app``.
+
+:class:`BodyApp` (:mod:`.server`) serves the body in the centre, an input form
+with prediction (MICE) and uncertainty, and the 19 sliders, each browser tab
+with its own state.
+"""
+
+from jaxbody.app.server import BodyApp
+
+__all__ = ["BodyApp"]

@@ -1,1 +1,0 @@
-"""Shipped measurement definitions (data files) and the scripts that derive them."""

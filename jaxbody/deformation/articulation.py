@@ -1,0 +1,99 @@
+"""Arm articulation: the one pose freedom of the inverse fit.
+
+The model's bodies all stand in the training pose. A scan rarely holds its
+arms at exactly that angle, and a shape space cannot turn an arm: each arm is
+therefore also rotated, as one rigid piece, about its shoulder,
+
+    v_i <- v_i + a_i (R(theta) (v_i - c) + c - v_i),
+
+with a_i in [0, 1] the vertex's share of the arm (1 on it, 0 on the body,
+blended across the shoulder so the surface stays whole) and c the centre of
+the shoulder ring, the loop where arm and torso meet (so it moves with the
+body's shape). Both come from the topology's 16-part facet labelling
+(:mod:`jaxbody.training.body_parts`), which every training source has.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+from jaxtyping import Array, Float
+
+from jaxbody.data.mesh_graph import laplacian
+
+__all__ = ["arm_weights", "articulate", "articulate_about", "rotation_matrix", "ARM_PARTS", "TORSO_PART"]
+
+# Facet part indices (jaxbody.training.body_parts: 4 + 2 k + side): upper arm, forearm, hand per side.
+ARM_PARTS = ((4, 6, 8), (5, 7, 9))
+TORSO_PART = 1  # the chest part, which the upper arms join
+BLEND_STEPS = 6  # rounds of neighbour averaging that soften the shoulder seam
+
+
+def arm_weights(faces: np.ndarray, facet_parts: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-vertex arm shares and shoulder rings of a topology.
+
+    Args:
+        faces: (F, 3) triangles.
+        facet_parts: (F,) part index of each facet (16 parts, see ARM_PARTS).
+        n_vertices: V.
+
+    Returns:
+        (2, V) float32 arm shares a (left, right), and (2, V) float32 ring
+        weights r (each row sums to 1; r @ vertices is the shoulder centre).
+    """
+    faces = np.asarray(faces, np.int64)
+    facet_parts = np.asarray(facet_parts)
+    if facet_parts.shape != (len(faces),):
+        raise ValueError(f"facet_parts must have one entry per face ({len(faces)}), got {facet_parts.shape}")
+    incidence = sp.coo_matrix((np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))),
+                              shape=(n_vertices, len(faces))).tocsr()
+    degree = np.maximum(np.asarray(incidence.sum(1)).ravel(), 1.0)
+    lap = laplacian(faces, n_vertices)
+    degree_v = lap.diagonal()
+    adj = sp.diags(1.0 / np.maximum(degree_v, 1.0)) @ (sp.diags(degree_v) - lap)  # row-normalized A = D - L
+    torso = incidence @ (facet_parts == TORSO_PART).astype(np.float64) > 0
+    shares, rings = [], []
+    for parts in ARM_PARTS:
+        on_arm = np.isin(facet_parts, parts).astype(np.float64)
+        if not on_arm.any():
+            raise ValueError(f"no facet carries the arm parts {parts}: the topology's part labels lack arms")
+        a = incidence @ on_arm / degree  # 1 inside the arm, a fraction on its border
+        ring = (a > 0) & torso
+        if not ring.any():
+            raise ValueError(f"the arm parts {parts} do not meet the torso part {TORSO_PART}")
+        for _ in range(BLEND_STEPS):
+            a = 0.5 * a + 0.5 * (adj @ a)
+        shares.append(a)
+        rings.append(ring / ring.sum())
+    return np.asarray(shares, np.float32), np.asarray(rings, np.float32)
+
+
+def rotation_matrix(w: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """Rodrigues: the rotation matrix of rotation vector w (radians), smooth at 0."""
+    theta2 = jnp.sum(w * w)
+    theta = jnp.sqrt(theta2 + 1e-24)
+    k = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    a = jnp.where(theta2 > 1e-12, jnp.sin(theta) / theta, 1.0 - theta2 / 6)
+    b = jnp.where(theta2 > 1e-12, (1 - jnp.cos(theta)) / theta2, 0.5 - theta2 / 24)
+    return jnp.eye(3) + a * k + b * (k @ k)
+
+
+def articulate(
+    vertices: Float[Array, "V 3"], shares: Float[Array, "2 V"], rings: Float[Array, "2 V"],
+    theta: Float[Array, "2 3"],
+) -> Float[Array, "V 3"]:
+    """The body with each arm turned by rotation vector theta[s] (radians) about its shoulder centre."""
+    return articulate_about(vertices, shares, rings @ vertices, theta)
+
+
+def articulate_about(
+    vertices: Float[Array, "P 3"], shares: Float[Array, "2 P"], centres: Float[Array, "2 3"],
+    theta: Float[Array, "2 3"],
+) -> Float[Array, "P 3"]:
+    """:func:`articulate` for any subset of a body's vertices, given its shoulder centres."""
+    out = vertices
+    for s in range(2):
+        turned = (vertices - centres[s]) @ rotation_matrix(theta[s]).T + centres[s]
+        out = out + shares[s][:, None] * (turned - vertices)
+    return out

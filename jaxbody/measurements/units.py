@@ -1,0 +1,72 @@
+"""Values with units at the command line, and plausibility checks of measurements.
+
+The Python API takes mm and kg. The CLI takes ``NAME=VALUE[UNIT]`` with units
+mm, cm, m, in (lengths) and kg, lb (weight), and converts.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+
+__all__ = ["parse_assignments", "check_plausible", "LENGTH_UNITS", "WEIGHT_UNITS"]
+
+LENGTH_UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
+WEIGHT_UNITS = {"kg": 1.0, "lb": 0.45359237}
+_PAIR = re.compile(r"^([a-z_]+)=([-+0-9.eE]+|nan|inf)([a-z]*)$")
+
+
+def parse_assignments(items: list[str]) -> dict[str, float]:
+    """['height=170cm', 'weight=65kg', 'chest=36in'] -> {'height': 1700.0, 'weight': 65.0, 'chest': 914.4}."""
+    out: dict[str, float] = {}
+    for item in items:
+        m = _PAIR.match(item.strip().lower())
+        if not m:
+            raise ValueError(f"cannot read {item!r}: write NAME=VALUE with a unit, e.g. height=170cm or weight=65kg")
+        name, value, unit = m.groups()
+        if name not in MEASUREMENT_NAMES:
+            raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
+        table = WEIGHT_UNITS if name == "weight" else LENGTH_UNITS
+        if unit == "":
+            raise ValueError(f"{item!r} has no unit: add one of {', '.join(table)} (e.g. {name}=170cm)")
+        if unit not in table:
+            kind = "weight" if name == "weight" else "length"
+            raise ValueError(f"{item!r}: {unit!r} is not a {kind} unit; use one of {', '.join(table)}")
+        if name in out:
+            raise ValueError(f"{name} is given twice")
+        out[name] = float(value) * table[unit]
+    return out
+
+
+def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
+    """Reject unknown names, NaN/inf and values beyond mean +- n_std std of the training population.
+
+    values: {name: value} or {name: array of values}; the first bad value is reported.
+    """
+    for name, vals in values.items():
+        if name not in MEASUREMENT_NAMES:
+            raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
+        vals = np.atleast_1d(np.asarray(vals, np.float64))
+        i = MEASUREMENT_NAMES.index(name)
+        lo, hi = float(mean[i] - n_std * std[i]), float(mean[i] + n_std * std[i])
+        bad = ~np.isfinite(vals) | (vals < lo) | (vals > hi)
+        if not bad.any():
+            continue
+        v = float(vals[np.argmax(bad)])
+        if not np.isfinite(v):
+            raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
+        unit = "kg" if name == "weight" else "mm"
+        hint = ""
+        for factor, what in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
+            if name != "weight" and lo <= v * factor <= hi:
+                hint = f" (is it in {what}? {v} {what} is {v * factor:.0f} mm)"
+                break
+        if name == "weight" and lo <= v * 0.45359237 <= hi:
+            hint = f" (is it in lb? {v} lb is {v * 0.45359237:.1f} kg)"
+        raise ValueError(
+            f"{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
+            f"(training mean +- {n_std:g} std){hint}"
+        )

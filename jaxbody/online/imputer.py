@@ -1,0 +1,256 @@
+"""The Imputer: multivariate imputation by chained equations (MICE), in JAX.
+
+Each missing measurement is regressed linearly (with intercept) on all the
+others, fitted on the training table plus the query row with its current
+imputed values; the missing entries are updated one after another, and the
+imputation is the sweep's fixed point. Known values are never altered.
+
+Body measurements are highly collinear (the synthesized ones more so), so
+plain sweeps contract slowly, and more slowly the fewer the rows. The
+deterministic path therefore starts at the conditional Gaussian mean of the
+missing given the known (which the fixed point lies next to: only the query's
+own row in the regressions differs) and solves sweep(z) = z by Newton's method
+(the sweep's 19 x 19 Jacobian by forward-mode autodiff): a handful of steps,
+whatever the conditioning. The result is still the chained equations' fixed
+point, checked by one more sweep.
+
+For one query the regressions need only the (D + 1)^2 sufficient statistics
+of the training table plus the query's own outer product, a rank-one change:
+with the inverse of each variable's training-only system precomputed at fit
+time, each update is a Sherman-Morrison correction, O(D^2) instead of a fresh
+O(D^3) solve. A whole run is jit-compiled and vmap-ed over queries.
+
+With ``draws=m``, each of m runs adds to every update a draw of the
+regression's residual noise (MICE's "norm" predictive draw); the m completed
+rows are pooled with Rubin's rules: the estimate is their mean and the spread
+sqrt((1 + 1/m) B), B the between-draw variance (a single query's imputation
+has no within-draw variance).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from jaxbody.errors import ConvergenceError
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.precision import float64
+
+__all__ = ["Imputer", "as_table"]
+
+D = len(MEASUREMENT_NAMES)
+
+
+def as_table(table) -> np.ndarray:
+    """An (n, 19) float64 array from an array in MEASUREMENT_NAMES order or a {name: column} mapping."""
+    if isinstance(table, Mapping):
+        unknown = sorted(set(table) - set(MEASUREMENT_NAMES))
+        missing = sorted(set(MEASUREMENT_NAMES) - set(table))
+        if unknown or missing:
+            raise ValueError(f"a table mapping needs exactly the 19 keys; unknown {unknown}, missing {missing}")
+        table = np.column_stack([np.asarray(table[k], np.float64) for k in MEASUREMENT_NAMES])
+    table = np.asarray(table, np.float64)
+    if table.ndim != 2 or table.shape[1] != D:
+        raise ValueError(f"a table must have shape (n, 19), got {table.shape}")
+    return table
+
+
+class Imputer(eqx.Module):
+    """Chained-equation imputer fitted on a complete (n, 19) table (mm, kg).
+
+    Attributes:
+        mean, std: (19,) per-measurement statistics of the table.
+        gram: (20, 20) sum over rows of [z, 1][z, 1]^T, z the standardized row.
+        inverses: (19, 20, 20) inverse of the system regressing variable j on
+            the others (and the intercept), training rows only.
+        n: number of rows.
+    """
+
+    mean: Float[Array, "19"]
+    std: Float[Array, "19"]
+    gram: Float[Array, "20 20"]
+    inverses: Float[Array, "19 20 20"]
+    n: int = eqx.field(static=True)
+
+    @staticmethod
+    def fit(table) -> "Imputer":
+        t = as_table(table)
+        if len(t) < D + 2:
+            raise ValueError(f"fitting needs at least {D + 2} complete rows, got {len(t)}")
+        if not np.isfinite(t).all():
+            raise ValueError("the table has NaN or infinite entries: fit on complete rows only")
+        mean, std = t.mean(0), t.std(0)
+        if (std <= 0).any():
+            constant = [MEASUREMENT_NAMES[i] for i in np.nonzero(std <= 0)[0]]
+            raise ValueError(f"constant columns cannot be regressed: {constant}")
+        z = np.column_stack([(t - mean) / std, np.ones(len(t))])
+        gram = z.T @ z
+        masks = 1.0 - np.eye(D + 1)[:D]  # (D, D + 1): every column but j
+        systems = gram[None] * masks[:, :, None] * masks[:, None, :] + np.eye(D + 1)[None] * (1.0 - masks)[:, None]
+        corr = np.corrcoef(t, rowvar=False)
+        dup = np.argwhere(np.triu(np.abs(corr) > 1 - 1e-9, 1))
+        if len(dup) or np.linalg.cond(systems).max() > 1e12:
+            pair = f" ({MEASUREMENT_NAMES[dup[0][0]]} and {MEASUREMENT_NAMES[dup[0][1]]} are the same column up to " \
+                   "scale)" if len(dup) else ""
+            raise ValueError(f"the table's columns are linearly dependent{pair}: each measurement must carry "
+                             "information of its own; check the table's columns")
+        # Kept as float64 numpy: the chained equations run in float64 (see impute).
+        return Imputer(mean, std, gram, np.linalg.inv(systems), len(t))
+
+    def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 50, tol: float = 1e-5,
+               throw: bool = True):
+        """Fill the missing measurements.
+
+        Args:
+            known: a dict {name: value} for one person (returns a dict of all 19),
+                or an (m, 19) array with NaN for the unknowns (returns (m, 19)).
+            draws: None for the deterministic imputation; m >= 2 for m stochastic
+                imputations pooled by Rubin's rules, returning (estimate, spread).
+            max_iter: most Newton steps on the chained equations' fixed point.
+            tol: stop when the last Newton step and a sweep's change at the
+                answer are both below tol, in standardized units (1e-5 is about
+                1e-3 mm).
+            throw: a deterministic run that does not reach tol in max_iter steps
+                raises :class:`ConvergenceError` (its residual in standardized
+                units); with False it returns what it reached.
+
+        The chained equations run in float64 (the float64 policy of
+        :mod:`jaxbody.precision`): the measurements are highly correlated.
+        """
+        single = isinstance(known, Mapping)
+        if single:
+            unknown = sorted(set(known) - set(MEASUREMENT_NAMES))
+            if unknown:
+                raise ValueError(f"unknown measurement names {unknown}; known names are {list(MEASUREMENT_NAMES)}")
+            rows = np.full((1, D), np.nan)
+            for k, v in known.items():
+                rows[0, MEASUREMENT_NAMES.index(k)] = float(v)
+        else:
+            rows = np.asarray(known, np.float64)
+            if rows.ndim == 1:
+                rows = rows[None]
+            if rows.ndim != 2 or rows.shape[1] != D:
+                raise ValueError(f"queries must have shape (m, 19) with NaN for unknowns, got {rows.shape}")
+        if np.isinf(rows).any():
+            raise ValueError("inf is not a measurement: use NaN for unknown values")
+        missing = np.isnan(rows)
+        z = np.where(missing, 0.0, (rows - np.asarray(self.mean)) / np.asarray(self.std))
+        if draws is None:
+            out, sweeps, remaining = _run(self, z, missing, None, max_iter, tol)
+            if throw and not remaining <= tol:
+                raise ConvergenceError("imputer", remaining, tol, f"{sweeps} Newton steps on the chained equations")
+            result = np.where(missing, np.asarray(out) * np.asarray(self.std) + np.asarray(self.mean), rows)
+            return _pack(result, single)
+        if draws < 2:
+            raise ValueError(f"draws must be at least 2 for Rubin's rules, got {draws}")
+        keys = jax.random.split(jax.random.PRNGKey(seed), draws)
+        outs = np.stack([_run(self, z, missing, k, max_iter, tol)[0] for k in keys])
+        vals = np.where(missing, np.asarray(outs) * np.asarray(self.std) + np.asarray(self.mean), rows)
+        est = vals.mean(0)
+        spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
+        return _pack(est, single), _pack(spread, single)
+
+
+def _pack(values, single):
+    return {k: float(v) for k, v in zip(MEASUREMENT_NAMES, values[0])} if single else values
+
+
+def _sweep(imputer: Imputer, z, missing, key):
+    """One chained-equation sweep: each missing entry in turn replaced by its regression on the others."""
+    eye = jnp.eye(D + 1, dtype=z.dtype)
+
+    def update(j, state):
+        z, key = state
+        ze = jnp.append(z, 1.0)
+        m = 1.0 - eye[j]
+        # Regress j on the others over the training rows plus the query: the
+        # query adds u u^T (u = its masked row) to the training-only system.
+        u = ze * m
+        inv = imputer.inverses[j]
+        rhs = (imputer.gram[:, j] + ze * ze[j]) * m
+        x0, w = inv @ rhs, inv @ u
+        beta = x0 - w * (u @ x0) / (1.0 + u @ w)
+        pred = ze @ beta
+        if key is not None:
+            key, sub = jax.random.split(key)
+            # Residual variance of the regression: (z_j^T z_j - beta^T X^T z_j) / (n - D).
+            gjj = imputer.gram[j, j] + ze[j] ** 2
+            resid = jnp.maximum(gjj - beta @ rhs, 0.0) / (imputer.n + 1 - D)
+            pred = pred + jnp.sqrt(resid) * jax.random.normal(sub)
+        return jnp.where(missing[j], z.at[j].set(pred), z), key
+
+    return jax.lax.fori_loop(0, D, update, (z, key))
+
+
+def _conditional_mean(imputer: Imputer, z, missing):
+    """The Gaussian conditional mean of the missing entries given the known (standardized units).
+
+    C = Z^T Z / n is the table's correlation matrix in standardized units.
+    """
+    known = (~missing).astype(z.dtype)
+    corr = imputer.gram[:D, :D] / imputer.n
+    system = corr * known[:, None] * known[None, :] + jnp.diag(1.0 - known)
+    return jnp.where(missing, corr @ jnp.linalg.solve(system, z * known), z)
+
+
+def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"], key, max_iter, tol):
+    """One query's chained-equation run, in standardized units. Returns (z, iterations, residual).
+
+    Deterministic: Newton's method on the fixed-point equation sweep(z) = z,
+    from the conditional mean; the residual is the larger of the last Newton
+    step and the sweep's own change at the answer. Stochastic (a key): MICE's
+    20 burn-in sweeps from the same start.
+    """
+    z = _conditional_mean(imputer, jnp.where(missing, 0.0, z), missing)
+    if key is not None:
+        z, _ = jax.lax.fori_loop(0, 20, lambda _, state: _sweep(imputer, state[0], missing, state[1]), (z, key))
+        return z, jnp.int32(20), jnp.asarray(0.0, z.dtype)
+
+    both = missing[:, None] & missing[None, :]
+    eye = jnp.eye(D, dtype=z.dtype)
+
+    def change(z):
+        return _sweep(imputer, z, missing, None)[0] - z  # zero at the known entries
+
+    def step(state):
+        z, it, _ = state
+        g, jac = change(z), jax.jacfwd(change)(z)
+        # Only the missing entries move: the known rows and columns are decoupled (identity).
+        delta = jnp.linalg.solve(jnp.where(both, jac, -eye), g)
+        return z - delta, it + 1, jnp.max(jnp.abs(delta))
+
+    def not_done(state):
+        _, it, last = state
+        return (last > tol) & (it < max_iter)
+
+    z, it, last = jax.lax.while_loop(not_done, step, (z, jnp.int32(0), jnp.asarray(jnp.inf, z.dtype)))
+    residual = jnp.where(jnp.any(missing), jnp.maximum(last, jnp.max(jnp.abs(change(z)))), 0.0)
+    return z, it, residual
+
+
+def _run(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int, float]:
+    """Chained equations for (m, 19) standardized queries, in float64.
+
+    Returns (values, most sweeps, largest estimated distance to the fixed point).
+    """
+    if len(z) == 0:
+        return np.zeros((0, D)), 0, 0.0
+    with float64():
+        imp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), imputer)
+        # max_iter and tol as arrays: traced, so other values do not recompile.
+        out, sweeps, remaining = _impute_batch(imp, jnp.asarray(z, jnp.float64), jnp.asarray(missing), key,
+                                               jnp.int32(max_iter), jnp.float64(tol))
+        return np.asarray(out), int(np.max(sweeps)), float(np.max(remaining))
+
+
+@eqx.filter_jit
+def _impute_batch(imputer, z, missing, key, max_iter, tol):
+    if key is None:
+        return jax.vmap(lambda a, b: _chained(imputer, a, b, None, max_iter, tol))(z, missing)
+    keys = jax.random.split(key, z.shape[0])
+    return jax.vmap(lambda a, b, k: _chained(imputer, a, b, k, max_iter, tol))(z, missing, keys)

@@ -1,0 +1,101 @@
+"""Reshape: from a few measurements to a body mesh, the online path.
+
+:func:`reshape` checks the request, imputes what is missing (the model's
+Imputer), builds the vertices through the jit-compiled core
+(:func:`jaxbody.online.maps.reshape_vertices`, one matrix product) and
+measures the result. The reference path (``solver="reference"``) goes through
+the per-facet maps and the CG vertex solve instead, as the paper does.
+
+Functions here take the model as their first argument and use its fields
+only; :class:`~jaxbody.online.body_model.BodyModel` offers :func:`reshape` as
+its method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Float
+
+from jaxbody.data.mesh_graph import place_on_floor
+from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformations
+from jaxbody.measurements.measure import measure_batch
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.units import check_plausible
+from jaxbody.online.maps import apply_facet_maps, check_method, features_of, reshape_vertices
+
+__all__ = ["Body", "reshape", "reshape_vertices_reference"]
+
+
+def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = "rfe",
+                               *, float64: bool = True, solver=None) -> np.ndarray:
+    """The same body through per-facet deformations and a CG solve (the reference path), (V, 3) float32 numpy.
+
+    solver: a prebuilt ``make_solver(model.template, model.faces)``, to reuse across calls.
+
+    Raises:
+        ConvergenceError: the vertex solve did not converge.
+    """
+    check_method(model.methods, method)
+    mm = model.methods[method]
+    q = apply_facet_maps(mm.w, mm.q0, jnp.asarray(x, jnp.float32))
+    if solver is None:
+        solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+    v, _ = vertices_from_deformations(solver, q, tol=1e-9 if float64 else 1e-6, float64=float64)
+    return np.asarray(place_on_floor(v))
+
+
+@dataclasses.dataclass(frozen=True)
+class Body:
+    """A reshaped body (or a batch of them).
+
+    vertices: (V, 3) or (B, V, 3) metres; faces: (F, 3);
+    used: the 19 values the body was built from, after imputation (mm, kg);
+    measured: the 19 values measured on the output mesh.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    used: dict
+    measured: dict
+
+
+def reshape(model, measurements: dict, method: str = "rfe", *, impute: bool = True,
+            solver: str = "collapsed") -> Body:
+    """Build a body from measurements (mm, kg).
+
+    measurements: {name: value} for one person, or {name: array} of equal length
+    for many (a batch). Missing measurements are imputed (impute=True) or must all
+    be given (impute=False).
+    """
+    check_method(model.methods, method)
+    if solver not in ("collapsed", "reference"):
+        raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
+    arrays = {k: np.atleast_1d(np.asarray(v, np.float64)) for k, v in measurements.items()}
+    lengths = {len(a) for a in arrays.values()}
+    if len(lengths) > 1:
+        raise ValueError(f"batched measurements must have equal lengths, got {sorted(lengths)}")
+    batch = not all(np.ndim(v) == 0 for v in measurements.values())
+    check_plausible(arrays, model.imputer.mean, model.imputer.std)
+    n = lengths.pop() if lengths else 1
+    rows = np.full((n, 19), np.nan)
+    for k, a in arrays.items():
+        rows[:, MEASUREMENT_NAMES.index(k)] = a
+    if np.isnan(rows).any():
+        if not impute:
+            missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
+            raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
+        rows = model.imputer.impute(rows)
+    x = features_of(model, jnp.asarray(rows, jnp.float32))
+    if solver == "collapsed":
+        verts = np.asarray(reshape_vertices(model, x, method))
+    else:
+        ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver) for xi in x])
+    measured = measure_batch(model.definition, verts)
+    pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
+        lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
+    return Body(vertices=verts if batch else verts[0], faces=np.asarray(model.faces), used=pack(rows),
+                measured=pack(measured))

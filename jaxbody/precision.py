@@ -1,0 +1,38 @@
+"""The float64 policy, in one place.
+
+jaxbody computes in float32: meshes, features, maps, measurements and every
+online path. A few solves need more, because float32 stops short of their
+answer; they, and only they, switch JAX to float64 for their own duration
+with :func:`float64`:
+
+- the Selector's per-facet regressions (:mod:`jaxbody.training.selector`):
+  near ties between features are broken as an independent float64
+  implementation (scikit-learn) breaks them;
+- the vertex solve when asked for ``float64=True``
+  (:mod:`jaxbody.deformation.vertex_solve`), which the offline collapse of the
+  bases uses: float32 CG stalls near a relative residual of 1e-5;
+- the Imputer's chained equations (:mod:`jaxbody.online.imputer`): highly
+  collinear measurements make the sweeps contract slowly;
+- conforming a fitted body to a scan (:mod:`jaxbody.inverse.conform`): its
+  smoothness term is stiff next to the data term.
+
+Whatever precision a function computes in, what it returns has one type and
+dtype whatever the input's: a function of JAX arrays returns float32 JAX
+arrays, an offline fitting function returns numpy arrays, and each says which
+in its docstring.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import jax
+
+__all__ = ["float64"]
+
+
+@contextlib.contextmanager
+def float64():
+    """Run the enclosed solve with JAX's 64-bit types enabled (and restore the setting after)."""
+    with jax.enable_x64(True):
+        yield

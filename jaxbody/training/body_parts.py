@@ -1,0 +1,101 @@
+"""The 16 rigid body parts of SPRING (Yang et al. 2014), and the baseline bound to them.
+
+The SPRING baseline cuts the body into 16 parts, each bound by hand to the
+measurements that concern it (``configs/spring_parts.toml``); each facet is
+regressed on its part's measurements only. The same facet labelling gives the
+inverse fit its arms (:mod:`jaxbody.deformation.articulation`). Parts come
+from Anny's skinning weights or from the SPRING release's vertex colouring.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+
+__all__ = ["part_config", "anny_facet_parts", "spring_facet_parts", "part_masks", "PART_NAMES"]
+
+PART_NAMES = ("head", "chest", "abdomen", "hip", "upper_arm", "forearm", "hand", "thigh", "calf", "foot")
+
+
+def part_config(path: str | Path | None = None) -> dict:
+    """The SPRING part table: a TOML file, or (default) the shipped ``configs/spring_parts.toml``."""
+    path = Path(path) if path else Path(str(resources.files("jaxbody.configs") / "spring_parts.toml"))
+    if not path.exists():
+        raise FileNotFoundError(f"no SPRING part table at {path}")
+    try:
+        with open(path, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path} is not valid TOML ({e})") from e
+    for name, part in cfg["parts"].items():
+        bad = sorted(set(part["measurements"]) - set(MEASUREMENT_NAMES))
+        if bad:
+            raise ValueError(f"{path}: part {name!r} binds unknown measurements {bad}")
+    return cfg
+
+
+def _facet_majority(vertex_part: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    p = vertex_part[faces]
+    # Majority of the three corners; the first corner on a three-way tie.
+    return np.where(p[:, 1] == p[:, 2], p[:, 1], p[:, 0])
+
+
+def anny_facet_parts(faces, bone_labels, vertex_bone_indices, vertex_bone_weights, cfg=None) -> np.ndarray:
+    """(F,) part index (into PART_NAMES x side: 16 parts) of each Anny facet, from skinning weights."""
+    cfg = cfg or part_config()
+    bone_part = np.full(len(bone_labels), -1)
+    for b, label in enumerate(bone_labels):
+        base, _, side = label.partition(".")
+        for kind, prefixes in cfg["anny_bones"].items():
+            if label in prefixes or any(base.startswith(p) for p in prefixes if "." not in p):
+                bone_part[b] = _part_index(kind, side)
+                break
+    if (bone_part < 0).any():
+        missing = [bone_labels[i] for i in np.nonzero(bone_part < 0)[0]]
+        raise ValueError(f"bones without a part in the config: {missing}")
+    dominant = np.asarray(vertex_bone_indices)[np.arange(len(vertex_bone_indices)),
+                                               np.argmax(np.asarray(vertex_bone_weights), axis=1)]
+    return _facet_majority(bone_part[dominant], np.asarray(faces))
+
+
+def spring_facet_parts(body_part_obj: str | Path, faces, cfg=None) -> np.ndarray:
+    """(F,) part index of each SPRING facet, from the vertex colours of body_part.obj."""
+    cfg = cfg or part_config()
+    colours = []
+    with open(body_part_obj) as fh:
+        for line in fh:
+            if line.startswith("v "):
+                colours.append(" ".join(line.split()[4:7]))
+    seen: dict[str, int] = {}
+    vertex_part = np.empty(len(colours), np.int64)
+    for i, c in enumerate(colours):
+        if c not in cfg["spring_colours"]:
+            raise ValueError(f"{body_part_obj}: colour {c!r} is not in the part table")
+        kind = cfg["spring_colours"][c]
+        # The two colours of a limb kind are its two sides, in order of appearance.
+        key = seen.setdefault(c, sum(cfg["spring_colours"][o] == kind for o in seen))
+        vertex_part[i] = _part_index(kind, "L" if key == 0 else "R")
+    return _facet_majority(vertex_part, np.asarray(faces))
+
+
+def _part_index(kind: str, side: str) -> int:
+    k = PART_NAMES.index(kind)
+    if k < 4:  # head, chest, abdomen, hip: one part each
+        return k
+    return 4 + 2 * (k - 4) + (side == "R")
+
+
+def part_masks(facet_parts: np.ndarray, cfg=None) -> np.ndarray:
+    """(F, 19) bool: the measurements bound to each facet's part."""
+    cfg = cfg or part_config()
+    table = np.zeros((16, len(MEASUREMENT_NAMES)), bool)
+    for p in range(16):
+        kind = PART_NAMES[p] if p < 4 else PART_NAMES[4 + (p - 4) // 2]
+        for m in cfg["parts"][kind]["measurements"]:
+            table[p, MEASUREMENT_NAMES.index(m)] = True
+    return table[facet_parts]

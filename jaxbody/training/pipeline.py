@@ -1,0 +1,174 @@
+"""The offline stage end to end: from a body population to trained model files.
+
+measure -> deformations -> Selector (RFE masks) -> per-facet maps (RFE-local,
+SPRING) and the global PCA map -> collapsed vertex bases -> residual modes ->
+model file. A config (TOML: ``[data]`` where the bodies come from, ``[train]``
+the settings) names the run; the shipped ones are package data
+(``jaxbody.configs``: ``default``, ``quick``, ``spring``).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxbody.data.dataset import BodyDataset
+from jaxbody.deformation.articulation import arm_weights
+from jaxbody.deformation.gradients import deformation_gradients_batch
+from jaxbody.measurements.definition import MeasurementDefinition
+from jaxbody.measurements.features import standardize, transform
+from jaxbody.measurements.loading import load_definition
+from jaxbody.measurements.measure import measure_batch
+from jaxbody.model.file import default_model_path, save_model
+from jaxbody.online.body_model import BodyModel
+from jaxbody.online.imputer import Imputer
+from jaxbody.training.body_parts import anny_facet_parts, part_config, part_masks, spring_facet_parts
+from jaxbody.training.collapse import build_methods
+from jaxbody.training.facet_maps import fit_facet_maps
+from jaxbody.training.global_map import fit_global
+from jaxbody.training.residual import residual_modes
+from jaxbody.training.selector import rfe_masks
+
+__all__ = ["train", "train_from_config", "split", "load_config", "config_path", "SHIPPED_CONFIGS"]
+
+SHIPPED_CONFIGS = ("default", "quick", "spring")
+
+DEFAULTS = dict(test_fraction=0.1, split_seed=0, k=9, ridge=0.0, pca_components=10, residual_modes=64)
+
+
+def split(n: int, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded (train, test) index split."""
+    if not 0 <= test_fraction < 1:
+        raise ValueError(f"test_fraction must be in [0, 1), got {test_fraction}")
+    perm = np.random.default_rng(seed).permutation(n)
+    n_test = int(round(test_fraction * n))
+    return np.sort(perm[n_test:]), np.sort(perm[:n_test])
+
+
+def train(
+    dataset: BodyDataset,
+    definition: MeasurementDefinition,
+    facet_parts: np.ndarray,
+    *,
+    config: dict | None = None,
+    log=print,
+) -> BodyModel:
+    """Train all three methods on a one-sex dataset."""
+    cfg = {**DEFAULTS, **(config or {})}
+    sexes = set(dataset.sex)
+    if len(sexes) != 1:
+        raise ValueError(f"train one sex at a time; the dataset has {sorted(sexes)}")
+    sex = str(sexes.pop())  # a numpy scalar would be a static array leaf of the model
+    t0 = time.perf_counter()
+    measurements = measure_batch(definition, dataset.vertices)
+    tr, te = split(len(dataset), cfg["test_fraction"], cfg["split_seed"])
+    if len(tr) < 25:
+        raise ValueError(f"{len(tr)} training bodies are too few to fit 19 measurements: use at least 25")
+    log(f"[{sex}] measured {len(dataset)} bodies ({time.perf_counter() - t0:.1f}s)")
+    verts = dataset.vertices[tr]
+    template = verts.mean(axis=0, dtype=np.float64).astype(np.float32)
+    q = deformation_gradients_batch(verts, template, dataset.faces)
+    log(f"[{sex}] deformations {q.shape} ({time.perf_counter() - t0:.1f}s)")
+
+    raw = np.asarray(transform(measurements[tr]), np.float64)
+    mean, std = raw.mean(0), raw.std(0)
+    x = np.asarray(standardize(raw, mean, std), np.float64)
+    masks = rfe_masks(x, np.linalg.det(q), k=int(cfg["k"]))
+    log(f"[{sex}] RFE masks ({time.perf_counter() - t0:.1f}s)")
+    spring = part_masks(facet_parts)
+    fits = {
+        "rfe": fit_facet_maps(x, q, masks, ridge=float(cfg["ridge"])),
+        "spring": fit_facet_maps(x, q, spring, ridge=float(cfg["ridge"])),
+        "global": fit_global(x, q, int(cfg["pca_components"])),
+    }
+    del q
+    log(f"[{sex}] per-facet and global maps ({time.perf_counter() - t0:.1f}s)")
+    methods = build_methods(template, dataset.faces, fits)
+    log(f"[{sex}] collapsed bases ({time.perf_counter() - t0:.1f}s)")
+    rfe = methods["rfe"]
+    modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
+    log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
+    shares, rings = arm_weights(dataset.faces, facet_parts, dataset.vertices.shape[1])
+    return BodyModel(
+        template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
+        spring_masks=jnp.asarray(spring), methods=methods,
+        feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
+        train_measurements=jnp.asarray(measurements[tr]), imputer=Imputer.fit(measurements[tr]),
+        test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
+        arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
+        test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
+        dataset_hash=dataset.content_hash,
+    )
+
+
+def config_path(name_or_path: str | Path) -> Path:
+    """The file of a config: a shipped one by name (``default``, ``quick``, ``spring``) or a path."""
+    if str(name_or_path) in SHIPPED_CONFIGS:
+        return Path(str(resources.files("jaxbody.configs") / f"{name_or_path}.toml"))
+    return Path(name_or_path)
+
+
+def load_config(name_or_path: str | Path) -> dict:
+    """Read and check a training config (a shipped name or a TOML path)."""
+    path = config_path(name_or_path)
+    if not path.exists():
+        raise FileNotFoundError(f"no config at {path}: name a TOML file or one of {', '.join(SHIPPED_CONFIGS)}")
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder: name a TOML config file")
+    try:
+        with open(path, "rb") as fh:
+            cfg = tomllib.load(fh)
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path} is not a valid TOML config ({e})") from e
+    if "data" not in cfg or "source" not in cfg["data"]:
+        raise ValueError(f"{path}: needs a [data] table with a 'source' ('anny' or 'spring_folder')")
+    if cfg["data"]["source"] not in ("anny", "spring_folder"):
+        raise ValueError(f"{path}: unknown data source {cfg['data']['source']!r}; use 'anny' or 'spring_folder'")
+    return cfg
+
+
+def _resolve(cfg, key):
+    """A path of the config's [data] table; a relative one is relative to the working folder."""
+    if key not in cfg["data"]:
+        raise ValueError(f"the config's [data] table needs {key!r} for source {cfg['data']['source']!r}")
+    return Path(cfg["data"][key]).expanduser()
+
+
+def train_from_config(config: str | Path = "default", out_dir: str | Path | None = None, *, progress=True,
+                      n_override: int | None = None, log=print) -> list[Path]:
+    """Synthesize or load the data of a config (a shipped name or a path), train each sex, write the model files.
+
+    The files go to out_dir, or to the cache (:func:`jaxbody.model.default_model_path`). Returns their paths.
+    """
+    cfg = load_config(config)
+    tcfg = {**DEFAULTS, **cfg.get("train", {})}
+    paths = []
+    for sex in tcfg.get("sexes", ["female", "male"]):
+        if cfg["data"]["source"] == "anny":
+            from jaxbody.data.synth import anny_model, synthesize
+
+            n = n_override or int(cfg["data"].get("n", 1500))
+            ds = synthesize(sex, n, int(cfg["data"].get(f"seed_{sex}", 0)), progress=progress)
+            definition = load_definition("anny")
+            model = anny_model()
+            parts = anny_facet_parts(ds.faces, list(model.bone_labels), model.vertex_bone_indices.numpy(),
+                                     model.vertex_bone_weights.numpy(), part_config())
+        else:
+            from jaxbody.data.spring import load_spring_folder
+            from jaxbody.measurements.control_points import read_control_points
+
+            ds = load_spring_folder(_resolve(cfg, "folder"), sex=sex, limit=n_override)
+            definition = read_control_points(_resolve(cfg, "control_points"), ds.faces, ds.mean_vertices())
+            parts = spring_facet_parts(_resolve(cfg, "body_parts"), ds.faces)
+        model = train(ds, definition, parts, config={k: v for k, v in tcfg.items() if k != "sexes"}, log=log)
+        path = Path(out_dir) / f"model-{sex}.npz" if out_dir else default_model_path(sex)
+        save_model(model, path)
+        log(f"[{sex}] wrote {path}")
+        paths.append(path)
+    return paths

@@ -1,0 +1,114 @@
+"""jit hygiene: a second call with other values (and, for batched loops, another batch size) compiles nothing."""
+
+import contextlib
+import logging
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from .conftest import cylinder, icosphere
+
+
+@contextlib.contextmanager
+def compilations():
+    """Collect the names of the functions XLA compiles inside the block."""
+    names: list[str] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record):
+            msg = record.getMessage()
+            if msg.startswith("Compiling "):
+                names.append(msg.split(" ")[1])
+
+    handler, logger = Collect(), logging.getLogger("jax")
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.DEBUG)
+    try:
+        with jax.log_compiles():
+            yield names
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
+def twice(first, second):
+    """Compilations of the first call, and of a second one after it."""
+    with compilations() as a:
+        first()
+    with compilations() as b:
+        second()
+    return a, b
+
+
+def test_facet_maps_and_selector_compile_once():
+    from jaxbody.training.facet_maps import fit_facet_maps
+    from jaxbody.training.selector import rfe_masks
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(40, 19))
+    q = rng.normal(size=(40, 30, 3, 3)).astype(np.float32)
+    m = rfe_masks(x, np.linalg.det(q), 9)
+    a, b = twice(lambda: fit_facet_maps(x, q, m, ridge=0.0), lambda: fit_facet_maps(x, q, m, ridge=0.3))
+    assert any("masked_least_squares" in n for n in a) and b == []
+    a, b = twice(lambda: rfe_masks(x, np.linalg.det(q), 9), lambda: rfe_masks(x + 1.0, np.linalg.det(q) * 2, 9))
+    assert b == []
+
+
+def test_vertex_solve_compiles_once_across_tolerances():
+    from jaxbody.deformation.vertex_solve import make_solver, right_hand_side, solve_displacements
+
+    v, f = icosphere(3)
+    solver = make_solver(v, f)
+    rhs = right_hand_side(solver, jnp.asarray(0.01 * np.random.default_rng(0).normal(size=(len(f), 3, 3)),
+                                              jnp.float32))
+    a, b = twice(lambda: solve_displacements(solver, rhs, tol=1e-6),
+                 lambda: solve_displacements(solver, rhs, tol=1e-5, maxiter=4000))
+    assert any("_cg" in n for n in a) and b == []
+
+
+def test_imputer_compiles_once_across_tolerances():
+    from jaxbody.online.imputer import Imputer
+
+    rng = np.random.default_rng(0)
+    imp = Imputer.fit(rng.normal(size=(200, 19)) @ rng.normal(size=(19, 19)) + 1000.0)
+    q = np.where(np.arange(19) < 4, 1000.0, np.nan)[None].repeat(3, 0)
+    a, b = twice(lambda: imp.impute(q, tol=1e-5), lambda: imp.impute(q + 1.0, tol=1e-6, max_iter=30))
+    assert any("impute_batch" in n for n in a) and b == []
+
+
+def test_measure_batch_pads_its_last_chunk():
+    from jaxbody.data.mesh_graph import closed_surface
+    from jaxbody.measurements.definition import MeasurementDefinition
+    from jaxbody.measurements.measure import measure_batch
+
+    v, f = cylinder()
+    d = MeasurementDefinition(
+        point_vertices=jnp.asarray(np.repeat(np.arange(64)[:, None], 3, 1), jnp.int32),
+        point_weights=jnp.asarray(np.tile([1.0, 0.0, 0.0], (64, 1)), jnp.float32),
+        point_next=jnp.asarray((np.arange(64) + 1) % 64, jnp.int32),
+        point_measurement=jnp.full(64, 3, jnp.int32), plane_basis=jnp.zeros((19, 2, 3)),
+        volume_faces=jnp.asarray(closed_surface(f, len(v))), n_vertices=len(v),
+        kinds=("volume", "vertical_extent") + ("closed",) * 17)
+    bodies = np.repeat(v[None], 300, 0).astype(np.float32)
+    a, b = twice(lambda: measure_batch(d, bodies[:129]), lambda: measure_batch(d, bodies[:300]))
+    assert b == []  # 129 and 300 bodies: chunks of 128, the last one padded
+    out = measure_batch(d, bodies[:3])
+    assert out.shape == (3, 19) and np.allclose(out, out[0])
+
+
+@pytest.mark.slow
+def test_refine_and_rebuild_compile_once(mini_model):
+    from jaxbody.evaluation.experiments import rebuild
+    from jaxbody.online.refine import refine
+
+    target = np.asarray(mini_model.test_measurements[0])
+    a, b = twice(lambda: refine(mini_model, target, feature_damping=0.05, max_steps=3, throw=False),
+                 lambda: refine(mini_model, target + 1.0, feature_damping=0.2, residual_damping=0.7, max_steps=3,
+                                throw=False))
+    assert any("_solve" in n for n in a) and b == []
+    m = np.asarray(mini_model.train_measurements)
+    a, b = twice(lambda: rebuild(mini_model, m[:30], "rfe"), lambda: rebuild(mini_model, m[:17], "rfe"))
+    assert b == []
