@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from jaxbody.errors import ConvergenceError
+from jaxbody.online.maps import METHODS
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
 MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
@@ -212,7 +213,7 @@ def _register_online(sub):
             c.add_argument("--draws", type=int, default=None,
                            help=f"stochastic imputations for a spread (2 to {MAX_DRAWS})")
         else:
-            c.add_argument("--method", choices=["rfe", "spring", "global"], default="rfe")
+            c.add_argument("--method", choices=list(METHODS), default="rfe")
             c.add_argument("-o", "--output", default=None)
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output")
@@ -255,7 +256,7 @@ def _register_inverse(sub):
     f.add_argument("scan", help="a .ply, .obj, .stl, .off or .xyz file (any topology, points in metres)")
     f.add_argument("--sex", choices=["female", "male"], default="female")
     f.add_argument("--model", default=None)
-    f.add_argument("--method", choices=["rfe", "spring", "global"], default="rfe")
+    f.add_argument("--method", choices=list(METHODS), default="rfe")
     f.add_argument("--scan-units", choices=["m", "cm", "mm"], default="m", help="units of the scan's coordinates")
     f.add_argument("--no-conform", action="store_true",
                    help="measure the fitted model body as it is, without conforming it to the scan surface")

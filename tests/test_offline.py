@@ -167,7 +167,7 @@ def test_global_baseline_matches_sklearn_pca():
     n, f, d = 60, 40, 19
     x = rng.normal(size=(n, d))
     q = (x @ rng.normal(size=(d, f * 9)) + 0.1 * rng.normal(size=(n, f * 9))).reshape(n, f, 3, 3)
-    w, q0 = fit_global(x, q, n_components=5)
+    w, q0 = fit_global(x, q, n_components=5, standardize=False)
     pca = PCA(5).fit(q.reshape(n, -1))
     scores = pca.transform(q.reshape(n, -1))
     design = np.column_stack([x, np.ones(n)])
@@ -177,22 +177,88 @@ def test_global_baseline_matches_sklearn_pca():
     np.testing.assert_allclose(got, expect, atol=1e-3)
 
 
+def test_standardized_global_baseline_matches_sklearn():
+    """The release's global map: StandardScaler, then PCA, then a linear map to the PCA scores."""
+    from sklearn.decomposition import PCA
+    from sklearn.preprocessing import StandardScaler
+
+    from jaxbody.training.global_map import fit_global
+
+    rng = np.random.default_rng(4)
+    n, f, d = 80, 30, 19
+    x = rng.normal(size=(n, d))
+    scales = np.exp(rng.normal(size=f * 9) * 2)  # entries of very different spread: standardizing matters
+    q = ((x @ rng.normal(size=(d, f * 9)) + 0.1 * rng.normal(size=(n, f * 9))) * scales).reshape(n, f, 3, 3)
+    w, q0 = fit_global(x, q, n_components=6, standardize=True)
+    flat = q.reshape(n, -1)
+    scaler = StandardScaler().fit(flat)
+    pca = PCA(6).fit(scaler.transform(flat))
+    scores = pca.transform(scaler.transform(flat))
+    design = np.column_stack([x, np.ones(n)])
+    coef, *_ = np.linalg.lstsq(design, scores, rcond=None)
+    expect = scaler.inverse_transform(pca.inverse_transform(design @ coef))
+    got = x @ w.transpose(1, 0, 2).reshape(d, -1) + q0.reshape(-1)
+    np.testing.assert_allclose(got / scales, expect / scales, atol=2e-3)
+    raw_w, _ = fit_global(x, q, n_components=6, standardize=False)
+    assert not np.allclose(raw_w, w, atol=1e-3)  # the two constructions differ
+
+
+def test_union_rule_on_a_hand_made_mesh():
+    from jaxbody.training.body_parts import facet_parts, union_masks
+
+    # Two triangles over four vertices: vertex parts 0, 0, 1 and 2.
+    faces = np.array([[0, 1, 2], [1, 3, 2]])
+    vertex_part = np.array([0, 0, 1, 2])
+    table = np.zeros((16, 19), bool)
+    table[0, [0, 1]] = True  # part 0: weight, height
+    table[1, [3]] = True  # part 1: chest
+    table[2, [5, 1]] = True  # part 2: gluteal hip, height
+    masks = union_masks(vertex_part, faces, table)
+    assert masks[0].tolist() == [i in (0, 1, 3) for i in range(19)]
+    assert masks[1].tolist() == [i in (0, 1, 3, 5) for i in range(19)]
+    assert facet_parts(vertex_part, faces).tolist() == [0, 0]  # majority: the first corner on a three-way tie
+
+
+def test_shipped_bindings_are_the_releases(spring_dir):
+    import importlib.util
+    from pathlib import Path
+
+    from jaxbody.training.body_parts import PART_NAMES, part_config
+
+    spec = importlib.util.spec_from_file_location(
+        "derive", Path(__file__).resolve().parents[1] / "tools" / "derive_release_bindings.py")
+    derive = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(derive)
+    cfg = part_config()
+    release = derive.release_bindings(spring_dir / "part_bindings.csv", cfg["spring_colours"])
+    for kind in PART_NAMES:
+        assert sorted(cfg["parts"][kind]["measurements"]) == sorted(release[kind]), kind
+
+
 def test_spring_parts_on_spring_topology(spring_dir, spring_mean):
-    from jaxbody.training.body_parts import part_masks, spring_facet_parts
+    from jaxbody.training.body_parts import spring_facet_parts, spring_vertex_parts, union_masks
 
     _, f = spring_mean
     parts = spring_facet_parts(spring_dir / "body_part.obj", f)
     assert sorted(np.unique(parts)) == list(range(16))
-    masks = part_masks(parts)
-    assert masks.shape == (25000, 19) and masks[:, 1].all()  # every part is bound to height
+    masks = union_masks(spring_vertex_parts(spring_dir / "body_part.obj"), f)
+    assert masks.shape == (25000, 19) and masks.any(1).all()
+    # The release binds height on the torso and limbs but not on the hands and feet.
+    gluteal = masks[:, 5]
+    assert 0.05 < gluteal.mean() < 0.6
 
 
 def test_part_config_errors(tmp_path):
     from jaxbody.training.body_parts import part_config
 
     bad = tmp_path / "p.toml"
-    bad.write_text('[parts.head]\nmeasurements = ["hat_size"]\nreason = "x"\n')
+    bad.write_text("".join(f'[parts.{k}]\nmeasurements = ["height"]\n' for k in
+                           ("chest", "abdomen", "hip", "upper_arm", "forearm", "hand", "thigh", "calf", "foot"))
+                   + '[parts.head]\nmeasurements = ["hat_size"]\n')
     with pytest.raises(ValueError, match="hat_size"):
+        part_config(bad)
+    bad.write_text('[parts.head]\nmeasurements = ["height"]\n')
+    with pytest.raises(ValueError, match="no binding for the parts"):
         part_config(bad)
     with pytest.raises(FileNotFoundError):
         part_config(tmp_path / "none.toml")
@@ -215,7 +281,7 @@ def test_collapsed_equals_reference(mini_model):
     from jaxbody.online.reshape import reshape_vertices_reference
 
     x = features_of(mini_model, mini_model.test_measurements[0])
-    for method in ("rfe", "spring", "global"):
+    for method in ("rfe", "spring", "global", "global_raw"):
         a = np.asarray(reshape_vertices(mini_model, x, method))
         b = reshape_vertices_reference(mini_model, np.asarray(x), method)
         assert np.abs(a - b).max() * 1000 < 0.01, method

@@ -28,7 +28,7 @@ from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible, parse_assignments
 from jaxbody.online.body_model import BodyModel
-from jaxbody.online.maps import features_of, reshape_vertices
+from jaxbody.online.maps import METHOD_LABELS, features_of, reshape_vertices
 
 __all__ = ["BodyApp", "slider_units"]
 
@@ -39,7 +39,7 @@ def _render(model, values, method):
     v = reshape_vertices(model, features_of(model, values), method)
     return v, measure(model.definition, v)
 
-METHOD_LABELS = {"RFE-local": "rfe", "SPRING": "spring", "global": "global"}
+METHOD_BY_LABEL = {label: m for m, label in METHOD_LABELS.items()}
 
 
 def slider_units(name: str) -> tuple[str, float]:
@@ -131,7 +131,7 @@ class BodyApp:
             message = gui.add_markdown("")
         with gui.add_folder("Body"):
             sex_dd = gui.add_dropdown("Sex", tuple(self.models), initial_value=sex)
-            method_dd = gui.add_dropdown("Method", tuple(METHOD_LABELS), initial_value="RFE-local")
+            method_dd = gui.add_dropdown("Method", tuple(METHOD_BY_LABEL), initial_value=METHOD_LABELS["rfe"])
             reset = gui.add_button("Reset")
             obj_btn = gui.add_button("Download OBJ")
             glb_btn = gui.add_button("Download GLB")
@@ -206,7 +206,7 @@ class BodyApp:
         @method_dd.on_update
         def _(event) -> None:
             with self.lock:
-                s.method = METHOD_LABELS[method_dd.value]
+                s.method = METHOD_BY_LABEL[method_dd.value]
                 rerender()
 
         @reset.on_click

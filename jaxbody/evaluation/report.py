@@ -15,7 +15,7 @@ import numpy as np
 from jaxbody.evaluation.experiments import LENGTHS, locality, refinement_study, table2, test_split
 from jaxbody.evaluation.figures import locality_figure, teaser
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import METHODS
+from jaxbody.online.maps import METHOD_LABELS, METHODS, PAPER_METHODS
 
 __all__ = ["run_evaluation", "read_paper_table2", "LOCALITY_EDITS"]
 
@@ -30,7 +30,7 @@ def read_paper_table2(path: str | Path) -> dict[tuple[str, str], np.ndarray]:
     if missing:
         raise ValueError(f"{path} lacks the rows {missing}")
     out = {}
-    for method in METHODS:
+    for method in PAPER_METHODS:
         for sex in ("female", "male"):
             out[(method, sex)] = np.array([float(rows[n][f"{method}_{sex}"]) for n in MEASUREMENT_NAMES])
     return out
@@ -82,9 +82,14 @@ def run_evaluation(models: dict, datasets: dict, docs: str | Path, *, n_train: i
         "# Results: the paper's experiments on the default data",
         "",
         f"Every number and figure here comes from one run of `{command}` (models: the default ones, "
-        "trained by `jaxbody train --config configs/default.toml`; held-out bodies: each model's seeded 10 % "
+        "trained by `jaxbody train`; held-out bodies: each model's seeded 10 % "
         "test split, re-synthesized and checked against the model's dataset hash). Lengths in mm, weight in kg. "
         "CSV files: `docs/results/`.",
+        "",
+        "Methods: `rfe` is the paper's RFE-local; `spring` and `global` are the two baselines as the Zeng, Fu and "
+        "Chao release builds them (SPRING: the release's part bindings, each facet bound to the union of its three "
+        "vertices' parts' measurements; global: every deformation entry standardized before a 10-component PCA); "
+        "`global_raw` is our variant of the global map, a PCA of the raw entries.",
         "",
         *_paper_paragraph(paper),
         "## Table 2: rebuilding bodies from their measurements",
@@ -108,17 +113,17 @@ def run_evaluation(models: dict, datasets: dict, docs: str | Path, *, n_train: i
         cols = [(m, "test, all 19") for m in METHODS] + [(m, "training, all 19") for m in METHODS]
         head = [f"{m} held-out" for m in METHODS] + [f"{m} training" for m in METHODS]
         if paper:
-            head += [f"{m} paper" for m in METHODS]
+            head += [f"{m} paper" for m in PAPER_METHODS]
         lines += ["| measurement | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
         per = {(r["method"], r["case"]): r["mae"] for r in all_rows if r["sex"] == sex}
         for i, name in enumerate(MEASUREMENT_NAMES):
             cells = [_fmt(per[c][i], 2) for c in cols if c in per]
             if paper:
-                cells += [_fmt(paper[(m, sex)][i], 1) for m in METHODS]
+                cells += [_fmt(paper[(m, sex)][i], 1) for m in PAPER_METHODS]
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         avg = [_fmt(per[c][LENGTHS].mean(), 2) for c in cols if c in per]
         if paper:
-            avg += [_fmt(paper[(m, sex)][LENGTHS].mean(), 1) for m in METHODS]
+            avg += [_fmt(paper[(m, sex)][LENGTHS].mean(), 1) for m in PAPER_METHODS]
         lines += ["| length average | " + " | ".join(avg) + " |", ""]
 
     goal_lines = []
@@ -142,11 +147,10 @@ def run_evaluation(models: dict, datasets: dict, docs: str | Path, *, n_train: i
     lines.append("")
     for sex in models:
         for edit, delta in LOCALITY_EDITS.items():
-            lines += [f"![{edit} edit, {sex}: RFE-local, SPRING, global; red = most displaced]"
-                      f"(figures/locality_{edit}_{sex}.png)", "",
-                      f"*{sex}, {edit} +{delta:.0f} mm: left to right RFE-local, "
-                      "SPRING, global, coloured by per-vertex displacement from each method's mean body "
-                      "(grey: none, red: the largest of the three).*", ""]
+            order = ", ".join(METHOD_LABELS[m] for m in METHODS)
+            lines += [f"![{edit} edit, {sex}: {order}; red = most displaced](figures/locality_{edit}_{sex}.png)", "",
+                      f"*{sex}, {edit} +{delta:.0f} mm: left to right {order}, coloured by per-vertex displacement "
+                      f"from each method's mean body (grey: none, red: the largest of the {len(METHODS)}).*", ""]
     lines += ["## Teaser: one parameter at +3 std", ""]
     for sex, used in teasers.items():
         lines += [f"![teaser {sex}](figures/teaser_{sex}.png)", "",

@@ -22,9 +22,14 @@ from jaxtyping import Array, Float
 from jaxbody.data.mesh_graph import floor_shift
 from jaxbody.measurements.features import standardize, transform
 
-__all__ = ["MethodMaps", "METHODS", "check_method", "features_of", "reshape_vertices", "apply_facet_maps"]
+__all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "check_method", "features_of",
+           "reshape_vertices", "apply_facet_maps"]
 
-METHODS = ("rfe", "spring", "global")
+#: rfe: the paper's RFE-local; spring and global: the baselines as the release builds them;
+#: global_raw: ours, the global PCA of the unstandardized deformation entries.
+METHODS = ("rfe", "spring", "global", "global_raw")
+PAPER_METHODS = ("rfe", "spring", "global")
+METHOD_LABELS = {"rfe": "RFE-local", "spring": "SPRING", "global": "global", "global_raw": "global, raw PCA (ours)"}
 
 
 class MethodMaps(eqx.Module):

@@ -1,10 +1,14 @@
 """The 16 rigid body parts of SPRING (Yang et al. 2014), and the baseline bound to them.
 
-The SPRING baseline cuts the body into 16 parts, each bound by hand to the
-measurements that concern it (``configs/spring_parts.toml``); each facet is
-regressed on its part's measurements only. The same facet labelling gives the
-inverse fit its arms (:mod:`jaxbody.deformation.articulation`). Parts come
-from Anny's skinning weights or from the SPRING release's vertex colouring.
+The SPRING baseline cuts the body into 16 parts, each bound to the
+measurements that concern it; as the Zeng, Fu and Chao release builds it,
+each facet gets the **union** of the bindings of its three vertices' parts
+(:func:`union_masks`) and is regressed on those measurements only. The
+bindings shipped in ``configs/spring_parts.toml`` are the release's (derived
+from its part table by ``tools/derive_release_bindings.py``). The same
+labelling, one part per facet by majority (:func:`facet_parts`), gives the
+inverse fit its arms (:mod:`jaxbody.deformation.articulation`). Vertex parts
+come from Anny's skinning weights or from the release's vertex colouring.
 """
 
 from __future__ import annotations
@@ -17,9 +21,11 @@ import numpy as np
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 
-__all__ = ["part_config", "anny_facet_parts", "spring_facet_parts", "part_masks", "PART_NAMES"]
+__all__ = ["part_config", "anny_vertex_parts", "spring_vertex_parts", "facet_parts", "anny_facet_parts",
+           "spring_facet_parts", "binding_table", "union_masks", "PART_NAMES", "N_PARTS"]
 
 PART_NAMES = ("head", "chest", "abdomen", "hip", "upper_arm", "forearm", "hand", "thigh", "calf", "foot")
+N_PARTS = 16
 
 
 def part_config(path: str | Path | None = None) -> dict:
@@ -32,6 +38,9 @@ def part_config(path: str | Path | None = None) -> dict:
             cfg = tomllib.load(fh)
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{path} is not valid TOML ({e})") from e
+    missing = sorted(set(PART_NAMES) - set(cfg.get("parts", {})))
+    if missing:
+        raise ValueError(f"{path}: no binding for the parts {missing}")
     for name, part in cfg["parts"].items():
         bad = sorted(set(part["measurements"]) - set(MEASUREMENT_NAMES))
         if bad:
@@ -39,14 +48,14 @@ def part_config(path: str | Path | None = None) -> dict:
     return cfg
 
 
-def _facet_majority(vertex_part: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    p = vertex_part[faces]
-    # Majority of the three corners; the first corner on a three-way tie.
+def facet_parts(vertex_part: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) one part per facet: the majority of its three corners' parts (the first corner on a three-way tie)."""
+    p = np.asarray(vertex_part)[np.asarray(faces)]
     return np.where(p[:, 1] == p[:, 2], p[:, 1], p[:, 0])
 
 
-def anny_facet_parts(faces, bone_labels, vertex_bone_indices, vertex_bone_weights, cfg=None) -> np.ndarray:
-    """(F,) part index (into PART_NAMES x side: 16 parts) of each Anny facet, from skinning weights."""
+def anny_vertex_parts(bone_labels, vertex_bone_indices, vertex_bone_weights, cfg=None) -> np.ndarray:
+    """(V,) part index (into PART_NAMES x side: 16 parts) of each Anny vertex: its most-weighted bone's part."""
     cfg = cfg or part_config()
     bone_part = np.full(len(bone_labels), -1)
     for b, label in enumerate(bone_labels):
@@ -60,11 +69,16 @@ def anny_facet_parts(faces, bone_labels, vertex_bone_indices, vertex_bone_weight
         raise ValueError(f"bones without a part in the config: {missing}")
     dominant = np.asarray(vertex_bone_indices)[np.arange(len(vertex_bone_indices)),
                                                np.argmax(np.asarray(vertex_bone_weights), axis=1)]
-    return _facet_majority(bone_part[dominant], np.asarray(faces))
+    return bone_part[dominant]
 
 
-def spring_facet_parts(body_part_obj: str | Path, faces, cfg=None) -> np.ndarray:
-    """(F,) part index of each SPRING facet, from the vertex colours of body_part.obj."""
+def anny_facet_parts(faces, bone_labels, vertex_bone_indices, vertex_bone_weights, cfg=None) -> np.ndarray:
+    """(F,) part index of each Anny facet (majority of its corners), from skinning weights."""
+    return facet_parts(anny_vertex_parts(bone_labels, vertex_bone_indices, vertex_bone_weights, cfg), faces)
+
+
+def spring_vertex_parts(body_part_obj: str | Path, cfg=None) -> np.ndarray:
+    """(V,) part index of each SPRING vertex, from the vertex colours of the release's body_part.obj."""
     cfg = cfg or part_config()
     colours = []
     with open(body_part_obj) as fh:
@@ -80,7 +94,12 @@ def spring_facet_parts(body_part_obj: str | Path, faces, cfg=None) -> np.ndarray
         # The two colours of a limb kind are its two sides, in order of appearance.
         key = seen.setdefault(c, sum(cfg["spring_colours"][o] == kind for o in seen))
         vertex_part[i] = _part_index(kind, "L" if key == 0 else "R")
-    return _facet_majority(vertex_part, np.asarray(faces))
+    return vertex_part
+
+
+def spring_facet_parts(body_part_obj: str | Path, faces, cfg=None) -> np.ndarray:
+    """(F,) part index of each SPRING facet (majority of its corners), from body_part.obj."""
+    return facet_parts(spring_vertex_parts(body_part_obj, cfg), faces)
 
 
 def _part_index(kind: str, side: str) -> int:
@@ -90,12 +109,19 @@ def _part_index(kind: str, side: str) -> int:
     return 4 + 2 * (k - 4) + (side == "R")
 
 
-def part_masks(facet_parts: np.ndarray, cfg=None) -> np.ndarray:
-    """(F, 19) bool: the measurements bound to each facet's part."""
+def binding_table(cfg=None) -> np.ndarray:
+    """(16, 19) bool: the measurements bound to each part (both sides of a limb share one binding)."""
     cfg = cfg or part_config()
-    table = np.zeros((16, len(MEASUREMENT_NAMES)), bool)
-    for p in range(16):
+    table = np.zeros((N_PARTS, len(MEASUREMENT_NAMES)), bool)
+    for p in range(N_PARTS):
         kind = PART_NAMES[p] if p < 4 else PART_NAMES[4 + (p - 4) // 2]
         for m in cfg["parts"][kind]["measurements"]:
             table[p, MEASUREMENT_NAMES.index(m)] = True
-    return table[facet_parts]
+    return table
+
+
+def union_masks(vertex_part: np.ndarray, faces: np.ndarray, table: np.ndarray | None = None) -> np.ndarray:
+    """(F, 19) bool: each facet bound to the union of its three vertices' parts' bindings (the release's rule)."""
+    table = binding_table() if table is None else np.asarray(table, bool)
+    corners = table[np.asarray(vertex_part)[np.asarray(faces)]]  # (F, 3, 19)
+    return corners.any(axis=1)

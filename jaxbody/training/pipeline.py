@@ -28,7 +28,7 @@ from jaxbody.measurements.measure import measure_batch
 from jaxbody.model.file import default_model_path, save_model
 from jaxbody.online.body_model import BodyModel
 from jaxbody.online.imputer import Imputer
-from jaxbody.training.body_parts import anny_facet_parts, part_config, part_masks, spring_facet_parts
+from jaxbody.training.body_parts import anny_vertex_parts, facet_parts, spring_vertex_parts, union_masks
 from jaxbody.training.collapse import build_methods
 from jaxbody.training.facet_maps import fit_facet_maps
 from jaxbody.training.global_map import fit_global
@@ -54,12 +54,19 @@ def split(n: int, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarr
 def train(
     dataset: BodyDataset,
     definition: MeasurementDefinition,
-    facet_parts: np.ndarray,
+    vertex_parts: np.ndarray,
     *,
     config: dict | None = None,
     log=print,
 ) -> BodyModel:
-    """Train all three methods on a one-sex dataset."""
+    """Train every method on a one-sex dataset.
+
+    Args:
+        dataset: the bodies (one sex, one topology).
+        definition: the measurement definition of the topology.
+        vertex_parts: (V,) the SPRING part (0..15) of every vertex (:mod:`jaxbody.training.body_parts`).
+        config: the [train] settings (DEFAULTS for what is missing).
+    """
     cfg = {**DEFAULTS, **(config or {})}
     sexes = set(dataset.sex)
     if len(sexes) != 1:
@@ -81,11 +88,15 @@ def train(
     x = np.asarray(standardize(raw, mean, std), np.float64)
     masks = rfe_masks(x, np.linalg.det(q), k=int(cfg["k"]))
     log(f"[{sex}] RFE masks ({time.perf_counter() - t0:.1f}s)")
-    spring = part_masks(facet_parts)
+    vertex_parts = np.asarray(vertex_parts)
+    if vertex_parts.shape != (dataset.n_vertices,):
+        raise ValueError(f"vertex_parts must have one part per vertex ({dataset.n_vertices}), got {vertex_parts.shape}")
+    spring = union_masks(vertex_parts, dataset.faces)  # the release's rule: the union of the corners' bindings
     fits = {
         "rfe": fit_facet_maps(x, q, masks, ridge=float(cfg["ridge"])),
         "spring": fit_facet_maps(x, q, spring, ridge=float(cfg["ridge"])),
-        "global": fit_global(x, q, int(cfg["pca_components"])),
+        "global": fit_global(x, q, int(cfg["pca_components"]), standardize=True),  # the release's
+        "global_raw": fit_global(x, q, int(cfg["pca_components"]), standardize=False),  # ours
     }
     del q
     log(f"[{sex}] per-facet and global maps ({time.perf_counter() - t0:.1f}s)")
@@ -94,7 +105,7 @@ def train(
     rfe = methods["rfe"]
     modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
     log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
-    shares, rings = arm_weights(dataset.faces, facet_parts, dataset.vertices.shape[1])
+    shares, rings = arm_weights(dataset.faces, facet_parts(vertex_parts, dataset.faces), dataset.n_vertices)
     return BodyModel(
         template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
         spring_masks=jnp.asarray(spring), methods=methods,
@@ -157,15 +168,15 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
             ds = synthesize(sex, n, int(cfg["data"].get(f"seed_{sex}", 0)), progress=progress)
             definition = load_definition("anny")
             model = anny_model()
-            parts = anny_facet_parts(ds.faces, list(model.bone_labels), model.vertex_bone_indices.numpy(),
-                                     model.vertex_bone_weights.numpy(), part_config())
+            parts = anny_vertex_parts(list(model.bone_labels), model.vertex_bone_indices.numpy(),
+                                      model.vertex_bone_weights.numpy())
         else:
             from jaxbody.data.spring import load_spring_folder
             from jaxbody.measurements.control_points import read_control_points
 
             ds = load_spring_folder(_resolve(cfg, "folder"), sex=sex, limit=n_override)
             definition = read_control_points(_resolve(cfg, "control_points"), ds.faces, ds.mean_vertices())
-            parts = spring_facet_parts(_resolve(cfg, "body_parts"), ds.faces)
+            parts = spring_vertex_parts(_resolve(cfg, "body_parts"))
         model = train(ds, definition, parts, config={k: v for k, v in tcfg.items() if k != "sexes"}, log=log)
         path = Path(out_dir) / f"model-{sex}.npz" if out_dir else default_model_path(sex)
         save_model(model, path)
