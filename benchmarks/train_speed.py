@@ -16,11 +16,15 @@ training, of which the 64 residual shape modes took about 8 s and the float64 CG
 from __future__ import annotations
 
 import argparse
+import re
+import resource
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from jaxbody.online.maps import METHODS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,14 +39,38 @@ def main():
     if not args.skip_full:
         from jaxbody.training.pipeline import train_from_config
 
+        stages: dict[str, dict[str, float]] = {}
+        last = {}
+
+        def log(message: str) -> None:
+            # The training log says "[sex] <stage> (<seconds since that sex's start>s)"; a stage's own time is
+            # the difference from the line before it.
+            print(message, flush=True)
+            m = re.match(r"\[(\w+)\] (.+?) \(([\d.]+)s\)$", message)
+            if m:
+                sex, stage, t = m.group(1), re.sub(r"^\d+ |\(.*", "", m.group(2)).strip(), float(m.group(3))
+                stages.setdefault(stage, {})[sex] = t - last.get(sex, 0.0)
+                last[sex] = t
+
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            train_from_config("default", tmp, progress=False, n_override=args.n)
+            train_from_config("default", tmp, progress=False, n_override=args.n, log=log)
             full = time.perf_counter() - t0
+        peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+        stage_time = sum(sum(v.values()) for v in stages.values())
         lines += [f"- Whole default training ({args.n} bodies per sex, both sexes, synthesis, measuring, "
-                  f"deformations, RFE, three methods, collapsed bases, model files): **{full:.1f} s** "
-                  f"(goal: 120 s or less: {'met' if full <= 120 else 'missed'})."]
-        print(lines[-1])
+                  f"deformations, RFE, {len(METHODS)} methods ({', '.join(METHODS)}), collapsed bases, residual modes, "
+                  f"model files): **{full:.1f} s** "
+                  f"(goal: 120 s or less: {'met' if full <= 120 else 'missed'}); peak memory of the process "
+                  f"{peak_gb:.1f} GB.", "",
+                  "Where the time goes, per sex (seconds, from the training log; synthesis and writing the files "
+                  f"make up the other {full - stage_time:.1f} s):", "",
+                  "| stage | " + " | ".join(next(iter(stages.values()))) + " |",
+                  "|---|" + "---|" * len(next(iter(stages.values())))]
+        lines += [f"| {stage} | " + " | ".join(f"{t:.1f}" for t in by_sex.values()) + " |"
+                  for stage, by_sex in stages.items()]
+        lines.append("")
+        print("\n".join(lines[-len(stages) - 6:]))
 
     from sklearn.feature_selection import RFE
     from sklearn.linear_model import LinearRegression

@@ -92,9 +92,38 @@ def test_collapse_raises_when_it_does_not_converge():
     w = 0.01 * rng.normal(size=(len(f), 3, 9)).astype(np.float32)
     q0 = (np.eye(3).reshape(1, 9) + 0.01 * rng.normal(size=(len(f), 9))).astype(np.float32)
     with pytest.raises(ConvergenceError, match="vertex solve"):
-        collapse(solver, w, q0, maxiter=3)
+        collapse(solver, w, q0, direct=False, maxiter=3)
     basis = collapse(solver, w, q0)
     assert basis.shape == (len(v), 3, 4) and basis.dtype == np.float32
+
+
+def test_direct_solve_raises_on_a_singular_system():
+    """A vertex no face uses makes the system singular: the sparse LU's failure is a ConvergenceError too."""
+    from jaxbody.deformation.vertex_solve import solve_displacements_direct
+
+    v, f = icosphere(2)
+    solver = make_solver(np.concatenate([v, [[5.0, 5.0, 5.0]]]), f)
+    with pytest.raises(ConvergenceError, match="vertex solve did not converge"):
+        solve_displacements_direct(solver, jnp.ones((len(v) + 1, 3)) * 0.01)
+
+
+@pytest.mark.parametrize("mesh", ["icosphere", "cylinder"])
+def test_direct_collapse_equals_the_cg_path(mesh):
+    """The sparse-LU collapse gives the float64 CG's basis (within 0.01 mm for unit features), and a solution of
+    the same gauge."""
+    from jaxbody.deformation.vertex_solve import solve_displacements_direct
+    from jaxbody.training.collapse import collapse
+
+    v, f = icosphere(4) if mesh == "icosphere" else cylinder(n=48, rings=24)
+    solver = make_solver(v, f)
+    rng = np.random.default_rng(5)
+    w = 0.02 * rng.normal(size=(len(f), 19, 9)).astype(np.float32)
+    q0 = (np.eye(3).reshape(1, 9) + 0.02 * rng.normal(size=(len(f), 9))).astype(np.float32)
+    direct, cg = collapse(solver, w, q0), collapse(solver, w, q0, direct=False)
+    assert np.abs(direct - cg).max() * 1000 < 0.01
+    rhs = right_hand_side(solver, jnp.asarray(rng.normal(size=(2, len(f), 3, 3)) * 0.05, jnp.float32))
+    d, res = solve_displacements_direct(solver, rhs)
+    assert res < 1e-6 and abs(float(jnp.mean(d))) < 1e-9 and d.dtype == jnp.float32
 
 
 def test_round_trip_on_a_built_mesh():
@@ -139,6 +168,26 @@ def test_rfe_matches_sklearn():
     assert (masks.sum(1) == 9).all()
     with pytest.raises(ValueError, match="k must be"):
         rfe_masks(x, y, k=0)
+
+
+def test_rfe_ranking_and_multi_target_match_sklearn():
+    from sklearn.feature_selection import RFE
+    from sklearn.linear_model import LinearRegression
+
+    from jaxbody.training.selector import rfe_ranking
+
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(120, 19)) @ rng.normal(size=(19, 19)) + rng.normal(size=(120, 19))
+    y = (x @ rng.normal(size=(19, 40 * 3)) + rng.normal(size=(120, 40 * 3))).reshape(120, 40, 3)
+    xs = (x - x.mean(0)) / x.std(0)
+    rank = rfe_ranking(x, y[:, :, 0], k=1)  # the whole elimination order of one target
+    multi = rfe_ranking(x, y, k=5)  # three targets per facet
+    for f in range(40):
+        ref = RFE(LinearRegression(), n_features_to_select=1).fit(xs, y[:, f, 0]).ranking_
+        np.testing.assert_array_equal(rank[f], ref, err_msg=f"facet {f}")
+        ref = RFE(LinearRegression(), n_features_to_select=5).fit(xs, y[:, f]).ranking_
+        np.testing.assert_array_equal(multi[f], ref, err_msg=f"facet {f}, 3 targets")
+    assert (np.sort(rank, axis=1) == np.arange(1, 20)).all()
 
 
 def test_facet_maps_match_lstsq():

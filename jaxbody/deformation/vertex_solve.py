@@ -41,8 +41,8 @@ from jaxbody.data.mesh_graph import largest_part
 from jaxbody.errors import ConvergenceError
 from jaxbody.precision import float64 as float64_solve
 
-__all__ = ["VertexSolver", "make_solver", "right_hand_side", "solve_displacements", "vertices_from_deformations",
-           "normal_matrix", "MAX_RESIDUAL"]
+__all__ = ["VertexSolver", "make_solver", "right_hand_side", "solve_displacements", "solve_displacements_direct",
+           "vertices_from_deformations", "normal_matrix", "MAX_RESIDUAL"]
 
 ATTACHMENT_WEIGHT = 1e-3
 # The true relative residual a solve must reach (displacements good to well under 0.01 mm on a body):
@@ -210,10 +210,38 @@ def vertices_from_deformations(
     return solver.template + d, res
 
 
-def normal_matrix(solver: VertexSolver):
-    """scipy.sparse CSC matrix of L + e_0 e_0^T: L with the gauge fixed by pinning vertex 0.
+def solve_displacements_direct(solver: VertexSolver, rhs: Float[Array, "V k"], *, throw: bool = True
+                               ) -> tuple[Float[Array, "V k"], float]:
+    """The same solve as :func:`solve_displacements`, by one sparse LU factorization (scipy's SuperLU, float64).
 
-    An independent (direct, sparse LU) oracle for the CG solve in tests.
+    Many right-hand sides of one system (the offline collapse: 3 (D + 1) per method) are cheaper through one
+    factorization and triangular solves than through CG. L is factored with vertex 0 pinned and solved for
+    the part of each right-hand side in its range (a right-hand side sums to zero up to rounding: each edge
+    adds +1 and -1); the constant part is added back as the CG's gauge does. The true relative residual of (L + 1 1^T / V) d = rhs is checked as in the
+    CG path; a singular or failed factorization is a ConvergenceError too.
+    """
+    import scipy.sparse.linalg as spla
+
+    b = np.asarray(rhs, np.float64)
+    lap, a = normal_matrix(solver)
+    mean_b = b.mean(axis=0)
+    try:
+        d = spla.splu(lap).solve(b - mean_b)  # the part of b in L's range (rounding leaves b's sum not quite 0)
+    except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+        raise ConvergenceError("vertex solve", float("inf"), MAX_RESIDUAL[True], f"sparse LU failed: {e}") from e
+    # (L + 1 1^T / V) 1 = 1: the constant part of b moves every vertex alike, as in the CG's gauge.
+    d += mean_b - d.mean(axis=0)
+    w = np.asarray(solver.weights, np.float64)
+    res = float(np.linalg.norm(a.T @ (w[:, None] * (a @ d)) + d.mean(0) - b) / max(np.linalg.norm(b), 1e-30))
+    if throw and not res <= MAX_RESIDUAL[True]:
+        raise ConvergenceError("vertex solve", res, MAX_RESIDUAL[True], "sparse LU")
+    return jnp.asarray(d, jnp.float32), res
+
+
+def normal_matrix(solver: VertexSolver):
+    """scipy.sparse CSC matrix of L + e_0 e_0^T (L with the gauge fixed by pinning vertex 0), and the edge matrix A.
+
+    The direct solve's system, and an independent (sparse LU) oracle for the CG solve in tests.
     """
     h, t, w = (np.asarray(x) for x in (solver.heads, solver.tails, solver.weights))
     n, e = solver.n_vertices, len(h)

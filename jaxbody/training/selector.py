@@ -2,7 +2,10 @@
 
 For every facet, det(Q) of the training bodies is regressed linearly (with
 intercept) on the 19 standardized features; the feature with the smallest
-absolute weight is dropped and the regression refitted, until k remain. All
+absolute weight is dropped and the regression refitted, until k remain. (With
+several targets per facet, such as the 9 entries of Q, a feature's weight is
+the sum of its squared coefficients over the targets, as scikit-learn's RFE
+ranks a multi-output regression.) All
 facets run at once: one vmap-ed, closed-form masked least-squares solve per
 elimination step, no loop over facets. The solves are float64 so that near
 ties are broken as an independent float64 implementation (sklearn) breaks them.
@@ -13,12 +16,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Bool, Float
+from jaxtyping import Bool, Float, Int
 
 from jaxbody.precision import float64
 from jaxbody.training.sharding import shard_facets
 
-__all__ = ["rfe_masks", "masked_least_squares"]
+__all__ = ["rfe_masks", "rfe_ranking", "masked_least_squares"]
 
 
 def masked_least_squares(gram, cross, mask, ridge=0.0):
@@ -39,34 +42,49 @@ def masked_least_squares(gram, cross, mask, ridge=0.0):
 
 @jax.jit
 def _rfe_step(gram, cross, mask):
-    coef = jax.vmap(masked_least_squares, in_axes=(None, 0, 0))(gram, cross, mask)[..., 0]
-    score = jnp.where(mask, jnp.abs(coef), jnp.inf)
+    coef = jax.vmap(masked_least_squares, in_axes=(None, 0, 0))(gram, cross, mask)  # (F, D, T)
+    score = jnp.where(mask, jnp.square(coef).sum(-1), jnp.inf)
     drop = jnp.argmin(score, axis=1)
     return mask & ~jax.nn.one_hot(drop, mask.shape[1], dtype=bool)
 
 
-def rfe_masks(
-    features: Float[np.ndarray, "N D"], targets: Float[np.ndarray, "N F"], k: int = 9
-) -> Bool[np.ndarray, "F D"]:
-    """Relevance masks (F, D): the k features RFE keeps for each target column.
+def rfe_ranking(features: Float[np.ndarray, "N D"], targets, k: int = 1) -> Int[np.ndarray, "F D"]:
+    """RFE rankings (F, D) as scikit-learn's ``ranking_``: 1 for the k features kept, then k + 1 for the last
+    one dropped, and so on up to D - k + 1 for the first one dropped.
 
     Args:
         features: (N, D) features (standardized inside: RFE ranks standardized weights).
-        targets: (N, F) one regression target per facet (det Q).
-        k: features to keep, 1 <= k <= D.
+        targets: (N, F) one regression target per facet (det Q), or (N, F, T) several.
+        k: eliminate down to k features (k = 1 gives the whole elimination order).
     """
     x = np.asarray(features, np.float64)
-    y = np.asarray(targets, np.float64)
+    y = np.asarray(targets)
+    y = y.astype(np.float64) if y.ndim == 2 else y
     n, d = x.shape
     if not 1 <= k <= d:
         raise ValueError(f"k must be between 1 and {d}, got {k}")
-    if y.shape[0] != n:
-        raise ValueError(f"features have {n} rows but targets {y.shape[0]}")
+    if y.shape[0] != n or y.ndim not in (2, 3):
+        raise ValueError(f"targets must be (N, F) or (N, F, T) with N = {n} rows, got {y.shape}")
     x = (x - x.mean(0)) / np.where(x.std(0) > 0, x.std(0), 1.0)
-    yc = y - y.mean(0)
+    if y.ndim == 2:
+        cross = ((y - y.mean(0)).T @ x)[:, :, None]
+    else:
+        # Several targets per facet ((N, F, T), e.g. 1.3 GB of float32 deformations): X^T (Y - mean Y) is X^T Y
+        # (the columns of X have mean 0), in the targets' own precision rather than a float64 copy.
+        t = np.asarray(targets)
+        cross = np.einsum("nft,nd->fdt", t, x.astype(t.dtype), optimize=True).astype(np.float64)
     with float64():
         gram = jnp.asarray(x.T @ x)
-        cross, mask, f = shard_facets((yc.T @ x)[:, :, None], np.ones((y.shape[1], d), bool))
-        for _ in range(d - k):
-            mask = _rfe_step(gram, cross, mask)
-        return np.asarray(mask)[:f]
+        cross, mask, f = shard_facets(cross, np.ones((y.shape[1], d), bool))
+        rank = np.ones((y.shape[1], d), np.int32)
+        for step in range(d - k):
+            new = _rfe_step(gram, cross, mask)
+            dropped = np.asarray(mask & ~new)[:f]
+            rank[dropped] = d - k + 1 - step
+            mask = new
+        return rank
+
+
+def rfe_masks(features: Float[np.ndarray, "N D"], targets, k: int = 9) -> Bool[np.ndarray, "F D"]:
+    """Relevance masks (F, D): the k features RFE keeps for each facet (targets (N, F) or (N, F, T))."""
+    return rfe_ranking(features, targets, k) == 1
