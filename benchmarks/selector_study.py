@@ -45,7 +45,7 @@ from jaxbody.evaluation.render import contact_sheet, render
 from jaxbody.measurements.measure import measure_batch, path_points
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.file import load_model
-from jaxbody.online.maps import MethodMaps, features_of
+from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, MethodMaps, features_of
 from jaxbody.training.body_parts import anny_vertex_parts, binding_table
 from jaxbody.training.collapse import collapse
 from jaxbody.training.facet_maps import fit_facet_maps
@@ -63,6 +63,10 @@ K_CHOICES = (3, 5, 7, 9, 11, 13, 15, 17, 19)
 RIDGES = (0.0, 0.003, 0.01, 0.03, 0.1, 0.3)
 FOLDS = 5
 PICTURED = ("chest", "gluteal_hip", "neck", "knee")
+# The study's variants that jaxbody ships as methods.
+SHIPPED = {"no selection": "local_all", "rfe det Q, k=9 (paper)": "rfe", "spring (release)": "spring",
+           "global (release)": "global"}
+FALLBACK_REACH = 0.90  # without a variant meeting every goal: the most accurate that reaches this much of every edit
 N_IDX = MEASUREMENT_NAMES.index
 
 _fit_all = jax.jit(jax.vmap(masked_least_squares, in_axes=(None, 0, 0, None)))
@@ -281,12 +285,35 @@ def _choice(results: dict) -> list[str]:
                      f"reach at least 95 % of every edit and leak no more than no selection: "
                      f"{', '.join(sorted(ok)) if ok else 'none'}.")
         winners = ok if winners is None else winners & ok
+    names = list(next(iter(results.values()))["table"])
+
+    def accuracy(n):  # summed over the sexes, to 0.01 mm: equal variants keep the study's order (simplest first)
+        return round(sum(r["table"][n]["length_average"] for r in results.values()), 2)
+
     if winners:
-        best = min(winners, key=lambda n: sum(r["table"][n]["length_average"] for r in results.values()))
+        best = min((n for n in names if n in winners), key=accuracy)
         lines.append(f"- Both sexes: **{best}** meets every goal with the lowest length average.")
     else:
-        lines.append("- No variant meets every goal on both sexes: the table above shows the trade-off each makes "
-                     "(accuracy against the share of an edit reached and the leakage).")
+        reach = [n for n in names if all(min(x["reached"] for x in r["locality"][n]) >= FALLBACK_REACH
+                                         for r in results.values())]
+        best = min(reach, key=accuracy) if reach else None
+        lines.append("- No variant meets every goal on both sexes: the tables above show the trade-off each makes "
+                     "(accuracy against the share of an edit reached and the leakage). The rule that decides then: "
+                     f"the lowest held-out length average among the variants that reach at least "
+                     f"{100 * FALLBACK_REACH:.0f} % of every edit on both sexes"
+                     + (f": **{best}**." if best else ": none does."))
+        if best:
+            leak = {n: np.mean([np.mean([x["leak_mean"] for x in r["locality"][n]]) for r in results.values()])
+                    for n in names}
+            least = min((n for n in names if n != "global (release)"), key=leak.get)
+            lines.append(f"- What it gives up: it leaks {leak[best]:.1f} mm on average into the other lengths, "
+                         f"against {leak[least]:.1f} mm for the least leaking variant ({least}) and "
+                         f"{leak['rfe det Q, k=9 (paper)']:.1f} mm for the paper's Selector.")
+    shipped = SHIPPED.get(best) if best else None
+    lines.append(f"- jaxbody's default method is `{DEFAULT_METHOD}` ({METHOD_LABELS[DEFAULT_METHOD]})"
+                 + (": the variant chosen here." if shipped == DEFAULT_METHOD else
+                    f", not the variant chosen here ({best}); change DEFAULT_METHOD in jaxbody/online/maps.py.")
+                 + " The paper's method stays available as `rfe`.")
     return lines
 
 

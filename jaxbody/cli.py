@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from jaxbody.errors import ConvergenceError
-from jaxbody.online.maps import METHODS
+from jaxbody.online.maps import DEFAULT_METHOD, METHODS
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
 MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
@@ -213,7 +213,7 @@ def _register_online(sub):
             c.add_argument("--draws", type=int, default=None,
                            help=f"stochastic imputations for a spread (2 to {MAX_DRAWS})")
         else:
-            c.add_argument("--method", choices=list(METHODS), default="rfe")
+            c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD)
             c.add_argument("-o", "--output", default=None)
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output")

@@ -29,7 +29,7 @@ def test_run_evaluation_miniature(mini_setup, tmp_path):
 
     with open(tmp_path / "results" / "table2.csv") as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) == 2 * 4 * 4  # sexes x methods x cases
+    assert len(rows) == 2 * 5 * 4  # sexes x methods x cases
     assert all(np.isfinite(float(r["length_average_mm"])) for r in rows)
 
 

@@ -330,7 +330,7 @@ def test_collapsed_equals_reference(mini_model):
     from jaxbody.online.reshape import reshape_vertices_reference
 
     x = features_of(mini_model, mini_model.test_measurements[0])
-    for method in ("rfe", "spring", "global", "global_raw"):
+    for method in ("local_all", "rfe", "spring", "global", "global_raw"):
         a = np.asarray(reshape_vertices(mini_model, x, method))
         b = reshape_vertices_reference(mini_model, np.asarray(x), method)
         assert np.abs(a - b).max() * 1000 < 0.01, method

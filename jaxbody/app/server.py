@@ -28,7 +28,7 @@ from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible, parse_assignments
 from jaxbody.online.body_model import BodyModel
-from jaxbody.online.maps import METHOD_LABELS, features_of, reshape_vertices
+from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, features_of, reshape_vertices
 
 __all__ = ["BodyApp", "slider_units"]
 
@@ -84,7 +84,7 @@ class BodyApp:
                        for m, model in models.items()}
         # Compile the reshape and measuring once, before the first visitor.
         for model in models.values():
-            self._render_values(model, "rfe", self._stats[model.sex][0])
+            self._render_values(model, DEFAULT_METHOD, self._stats[model.sex][0])
         self.server = viser.ViserServer(host=host, port=port, label="jaxbody", verbose=False)
         self.server.scene.set_up_direction("+z")
         self.server.on_client_connect(self._connect)
@@ -106,7 +106,7 @@ class BodyApp:
     def _connect(self, client) -> None:
         sex = "female" if "female" in self.models else next(iter(self.models))
         mean = self._stats[sex][0]
-        s = _Session(sex=sex, method="rfe", values=mean.copy())
+        s = _Session(sex=sex, method=DEFAULT_METHOD, values=mean.copy())
         self.sessions[client.client_id] = s
         if not self.environment_map:
             # Plain lights instead of the environment map (quick under software WebGL).
@@ -131,7 +131,7 @@ class BodyApp:
             message = gui.add_markdown("")
         with gui.add_folder("Body"):
             sex_dd = gui.add_dropdown("Sex", tuple(self.models), initial_value=sex)
-            method_dd = gui.add_dropdown("Method", tuple(METHOD_BY_LABEL), initial_value=METHOD_LABELS["rfe"])
+            method_dd = gui.add_dropdown("Method", tuple(METHOD_BY_LABEL), initial_value=METHOD_LABELS[DEFAULT_METHOD])
             reset = gui.add_button("Reset")
             obj_btn = gui.add_button("Download OBJ")
             glb_btn = gui.add_button("Download GLB")

@@ -217,8 +217,9 @@ def solve_displacements_direct(solver: VertexSolver, rhs: Float[Array, "V k"], *
     Many right-hand sides of one system (the offline collapse: 3 (D + 1) per method) are cheaper through one
     factorization and triangular solves than through CG. L is factored with vertex 0 pinned and solved for
     the part of each right-hand side in its range (a right-hand side sums to zero up to rounding: each edge
-    adds +1 and -1); the constant part is added back as the CG's gauge does. The true relative residual of (L + 1 1^T / V) d = rhs is checked as in the
-    CG path; a singular or failed factorization is a ConvergenceError too.
+    adds +1 and -1); the constant part is added back as the CG's gauge does. The true relative residual of
+    (L + 1 1^T / V) d = rhs is checked as in the CG path; a singular or failed factorization is a
+    ConvergenceError too.
     """
     import scipy.sparse.linalg as spla
 

@@ -15,7 +15,7 @@ import numpy as np
 from jaxbody.evaluation.experiments import LENGTHS, locality, refinement_study, table2, test_split
 from jaxbody.evaluation.figures import locality_figure, teaser
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import METHOD_LABELS, METHODS, PAPER_METHODS
+from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, METHODS, PAPER_METHODS
 
 __all__ = ["run_evaluation", "read_paper_table2", "LOCALITY_EDITS"]
 
@@ -89,7 +89,8 @@ def run_evaluation(models: dict, datasets: dict, docs: str | Path, *, n_train: i
         "Methods: `rfe` is the paper's RFE-local; `spring` and `global` are the two baselines as the Zeng, Fu and "
         "Chao release builds them (SPRING: the release's part bindings, each facet bound to the union of its three "
         "vertices' parts' measurements; global: every deformation entry standardized before a 10-component PCA); "
-        "`global_raw` is our variant of the global map, a PCA of the raw entries.",
+        "`global_raw` is our variant of the global map, a PCA of the raw entries; `local_all`, ours and the "
+        "default method (chosen in `docs/selector.md`), fits each facet's map on all 19 measurements.",
         "",
         *_paper_paragraph(paper),
         "## Table 2: rebuilding bodies from their measurements",
@@ -134,6 +135,12 @@ def run_evaluation(models: dict, datasets: dict, docs: str | Path, *, n_train: i
             f"- {sex}: RFE-local {per['rfe']:.2f} mm, SPRING {per['spring']:.2f} mm, global {per['global']:.2f} mm "
             f"on held-out bodies: goal (RFE-local below both baselines and at most 8 mm) "
             f"{'**met**' if ok else '**missed**'}.")
+        if DEFAULT_METHOD != "rfe" and DEFAULT_METHOD in per:
+            d = per[DEFAULT_METHOD]
+            ok = d < per["spring"] and d < per["global"] and d <= 8.0
+            goal_lines.append(
+                f"- {sex}: the default method, {METHOD_LABELS[DEFAULT_METHOD]} (`{DEFAULT_METHOD}`, chosen in "
+                f"`docs/selector.md`), {d:.2f} mm: the same goal {'**met**' if ok else '**missed**'}.")
     lines += ["## Goal", ""] + goal_lines + [""]
 
     lines += ["## Locality (the paper's Figs. 3 and 4)", "",

@@ -159,7 +159,7 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
         model: a trained model of the scan's sex.
         points: (N, 3) scan points in metres, in any placement (any rotation and
             translation); a mesh's vertices or points sampled on its surface.
-        method: the model body fitted ("rfe", "spring" or "global"); the
+        method: the model body fitted (one of jaxbody.online.maps.METHODS); the
             residual modes (the RFE body's) complete each of them.
         n_yaw: rotations about the vertical tried by the coarse search.
         rounds: most ICP rounds of the full fit.

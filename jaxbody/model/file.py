@@ -28,7 +28,7 @@ from jaxbody.online.maps import METHODS, MethodMaps
 __all__ = ["save_model", "read_model", "load_model", "cache_dir", "default_model_path", "FORMAT_VERSION"]
 
 FORMAT = "jaxbody.BodyModel"
-FORMAT_VERSION = 4  # 2: residual_modes; 3: arm_shares, shoulder_rings; 4: the checksum covers the header
+FORMAT_VERSION = 5  # 2: residual_modes; 3: arm shares, shoulder rings; 4: checksum covers the header; 5: local_all
 _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "feature_std", "train_measurements",
            "test_measurements", "test_ids", "residual_modes", "arm_shares", "shoulder_rings")
 _METHOD_FIELDS = ("w", "q0", "basis")

@@ -20,6 +20,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.online.imputer import Imputer
+from jaxbody.online.maps import DEFAULT_METHOD
 from jaxbody.online.reshape import Body, reshape
 
 __all__ = ["BodyModel"]
@@ -59,7 +60,7 @@ class BodyModel(eqx.Module):
     def config(self) -> dict:
         return json.loads(self.config_json)
 
-    def reshape(self, measurements: dict, method: str = "rfe", *, impute: bool = True,
+    def reshape(self, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
                 solver: str = "collapsed") -> Body:
         """A body from measurements (mm, kg); see :func:`jaxbody.online.reshape.reshape`."""
         return reshape(self, measurements, method, impute=impute, solver=solver)

@@ -22,14 +22,17 @@ from jaxtyping import Array, Float
 from jaxbody.data.mesh_graph import floor_shift
 from jaxbody.measurements.features import standardize, transform
 
-__all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "check_method", "features_of",
+__all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "DEFAULT_METHOD", "check_method", "features_of",
            "reshape_vertices", "apply_facet_maps"]
 
-#: rfe: the paper's RFE-local; spring and global: the baselines as the release builds them;
+#: local_all: ours, the per-facet maps on all 19 measurements (no selection), the default (docs/selector.md
+#: says why); rfe: the paper's RFE-local; spring and global: the baselines as the release builds them;
 #: global_raw: ours, the global PCA of the unstandardized deformation entries.
-METHODS = ("rfe", "spring", "global", "global_raw")
+METHODS = ("local_all", "rfe", "spring", "global", "global_raw")
 PAPER_METHODS = ("rfe", "spring", "global")
-METHOD_LABELS = {"rfe": "RFE-local", "spring": "SPRING", "global": "global", "global_raw": "global, raw PCA (ours)"}
+DEFAULT_METHOD = "local_all"
+METHOD_LABELS = {"local_all": "local, all 19 (ours)", "rfe": "RFE-local", "spring": "SPRING", "global": "global",
+                 "global_raw": "global, raw PCA (ours)"}
 
 
 class MethodMaps(eqx.Module):
@@ -72,7 +75,7 @@ def features_of(model, measurements: Float[Array, "*B 19"]) -> Float[Array, "*B 
 
 
 @eqx.filter_jit
-def reshape_vertices(model, x: Float[Array, "*B 19"], method: str = "rfe") -> Float[Array, "*B V 3"]:
+def reshape_vertices(model, x: Float[Array, "*B 19"], method: str = DEFAULT_METHOD) -> Float[Array, "*B V 3"]:
     """Vertices (metres) from standardized features via the collapsed basis, feet on the floor."""
     check_method(model.methods, method)
     mm = model.methods[method]

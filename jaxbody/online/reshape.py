@@ -24,12 +24,12 @@ from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformat
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible
-from jaxbody.online.maps import apply_facet_maps, check_method, features_of, reshape_vertices
+from jaxbody.online.maps import DEFAULT_METHOD, apply_facet_maps, check_method, features_of, reshape_vertices
 
 __all__ = ["Body", "reshape", "reshape_vertices_reference"]
 
 
-def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = "rfe",
+def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = DEFAULT_METHOD,
                                *, float64: bool = True, solver=None) -> np.ndarray:
     """The same body through per-facet deformations and a CG solve (the reference path), (V, 3) float32 numpy.
 
@@ -62,7 +62,7 @@ class Body:
     measured: dict
 
 
-def reshape(model, measurements: dict, method: str = "rfe", *, impute: bool = True,
+def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
             solver: str = "collapsed") -> Body:
     """Build a body from measurements (mm, kg).
 

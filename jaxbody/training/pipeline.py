@@ -93,6 +93,7 @@ def train(
         raise ValueError(f"vertex_parts must have one part per vertex ({dataset.n_vertices}), got {vertex_parts.shape}")
     spring = union_masks(vertex_parts, dataset.faces)  # the release's rule: the union of the corners' bindings
     fits = {
+        "local_all": fit_facet_maps(x, q, np.ones_like(masks), ridge=float(cfg["ridge"])),  # no selection (ours)
         "rfe": fit_facet_maps(x, q, masks, ridge=float(cfg["ridge"])),
         "spring": fit_facet_maps(x, q, spring, ridge=float(cfg["ridge"])),
         "global": fit_global(x, q, int(cfg["pca_components"]), standardize=True),  # the release's
