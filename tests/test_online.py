@@ -70,6 +70,10 @@ def test_units():
             parse_assignments([bad])
     with pytest.raises(ValueError, match="twice"):
         parse_assignments(["height=1m", "height=2m"])
+    with pytest.raises(ValueError, match=r"no unit: add one of kg, lb \(e.g. weight=65kg\)"):
+        parse_assignments(["weight=60"])  # the example is a weight, not weight=170cm
+    with pytest.raises(ValueError, match="'1.6.5' is not a number"):
+        parse_assignments(["height=1.6.5cm"])
 
 
 def test_plausibility_messages():
@@ -82,6 +86,12 @@ def test_plausibility_messages():
     with pytest.raises(ValueError, match="not a number"):
         check_plausible({"chest": float("nan")}, mean, std)
     check_plausible({"chest": 1100.0}, mean, std)
+    # A wide population range must not admit a weight of 0 or below (its mean - 5 std is negative here).
+    wide = std.copy()
+    wide[0] = 20.0
+    for w in (-10.0, 0.0):
+        with pytest.raises(ValueError, match="positive"):
+            check_plausible({"weight": w}, mean, wide)
 
 
 @pytest.mark.slow

@@ -30,19 +30,25 @@ def parse_assignments(items: list[str]) -> dict[str, float]:
         if name not in MEASUREMENT_NAMES:
             raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
         table = WEIGHT_UNITS if name == "weight" else LENGTH_UNITS
+        example = f"{name}=65kg" if name == "weight" else f"{name}=170cm"
         if unit == "":
-            raise ValueError(f"{item!r} has no unit: add one of {', '.join(table)} (e.g. {name}=170cm)")
+            raise ValueError(f"{item!r} has no unit: add one of {', '.join(table)} (e.g. {example})")
         if unit not in table:
             kind = "weight" if name == "weight" else "length"
-            raise ValueError(f"{item!r}: {unit!r} is not a {kind} unit; use one of {', '.join(table)}")
+            raise ValueError(f"{item!r}: {unit!r} is not a {kind} unit; use one of {', '.join(table)} (e.g. {example})")
         if name in out:
             raise ValueError(f"{name} is given twice")
-        out[name] = float(value) * table[unit]
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: {value!r} is not a number (e.g. {example})") from None
+        out[name] = number * table[unit]
     return out
 
 
 def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
-    """Reject unknown names, NaN/inf and values beyond mean +- n_std std of the training population.
+    """Reject unknown names, NaN/inf, values that are not positive and values beyond mean +- n_std std of the
+    training population.
 
     values: {name: value} or {name: array of values}; the first bad value is reported.
     """
@@ -52,13 +58,15 @@ def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
         vals = np.atleast_1d(np.asarray(vals, np.float64))
         i = MEASUREMENT_NAMES.index(name)
         lo, hi = float(mean[i] - n_std * std[i]), float(mean[i] + n_std * std[i])
-        bad = ~np.isfinite(vals) | (vals < lo) | (vals > hi)
+        bad = ~np.isfinite(vals) | (vals <= 0) | (vals < lo) | (vals > hi)
         if not bad.any():
             continue
         v = float(vals[np.argmax(bad)])
         if not np.isfinite(v):
             raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
         unit = "kg" if name == "weight" else "mm"
+        if v <= 0:
+            raise ValueError(f"{name} = {v:g} {unit}: a body's measurements are positive")
         hint = ""
         for factor, what in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
             if name != "weight" and lo <= v * factor <= hi:
