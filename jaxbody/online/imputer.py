@@ -217,9 +217,13 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
     def change(z):
         return _sweep(imputer, z, missing, None)[0] - z  # zero at the known entries
 
+    def change_twice(z):  # the value rides along as jacfwd's aux: one sweep per step, not two
+        g = change(z)
+        return g, g
+
     def step(state):
         z, it, _ = state
-        g, jac = change(z), jax.jacfwd(change)(z)
+        jac, g = jax.jacfwd(change_twice, has_aux=True)(z)
         # Only the missing entries move: the known rows and columns are decoupled (identity).
         delta = jnp.linalg.solve(jnp.where(both, jac, -eye), g)
         return z - delta, it + 1, jnp.max(jnp.abs(delta))
