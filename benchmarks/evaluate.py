@@ -1,6 +1,6 @@
 """Regenerate every number and figure of docs/results.md (the paper's experiments).
 
-Loads the default models (training them if none are cached), re-synthesizes
+Loads the default models (training them if none are cached), rebuilds
 their datasets from the default config (checked against the models' dataset
 hashes), and runs jaxbody.evaluation.run_evaluation.
 
@@ -12,10 +12,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jaxbody.data.synth import synthesize
 from jaxbody.evaluation.report import run_evaluation
 from jaxbody.model.file import default_model_path, load_model
-from jaxbody.training.pipeline import load_config, train_from_config
+from jaxbody.training.pipeline import config_dataset, load_config, train_from_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,8 +31,7 @@ def main():
     if not all(default_model_path(s).exists() for s in sexes):
         train_from_config(args.config)
     models = {s: load_model(sex=s) for s in sexes}
-    datasets = {s: synthesize(s, int(cfg["data"]["n"]), int(cfg["data"][f"seed_{s}"]), progress=False)
-                for s in sexes}
+    datasets = {s: config_dataset(cfg, s, progress=False)[0] for s in sexes}
     print(run_evaluation(models, datasets, args.docs, n_train=args.n_train, n_refine=args.n_refine,
                          paper_table=ROOT.parent / "shared" / "paper" / "table2.csv"))
 

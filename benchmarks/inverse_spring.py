@@ -7,7 +7,8 @@ evenly (as a scanner would), turned and moved, and fitted by `fit_scan`. There
 is no ground truth on the Anny topology, so the report is how close the
 completed body lies to the SPRING surface, region by region, and the recovered
 measurements beside the SPRING mesh's own (measured with the release's control
-points: the same names, not always the same paths). The fit turns each arm about
+points, which the Anny definition carries over, but for the wrist and the
+sleeves; see docs/definition_transfer.md). The fit turns each arm about
 its shoulder, which is what lets it follow the SPRING mesh's arm pose. Writes
 docs/inverse_spring.md.
 
@@ -84,10 +85,9 @@ def main():
         region_mean[name] = dist[sel].mean()
         lines.append(f"| {name} | {sel.sum()} | {dist[sel].mean():.1f} | {np.percentile(dist[sel], 95):.1f} |")
     lines += ["", "Recovered measurements beside the SPRING mesh's own (mm, kg). The SPRING column uses the "
-              "release's control-point paths, the fitted column jaxbody's Anny definition "
-              "(`docs/measurements.md`): height and the girths mean the same thing in both, several lengths "
-              "(the sleeve paths, neck to hip, the rise, waist to floor) and the wrist loop do not, so their "
-              "difference is not an error.", "",
+              "release's control-point paths, the fitted column jaxbody's Anny definition, which is those "
+              "paths carried onto Anny (`docs/definition_transfer.md`) but for the wrist loop and the two sleeve "
+              "lengths, Anny's own: where those three differ, part of the difference is the definitions'.", "",
               "| measurement | fitted | SPRING mesh, its own paths | difference |", "|---|---|---|---|"]
     for k, own_value in zip(MEASUREMENT_NAMES, own):
         est = fit.measurements[k]
@@ -101,10 +101,9 @@ def main():
 
     worst = max(abs(diff(k)) for k in comparable)
     waists = max(abs(diff(k)) for k in ("natural_waist", "belly_button_waist"))
-    lines += ["", f"For height and the girths the two definitions place most alike (chest, both hips, knee, thigh) the "
+    lines += ["", f"For height and the girths (chest, both hips, knee, thigh) the "
               f"recovered values are within {worst:.0f} mm of the SPRING mesh's; the waist girths are within "
-              f"{waists:.0f} mm. How much of each difference is where each definition puts its loop and how much "
-              "is the fit, this run cannot tell.", "",
+              f"{waists:.0f} mm. The definitions being the same there, these differences are the fit's.", "",
               "What this shows: the torso and legs, whose shape the model spans, lie within a few millimetres of "
               "the SPRING surface. The SPRING mesh holds its arms at another angle than Anny's A-pose; the fit "
               "turns each arm about its shoulder (`jaxbody.deformation.articulation`), and the arms then lie "
@@ -113,11 +112,11 @@ def main():
               f"by {diff('neck_shoulder_elbow_wrist'):+.0f} mm (neck-shoulder-elbow-wrist) and "
               f"{diff('shoulder_to_midhand'):+.0f} mm (shoulder to midhand), "
               f"{_agreement(diff('neck_shoulder_elbow_wrist'), diff('shoulder_to_midhand'))}; the upper-arm girth "
-              f"by {diff('upper_arm'):+.0f} mm, {_agreement(diff('upper_arm'))} (where they differ: the two "
-              "definitions' loops, or the turned arm's blend into the shoulder; this run cannot tell). The weight "
+              f"by {diff('upper_arm'):+.0f} mm, {_agreement(diff('upper_arm'))} (the same loop in both: "
+              "what differs is the fitted arm). The weight "
               f"is {diff('weight'):+.1f} kg off the SPRING mesh's own (volume x 1026 "
-              "kg/m^3 in both); given only the SPRING mesh's height and girths, the model's imputer (the Anny "
-              f"population) would expect {expected:.1f} kg."]
+              "kg/m^3 in both); given only the SPRING mesh's height and girths, the model's imputer (real "
+              f"people's statistics) would expect {expected:.1f} kg."]
     (ROOT / "docs" / "inverse_spring.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -125,7 +125,8 @@ def _cmd_impute(args) -> int:
         raise ValueError(f"--draws must be from 2 to {MAX_DRAWS} (Rubin's rules need at least 2), got {args.draws}")
     known = parse_assignments(args.values)
     model = load_model(args.model, sex=args.sex)
-    check_plausible(known, model.imputer.mean, model.imputer.std)
+    low, high, what = model.plausible_range
+    check_plausible(known, low, high, what=what)
     est, spread = model.imputer.impute(known, draws=args.draws) if args.draws else (model.imputer.impute(known), None)
     out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
     if spread:

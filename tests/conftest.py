@@ -41,6 +41,13 @@ def mini_female():
     return synthesize("female", 20, seed=123, progress=False)
 
 
+def quick_dataset(sex: str):
+    """The bodies the mini model (config "quick") of that sex was trained on, rebuilt."""
+    from jaxbody.training.pipeline import config_dataset, load_config
+
+    return config_dataset(load_config("quick"), sex, progress=False)[0]
+
+
 def icosphere(subdivisions=3, radius=0.3):
     """A closed triangulated sphere (V, 3), (F, 3), outward faces, centred at z = radius."""
     import trimesh

@@ -4,12 +4,12 @@ import pytest
 
 @pytest.fixture(scope="module")
 def mini_setup(mini_model_path):
-    from jaxbody.data.synth import synthesize
     from jaxbody.model.file import read_model
+    from tests.conftest import quick_dataset
 
     female = read_model(mini_model_path)
     male = read_model(mini_model_path.parent / "model-male.npz")
-    data = {"female": synthesize("female", 40, 7, progress=False), "male": synthesize("male", 40, 8, progress=False)}
+    data = {"female": quick_dataset("female"), "male": quick_dataset("male")}
     return {"female": female, "male": male}, data
 
 

@@ -198,8 +198,9 @@ def test_anny_population_measurements(mini_female):
     np.testing.assert_allclose(m[:, 1], height, rtol=1e-5)
     assert (m[:, 0] > 35).all() and (m[:, 0] < 160).all()  # kg
     assert (m[:, 1] > 1400).all() and (m[:, 1] < 1950).all()
-    lo = np.array([0, 0, 250, 700, 550, 750, 550, 600, 250, 450, 550, 800, 550, 400, 200, 120, 850, 280, 400])
-    hi = np.array([0, 0, 500, 1600, 1600, 1700, 950, 1000, 500, 900, 1500, 1700, 1300, 750, 550, 260, 1400, 550, 950])
+    # Adult ranges of each measurement as the release defines it (its real tables lie well inside them).
+    lo = np.array([0, 0, 250, 700, 550, 750, 550, 600, 250, 550, 550, 800, 700, 400, 200, 120, 950, 280, 400])
+    hi = np.array([0, 0, 500, 1600, 1600, 1700, 950, 1000, 500, 1000, 1500, 1700, 1500, 750, 550, 260, 1500, 550, 950])
     assert ((m[:, 2:] > lo[2:]) & (m[:, 2:] < hi[2:])).all(), m.min(0)
 
 

@@ -5,7 +5,8 @@ import pytest
 
 from jaxbody.errors import ConvergenceError
 from jaxbody.measurements import MEASUREMENT_NAMES
-from jaxbody.measurements.units import check_plausible, parse_assignments
+from jaxbody.measurements.units import check_plausible as check_units
+from jaxbody.measurements.units import parse_assignments
 from jaxbody.online.imputer import Imputer
 
 
@@ -79,6 +80,10 @@ def test_units():
 def test_plausibility_messages():
     mean, std = np.full(19, 1000.0), np.full(19, 50.0)
     mean[0], std[0] = 70.0, 15.0
+
+    def check_plausible(values, mean, std):
+        return check_units(values, mean - 5 * std, mean + 5 * std, what="mean +- 5 std")
+
     with pytest.raises(ValueError, match=r"height = 100 mm is outside .* \(is it in cm"):
         check_plausible({"height": 100.0}, mean, std)
     with pytest.raises(ValueError, match="lb"):

@@ -76,12 +76,12 @@ def test_model_carries_its_modes(mini_model):
     """The trained model's modes span the training bodies' residual about their own RFE body."""
     import jax.numpy as jnp
 
-    from jaxbody.data.synth import synthesize
     from jaxbody.measurements import measure_batch
     from jaxbody.online.maps import features_of
     from jaxbody.training.pipeline import split
+    from tests.conftest import quick_dataset
 
-    ds = synthesize("female", 40, 7, progress=False)  # the mini model's training data (conftest)
+    ds = quick_dataset("female")  # the mini model's training data (conftest)
     tr, _ = split(40, 0.1, 0)
     train_measurements = np.asarray(mini_model.train_measurements)
     np.testing.assert_allclose(train_measurements, measure_batch(mini_model.definition, ds.vertices[tr]), rtol=1e-5)

@@ -179,8 +179,8 @@ class BodyApp:
         def _(event) -> None:
             try:
                 known = parse_assignments(form.value.replace(",", " ").split())
-                mean, std = self._stats[s.sex]
-                check_plausible(known, mean, std)
+                low, high, what = self.models[s.sex].plausible_range
+                check_plausible(known, low, high, what=what)
             except ValueError as e:
                 message.content = f"**Could not read the input:** {e}"
                 return

@@ -26,7 +26,8 @@ import numpy as np
 from jaxbody.data.dataset import BodyDataset
 from jaxbody.data.mesh_graph import place_on_floor
 
-__all__ = ["PopulationDistribution", "sample_parameters", "synthesize", "anny_model", "anny_faces", "mean_body",
+__all__ = ["PopulationDistribution", "sample_parameters", "synthesize", "synthesize_parameters", "PHENOTYPES",
+           "anny_model", "anny_faces", "mean_body",
            "age_slider", "LOCAL_CHANGES", "MAX_BODIES"]
 
 # Body (not face) local changes of Anny that vary between real adults. Pairs
@@ -234,10 +235,29 @@ def synthesize(
     Deterministic per (sex, n, seed, distribution). Vertices are float32
     metres, Z up, feet at z = 0, centred in x and y.
     """
-    from tqdm.auto import tqdm
-
     dist = distribution or PopulationDistribution()
     pheno, local = sample_parameters(sex, n, seed, dist)
+    return synthesize_parameters(sex, pheno, local, ids=[f"anny-{sex}-{seed}-{i:05d}" for i in range(n)],
+                                 provenance=dict(seed=seed, distribution=dist.as_dict()), batch_size=batch_size,
+                                 progress=progress)
+
+
+def synthesize_parameters(sex: str, phenotype: np.ndarray, local: np.ndarray, *, ids=None, provenance=None,
+                          batch_size: int = 100, progress: bool = True) -> BodyDataset:
+    """The Anny bodies of given parameters: phenotype (n, 6) in PHENOTYPES order, local (n, L) in LOCAL_CHANGES order.
+
+    Sliders must lie in [0, 1] and local changes in [-1, 1] (Anny's ranges).
+    """
+    from tqdm.auto import tqdm
+
+    pheno, local = np.asarray(phenotype, np.float64), np.asarray(local, np.float64)
+    n = len(pheno)
+    if pheno.shape != (n, len(PHENOTYPES)) or local.shape != (n, len(LOCAL_CHANGES)) or not 1 <= n <= MAX_BODIES:
+        raise ValueError(f"expected phenotype (n, {len(PHENOTYPES)}) and local changes (n, {len(LOCAL_CHANGES)}) "
+                         f"for 1 <= n <= {MAX_BODIES}, got {pheno.shape} and {local.shape}")
+    if not (np.isfinite(pheno).all() and np.isfinite(local).all()) or pheno.min() < 0 or pheno.max() > 1 \
+            or np.abs(local).max() > 1:
+        raise ValueError("phenotype sliders must lie in [0, 1] and local changes in [-1, 1]")
     faces = anny_faces()
     verts = np.empty((n, anny_model().template_vertices.shape[0], 3), dtype=np.float32)
     with tqdm(total=n, desc=f"anny {sex}", unit="body", disable=not progress) as bar:
@@ -251,15 +271,8 @@ def synthesize(
         vertices=verts,
         faces=faces,
         sex=np.full(n, sex),
-        ids=np.array([f"anny-{sex}-{seed}-{i:05d}" for i in range(n)]),
-        provenance=dict(
-            source="anny",
-            anny_version=anny.__version__,
-            sex=sex,
-            n=n,
-            seed=seed,
-            distribution=dist.as_dict(),
-            parameter_names=list(PHENOTYPES) + list(LOCAL_CHANGES),
-        ),
+        ids=np.array(ids if ids is not None else [f"anny-{sex}-{i:05d}" for i in range(n)]),
+        provenance=dict(source="anny", anny_version=anny.__version__, sex=sex, n=n, **(provenance or {}),
+                        parameter_names=list(PHENOTYPES) + list(LOCAL_CHANGES)),
         parameters=np.concatenate([pheno, local], axis=1),
     )

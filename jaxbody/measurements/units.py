@@ -46,18 +46,19 @@ def parse_assignments(items: list[str]) -> dict[str, float]:
     return out
 
 
-def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
-    """Reject unknown names, NaN/inf, values that are not positive and values beyond mean +- n_std std of the
-    training population.
+def check_plausible(values: dict, low, high, *, what: str = "the model's plausible range") -> None:
+    """Reject unknown names, NaN/inf, values that are not positive and values outside [low, high].
 
     values: {name: value} or {name: array of values}; the first bad value is reported.
+    low, high: (19,) the plausible range of each measurement (mm, kg); ``what``
+    says where it comes from, in the message.
     """
     for name, vals in values.items():
         if name not in MEASUREMENT_NAMES:
             raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
         vals = np.atleast_1d(np.asarray(vals, np.float64))
         i = MEASUREMENT_NAMES.index(name)
-        lo, hi = float(mean[i] - n_std * std[i]), float(mean[i] + n_std * std[i])
+        lo, hi = float(low[i]), float(high[i])
         bad = ~np.isfinite(vals) | (vals <= 0) | (vals < lo) | (vals > hi)
         if not bad.any():
             continue
@@ -68,13 +69,13 @@ def check_plausible(values: dict, mean, std, *, n_std: float = 5.0) -> None:
         if v <= 0:
             raise ValueError(f"{name} = {v:g} {unit}: a body's measurements are positive")
         hint = ""
-        for factor, what in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
+        for factor, unit_name in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
             if name != "weight" and lo <= v * factor <= hi:
-                hint = f" (is it in {what}? {v} {what} is {v * factor:.0f} mm)"
+                hint = f" (is it in {unit_name}? {v} {unit_name} is {v * factor:.0f} mm)"
                 break
         if name == "weight" and lo <= v * 0.45359237 <= hi:
             hint = f" (is it in lb? {v} lb is {v * 0.45359237:.1f} kg)"
         raise ValueError(
             f"{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
-            f"(training mean +- {n_std:g} std){hint}"
+            f"({what}){hint}"
         )

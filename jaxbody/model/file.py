@@ -22,7 +22,7 @@ from jaxbody.errors import FileFormatError
 from jaxbody.measurements.definition import ARRAY_FIELDS, definition_from_arrays, definition_header
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
 from jaxbody.online.body_model import BodyModel
-from jaxbody.online.imputer import Imputer
+from jaxbody.online.imputer import imputer_for
 from jaxbody.online.maps import METHODS, MethodMaps
 
 __all__ = ["save_model", "read_model", "load_model", "cache_dir", "default_model_path", "FORMAT_VERSION"]
@@ -122,7 +122,7 @@ def read_model(path: str | Path) -> BodyModel:
                              f"{len(arrays['template'])}")
         methods = {m: MethodMaps.of(*(arrays[f"{m}.{f}"] for f in _METHOD_FIELDS), arrays["template"])
                    for m in header["methods"]}
-        imputer = Imputer.fit(arrays["train_measurements"])
+        imputer = imputer_for(header["config"], header["sex"], arrays["train_measurements"])
     except (KeyError, TypeError, ValueError) as e:
         raise FileFormatError(f"{path}: {e}: {_REMEDY}") from e
     return BodyModel(

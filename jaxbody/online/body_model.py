@@ -16,14 +16,19 @@ from __future__ import annotations
 import json
 
 import equinox as eqx
+import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxbody.measurements.definition import MeasurementDefinition
+from jaxbody.measurements.real_people import MARGIN_STD, real_statistics
 from jaxbody.online.imputer import Imputer
 from jaxbody.online.maps import DEFAULT_METHOD
 from jaxbody.online.reshape import Body, reshape
 
 __all__ = ["BodyModel"]
+
+
+PLAUSIBLE_STD = 5.0  # a synthetic population's plausible range: its mean +- this many std
 
 
 class BodyModel(eqx.Module):
@@ -45,7 +50,7 @@ class BodyModel(eqx.Module):
     residual_modes: Float[Array, "K V 3"]  # one population std each, metres
     arm_shares: Float[Array, "2 V"]  # each vertex's share of the left and right arm
     shoulder_rings: Float[Array, "2 V"]  # weights whose product with the vertices is each shoulder's centre
-    imputer: Imputer  # fitted on train_measurements (derived, not stored in the file)
+    imputer: Imputer  # from real people (config imputer = "real") or fitted on train_measurements; not stored
     test_ids: tuple = eqx.field(static=True)
     definition: MeasurementDefinition
     sex: str = eqx.field(static=True)
@@ -59,6 +64,20 @@ class BodyModel(eqx.Module):
     @property
     def config(self) -> dict:
         return json.loads(self.config_json)
+
+    @property
+    def plausible_range(self) -> tuple[np.ndarray, np.ndarray, str]:
+        """(low (19,), high (19,), what they are): the measurements (mm, kg) the model accepts.
+
+        A model whose Imputer comes from real people (config ``imputer = "real"``)
+        accepts what real people measure (:mod:`jaxbody.measurements.real_people`);
+        others their training population's mean +- PLAUSIBLE_STD std.
+        """
+        if self.config.get("imputer") == "real":
+            st = real_statistics(self.sex)
+            return st.low, st.high, f"real people's extremes +- {MARGIN_STD:g} std"
+        mean, std = np.asarray(self.imputer.mean, np.float64), np.asarray(self.imputer.std, np.float64)
+        return mean - PLAUSIBLE_STD * std, mean + PLAUSIBLE_STD * std, f"training mean +- {PLAUSIBLE_STD:g} std"
 
     def reshape(self, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
                 solver: str = "collapsed") -> Body:

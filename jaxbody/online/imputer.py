@@ -41,7 +41,7 @@ from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.precision import float64
 
-__all__ = ["Imputer", "as_table"]
+__all__ = ["Imputer", "as_table", "imputer_for"]
 
 D = len(MEASUREMENT_NAMES)
 
@@ -78,6 +78,32 @@ class Imputer(eqx.Module):
     n: int = eqx.field(static=True)
 
     @staticmethod
+    def from_statistics(mean, std, corr, n: int) -> "Imputer":
+        """The Imputer of a table known only by its statistics (mean, std (19,), correlation (19, 19), rows n).
+
+        The chained equations are linear regressions, so a table's mean, std and
+        correlation fix them: this is :meth:`fit` of any table with these
+        statistics (std with ddof 0), e.g. the shipped real people's
+        (:mod:`jaxbody.measurements.real_people`).
+        """
+        mean, std, corr = (np.asarray(a, np.float64) for a in (mean, std, corr))
+        if mean.shape != (D,) or std.shape != (D,) or corr.shape != (D, D) or not (std > 0).all() or n < D + 2:
+            raise ValueError(f"expected mean, std ({D},) with std > 0, correlation ({D}, {D}) and n >= {D + 2}")
+        gram = np.zeros((D + 1, D + 1))
+        gram[:D, :D] = n * corr  # sum of z z^T over standardized rows
+        gram[D, D] = n  # the intercept column; sum of z is 0
+        return Imputer._from_gram(mean, std, gram, n)
+
+    @staticmethod
+    def _from_gram(mean, std, gram, n) -> "Imputer":
+        masks = 1.0 - np.eye(D + 1)[:D]  # (D, D + 1): every column but j
+        systems = gram[None] * masks[:, :, None] * masks[:, None, :] + np.eye(D + 1)[None] * (1.0 - masks)[:, None]
+        if np.linalg.cond(systems).max() > 1e12:
+            raise ValueError("the table's columns are linearly dependent: each measurement must carry "
+                             "information of its own; check the table's columns")
+        return Imputer(mean, std, gram, np.linalg.inv(systems), int(n))
+
+    @staticmethod
     def fit(table) -> "Imputer":
         t = as_table(table)
         if len(t) < D + 2:
@@ -89,18 +115,14 @@ class Imputer(eqx.Module):
             constant = [MEASUREMENT_NAMES[i] for i in np.nonzero(std <= 0)[0]]
             raise ValueError(f"constant columns cannot be regressed: {constant}")
         z = np.column_stack([(t - mean) / std, np.ones(len(t))])
-        gram = z.T @ z
-        masks = 1.0 - np.eye(D + 1)[:D]  # (D, D + 1): every column but j
-        systems = gram[None] * masks[:, :, None] * masks[:, None, :] + np.eye(D + 1)[None] * (1.0 - masks)[:, None]
         corr = np.corrcoef(t, rowvar=False)
         dup = np.argwhere(np.triu(np.abs(corr) > 1 - 1e-9, 1))
-        if len(dup) or np.linalg.cond(systems).max() > 1e12:
-            pair = f" ({MEASUREMENT_NAMES[dup[0][0]]} and {MEASUREMENT_NAMES[dup[0][1]]} are the same column up to " \
-                   "scale)" if len(dup) else ""
-            raise ValueError(f"the table's columns are linearly dependent{pair}: each measurement must carry "
-                             "information of its own; check the table's columns")
+        if len(dup):
+            raise ValueError(f"the table's columns are linearly dependent ({MEASUREMENT_NAMES[dup[0][0]]} and "
+                             f"{MEASUREMENT_NAMES[dup[0][1]]} are the same column up to scale): each measurement "
+                             "must carry information of its own; check the table's columns")
         # Kept as float64 numpy: the chained equations run in float64 (see impute).
-        return Imputer(mean, std, gram, np.linalg.inv(systems), len(t))
+        return Imputer._from_gram(mean, std, z.T @ z, len(t))
 
     def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 50, tol: float = 1e-5,
                throw: bool = True):
@@ -258,3 +280,17 @@ def _impute_batch(imputer, z, missing, key, max_iter, tol):
         return jax.vmap(lambda a, b: _chained(imputer, a, b, None, max_iter, tol))(z, missing)
     keys = jax.random.split(key, z.shape[0])
     return jax.vmap(lambda a, b, k: _chained(imputer, a, b, k, max_iter, tol))(z, missing, keys)
+
+
+def imputer_for(train_config: dict, sex: str, train_measurements) -> "Imputer":
+    """The model's Imputer: from the shipped real people's statistics when the [train] config says
+    ``imputer = "real"``, else fitted on the training bodies' measurements."""
+    source = train_config.get("imputer", "population")
+    if source == "real":
+        from jaxbody.measurements.real_people import real_statistics
+
+        st = real_statistics(sex)
+        return Imputer.from_statistics(st.mean, st.std, st.corr, st.n)
+    if source != "population":
+        raise ValueError(f"[train] imputer must be 'real' or 'population', got {source!r}")
+    return Imputer.fit(np.asarray(train_measurements))

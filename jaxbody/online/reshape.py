@@ -78,7 +78,8 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
     if len(lengths) > 1:
         raise ValueError(f"batched measurements must have equal lengths, got {sorted(lengths)}")
     batch = not all(np.ndim(v) == 0 for v in measurements.values())
-    check_plausible(arrays, model.imputer.mean, model.imputer.std)
+    low, high, what = model.plausible_range
+    check_plausible(arrays, low, high, what=what)
     n = lengths.pop() if lengths else 1
     rows = np.full((n, 19), np.nan)
     for k, a in arrays.items():

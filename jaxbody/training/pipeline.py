@@ -27,7 +27,7 @@ from jaxbody.measurements.loading import load_definition
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.model.file import default_model_path, save_model
 from jaxbody.online.body_model import BodyModel
-from jaxbody.online.imputer import Imputer
+from jaxbody.online.imputer import imputer_for
 from jaxbody.training.body_parts import anny_vertex_parts, facet_parts, spring_vertex_parts, union_masks
 from jaxbody.training.collapse import build_methods
 from jaxbody.training.facet_maps import fit_facet_maps
@@ -111,7 +111,7 @@ def train(
         template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
         spring_masks=jnp.asarray(spring), methods=methods,
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
-        train_measurements=jnp.asarray(measurements[tr]), imputer=Imputer.fit(measurements[tr]),
+        train_measurements=jnp.asarray(measurements[tr]), imputer=imputer_for(cfg, sex, measurements[tr]),
         test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
         arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
@@ -139,9 +139,10 @@ def load_config(name_or_path: str | Path) -> dict:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{path} is not a valid TOML config ({e})") from e
     if "data" not in cfg or "source" not in cfg["data"]:
-        raise ValueError(f"{path}: needs a [data] table with a 'source' ('anny' or 'spring_folder')")
-    if cfg["data"]["source"] not in ("anny", "spring_folder"):
-        raise ValueError(f"{path}: unknown data source {cfg['data']['source']!r}; use 'anny' or 'spring_folder'")
+        raise ValueError(f"{path}: needs a [data] table with a 'source' ('anny_real', 'anny' or 'spring_folder')")
+    if cfg["data"]["source"] not in ("anny", "anny_real", "spring_folder"):
+        raise ValueError(f"{path}: unknown data source {cfg['data']['source']!r}; use 'anny_real', 'anny' or "
+                         "'spring_folder'")
     return cfg
 
 
@@ -150,6 +151,51 @@ def _resolve(cfg, key):
     if key not in cfg["data"]:
         raise ValueError(f"the config's [data] table needs {key!r} for source {cfg['data']['source']!r}")
     return Path(cfg["data"][key]).expanduser()
+
+
+def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None, progress: bool = True):
+    """The calibrated population: Anny's closest body to each real person (:mod:`jaxbody.data.calibration`).
+
+    All the shipped people of that sex, or ``rows`` of them, or a seeded
+    random n of them.
+    """
+    from jaxbody.data.synth import synthesize_parameters
+    from jaxbody.measurements.real_people import real_parameters
+
+    pheno, local, _ = real_parameters(sex)
+    if rows is None:
+        rows = np.arange(len(pheno))
+        if n is not None and int(n) < len(rows):
+            rows = np.sort(np.random.default_rng(seed).choice(len(rows), int(n), replace=False))
+    rows = np.asarray(rows)
+    return synthesize_parameters(sex, pheno[rows], local[rows], ids=[f"real-{sex}-{i:05d}" for i in rows],
+                                 provenance=dict(calibrated_to="real people (jaxbody.measurements.real_people)",
+                                                 rows=rows.tolist()), progress=progress)
+
+
+def config_dataset(cfg: dict, sex: str, *, n_override: int | None = None, progress: bool = True):
+    """The bodies of one sex a loaded config trains on: ``(dataset, definition, vertex_parts)``."""
+    if cfg["data"]["source"] in ("anny", "anny_real"):
+        from jaxbody.data.synth import anny_model, synthesize
+
+        if cfg["data"]["source"] == "anny":
+            n = n_override or int(cfg["data"].get("n", 1500))
+            ds = synthesize(sex, n, int(cfg["data"].get(f"seed_{sex}", 0)), progress=progress)
+        else:
+            ds = real_population(sex, n_override or cfg["data"].get("n"), int(cfg["data"].get(f"seed_{sex}", 0)),
+                                 progress=progress)
+        definition = load_definition("anny")
+        model = anny_model()
+        parts = anny_vertex_parts(list(model.bone_labels), model.vertex_bone_indices.numpy(),
+                                  model.vertex_bone_weights.numpy())
+    else:
+        from jaxbody.data.spring import load_spring_folder
+        from jaxbody.measurements.control_points import read_control_points
+
+        ds = load_spring_folder(_resolve(cfg, "folder"), sex=sex, limit=n_override)
+        definition = read_control_points(_resolve(cfg, "control_points"), ds.faces, ds.mean_vertices())
+        parts = spring_vertex_parts(_resolve(cfg, "body_parts"))
+    return ds, definition, parts
 
 
 def train_from_config(config: str | Path = "default", out_dir: str | Path | None = None, *, progress=True,
@@ -162,22 +208,7 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
     tcfg = {**DEFAULTS, **cfg.get("train", {})}
     paths = []
     for sex in tcfg.get("sexes", ["female", "male"]):
-        if cfg["data"]["source"] == "anny":
-            from jaxbody.data.synth import anny_model, synthesize
-
-            n = n_override or int(cfg["data"].get("n", 1500))
-            ds = synthesize(sex, n, int(cfg["data"].get(f"seed_{sex}", 0)), progress=progress)
-            definition = load_definition("anny")
-            model = anny_model()
-            parts = anny_vertex_parts(list(model.bone_labels), model.vertex_bone_indices.numpy(),
-                                      model.vertex_bone_weights.numpy())
-        else:
-            from jaxbody.data.spring import load_spring_folder
-            from jaxbody.measurements.control_points import read_control_points
-
-            ds = load_spring_folder(_resolve(cfg, "folder"), sex=sex, limit=n_override)
-            definition = read_control_points(_resolve(cfg, "control_points"), ds.faces, ds.mean_vertices())
-            parts = spring_vertex_parts(_resolve(cfg, "body_parts"))
+        ds, definition, parts = config_dataset(cfg, sex, n_override=n_override, progress=progress)
         model = train(ds, definition, parts, config={k: v for k, v in tcfg.items() if k != "sexes"}, log=log)
         path = Path(out_dir) / f"model-{sex}.npz" if out_dir else default_model_path(sex)
         save_model(model, path)

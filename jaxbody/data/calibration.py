@@ -1,0 +1,122 @@
+"""A population calibrated to real people: Anny's closest body to each real person.
+
+For each row of a table of real people's 19 measurements (mm, kg), the Anny
+parameters (5 phenotype sliders, the sex fixed, and the local changes of
+:data:`jaxbody.data.synth.LOCAL_CHANGES`) whose body measures closest to it,
+in units of the real standard deviation, with a ridge prior that keeps each
+parameter near the design population's mean (in units of its spread):
+
+    min_theta  sum_j e_j rho((m_j - f_j(theta)) / sigma_j) + PRIOR * |(theta - theta0) / s|^2,
+    sliders in [0, 1], local changes in [-LOCAL_LIMIT, LOCAL_LIMIT].
+
+rho is Huber's loss (quadratic up to HUBER std, then linear: a measurement
+Anny cannot reach for a person does not bend the others) and e_j the
+emphasis of each measurement (EMPHASIS: weight and height held tighter).
+f is Anny's body measured with the shipped definition. It is smooth but not
+linear, and costs a full Anny evaluation, so the fit is a quasi-Newton
+(Broyden) method: every person's Jacobian starts as the least-squares linear
+model of f over a design population drawn from the default distribution;
+each round takes one regularized Gauss-Newton step per person, synthesizes
+and measures every body, and updates each person's Jacobian by Broyden's
+rank-one rule from the step it took and what it did. Bounds are kept by
+clipping after each step. Each round is one batched Anny evaluation and one
+batched measurement of all the people.
+
+Why per person, not sampled from the real distribution: the bodies then
+carry the real people's joint distribution as it is (skewed weights, the
+correlations of the table) rather than a Gaussian fitted to it, and each body
+is Anny's answer to one real person.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+from jaxbody.data import synth
+
+__all__ = ["CalibratedPopulation", "calibrate", "PRIOR", "LOCAL_LIMIT", "ROUNDS"]
+
+PRIOR = 0.005  # weight of the parameter prior, per parameter, against one std of misfit per measurement
+LOCAL_LIMIT = 1.0  # local changes stay within Anny's own range
+ROUNDS = 10
+HUBER = 0.5  # real std: the misfit beyond which a measurement's pull stops growing
+# Weight and height are what every user gives (and the paper's first two rows): they are held tighter.
+EMPHASIS = np.array([10.0, 10.0] + [1.0] * 17)
+
+
+class CalibratedPopulation(NamedTuple):
+    """Anny parameters fitted to real people, row for row.
+
+    Attributes:
+        phenotype: (n, 6) sliders in synth.PHENOTYPES order.
+        local: (n, L) local changes in synth.LOCAL_CHANGES order.
+        fitted: (n, 19) what each fitted body measures (mm, kg).
+        history: (rounds + 1,) mean absolute misfit in real std after each round.
+    """
+
+    phenotype: np.ndarray
+    local: np.ndarray
+    fitted: np.ndarray
+    history: np.ndarray
+
+
+def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarray], np.ndarray], *,
+              design: int = 1500, seed: int = 0, rounds: int = ROUNDS, progress: bool = False) -> CalibratedPopulation:
+    """Fit one Anny body to each row of ``targets`` (n, 19), mm and kg.
+
+    Args:
+        sex: "female" or "male" (the gender slider is fixed to it).
+        targets: real people's measurements.
+        measure_bodies: (B, V, 3) vertices in metres -> (B, 19) measurements.
+        design: bodies of the default distribution the linear model is fitted on.
+        seed: of the design population.
+        rounds: correction rounds (each one Anny evaluation of every person).
+    """
+    targets = np.asarray(targets, np.float64)
+    if targets.ndim != 2 or targets.shape[1] != 19 or not np.isfinite(targets).all():
+        raise ValueError(f"targets must be a finite (n, 19) table, got shape {targets.shape}")
+    pheno0, local0 = synth.sample_parameters(sex, design, seed)
+    theta_design = np.concatenate([pheno0[:, 1:], local0], axis=1)  # the gender slider is not fitted
+    m_design = measure_bodies(synth.synthesize_parameters(sex, pheno0, local0, progress=progress).vertices)
+
+    sigma = targets.std(0)
+    centre, spread = theta_design.mean(0), np.maximum(theta_design.std(0), 1e-3)
+    x = (theta_design - centre) / spread
+    y = (m_design - m_design.mean(0)) / sigma
+    coef, *_ = np.linalg.lstsq(np.column_stack([x, np.ones(len(x))]), np.column_stack([y]), rcond=None)
+    a = coef[:-1].T  # (19, p): d(measurement / sigma) / d(theta / spread)
+
+    low = np.concatenate([np.zeros(5), -LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])
+    high = np.concatenate([np.ones(5), LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])
+    gender = np.full((len(targets), 1), synth.FEMALE if sex == "female" else synth.MALE)
+
+    def bodies(t):
+        return measure_bodies(synth.synthesize_parameters(sex, np.column_stack([gender, t[:, :5]]), t[:, 5:],
+                                                          progress=progress).vertices)
+
+    theta = np.tile(centre, (len(targets), 1))
+    fitted = bodies(theta)
+    jac = np.broadcast_to(a, (len(targets),) + a.shape).copy()  # (n, 19, p), per person from here on
+    eye = PRIOR * np.eye(a.shape[1])
+    history = [np.abs((targets - fitted) / sigma).mean()]
+    for _ in range(rounds):
+        z = (theta - centre) / spread
+        r = (targets - fitted) / sigma
+        # Gauss-Newton step of the regularized problem with each person's Jacobian estimate.
+        # Huber weights: a measurement Anny cannot reach for this person (beyond
+        # HUBER std) pulls no harder than one HUBER off, so it does not bend the others.
+        wt = np.minimum(1.0, HUBER / np.maximum(np.abs(r), 1e-12)) * EMPHASIS
+        jt = np.swapaxes(jac * wt[:, :, None], 1, 2)
+        step = np.linalg.solve(jt @ jac + eye, ((jt @ r[..., None])[..., 0] - PRIOR * z)[..., None])[..., 0]
+        new_theta = np.clip(theta + step * spread, low, high)
+        new_fitted = bodies(new_theta)
+        # Broyden's update: each person's Jacobian learns what the step it took really did.
+        dz = (new_theta - theta) / spread
+        dm = (new_fitted - fitted) / sigma
+        miss = dm - (jac @ dz[..., None])[..., 0]
+        jac += miss[:, :, None] * dz[:, None, :] / np.maximum((dz * dz).sum(1), 1e-12)[:, None, None]
+        theta, fitted = new_theta, new_fitted
+        history.append(np.abs((targets - fitted) / sigma).mean())
+    return CalibratedPopulation(np.column_stack([gender, theta[:, :5]]), theta[:, 5:], fitted, np.array(history))

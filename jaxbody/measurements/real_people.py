@@ -1,0 +1,93 @@
+"""What real people measure: statistics of the SPRING release's CAESAR-derived tables, shipped.
+
+The release of Zeng, Fu and Chao (MIT, (c) 2019 Yanhong Zeng) measures 1531
+women and 1217 men (CAESAR scans registered to SPRING) with its control
+points, which jaxbody's Anny definition carries over
+(``tools/derive_anny_definition.py``). The raw tables are never shipped; what
+is derived from them is (``tools/derive_real_people.py`` writes
+``real_people.npz``): per sex the count, mean, std, correlation matrix and
+per-measurement extremes of the 19 measurements (mm, kg), and the Anny
+parameters fitted to each person (:mod:`jaxbody.data.calibration`).
+
+The plausible range of a measurement is the real extremes widened by
+MARGIN_STD real standard deviations on each side: every person of the tables
+lies inside it, and a value given in the wrong unit (a height of 170, in cm)
+lies outside.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxbody.data.container import read_container
+
+__all__ = ["RealStatistics", "real_statistics", "real_parameters", "statistics_of", "shipped_path", "FORMAT",
+           "FORMAT_VERSION", "MARGIN_STD", "ATTRIBUTION"]
+
+FORMAT = "jaxbody.RealPeople"
+FORMAT_VERSION = 1
+MARGIN_STD = 3.0
+ATTRIBUTION = ("derived from the CAESAR-based measurement tables of the SPRING release of Zeng, Fu and Chao, "
+               "3D Human Body Reshaping with Anthropometric Modeling (ICIMCS 2017); MIT, (c) 2019 Yanhong Zeng")
+
+
+class RealStatistics(NamedTuple):
+    """The 19 measurements (mm, kg) of one sex's real people, summarized.
+
+    Attributes:
+        n: people in the table.
+        mean, std: (19,) per measurement (population std, ddof 0).
+        corr: (19, 19) correlation matrix.
+        low, high: (19,) the plausible range (extremes widened by MARGIN_STD std).
+    """
+
+    n: int
+    mean: np.ndarray
+    std: np.ndarray
+    corr: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def statistics_of(table: np.ndarray) -> RealStatistics:
+    """The statistics of an (n, 19) table of real people (mm, kg)."""
+    t = np.asarray(table, np.float64)
+    if t.ndim != 2 or t.shape[1] != 19 or len(t) < 21 or not np.isfinite(t).all():
+        raise ValueError(f"expected a finite (n >= 21, 19) table, got shape {t.shape}")
+    mean, std = t.mean(0), t.std(0)
+    return RealStatistics(len(t), mean, std, np.corrcoef(t, rowvar=False),
+                          np.maximum(t.min(0) - MARGIN_STD * std, 0.0), t.max(0) + MARGIN_STD * std)
+
+
+def shipped_path() -> Path:
+    return Path(str(resources.files("jaxbody.measurements") / "real_people.npz"))
+
+
+def _read(path=None):
+    return read_container(path or shipped_path(), FORMAT, FORMAT_VERSION,
+                          remedy="regenerate it with python tools/derive_real_people.py")
+
+
+def real_statistics(sex: str, path: str | Path | None = None) -> RealStatistics:
+    """The shipped statistics of real people of one sex ("female" or "male")."""
+    if sex not in ("female", "male"):
+        raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
+    _, a = _read(path)
+    return RealStatistics(int(a[f"{sex}.n"]), *(a[f"{sex}.{k}"] for k in ("mean", "std", "corr", "low", "high")))
+
+
+def real_parameters(sex: str, path: str | Path | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The Anny bodies fitted to each real person of one sex.
+
+    Returns ``(phenotype (n, 6), local changes (n, L), fitted measurements (n, 19))``:
+    the parameters of :func:`jaxbody.data.synth.synthesize_parameters` and what
+    the body measures, row i fitted to the table's row i.
+    """
+    if sex not in ("female", "male"):
+        raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
+    _, a = _read(path)
+    return a[f"{sex}.phenotype"], a[f"{sex}.local"], a[f"{sex}.fitted"]

@@ -1,0 +1,151 @@
+"""Real people: the shipped statistics, the Imputer built from them, acceptance, the calibrated population."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.measurements.real_people import MARGIN_STD, real_parameters, real_statistics, statistics_of
+from jaxbody.measurements.units import check_plausible
+from jaxbody.online.imputer import Imputer, imputer_for
+
+
+def _table(n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    base = rng.standard_normal((n, 4))
+    mix = rng.standard_normal((4, 19))
+    return 500.0 + 40.0 * (base @ mix) + 5.0 * rng.standard_normal((n, 19))
+
+
+def _real(spring_dir, sex):
+    path = spring_dir / f"{sex}_measurements.csv"
+    header = ["weight" if h == "weight_kg" else h for h in path.read_text().splitlines()[0].split(",")]
+    t = np.loadtxt(path, delimiter=",", skiprows=1)
+    return t[:, [header.index(k) for k in MEASUREMENT_NAMES]]
+
+
+def test_statistics_of_a_known_table():
+    t = _table()
+    st = statistics_of(t)
+    np.testing.assert_allclose(st.mean, t.mean(0))
+    np.testing.assert_allclose(st.std, t.std(0))
+    np.testing.assert_allclose(st.corr, np.corrcoef(t, rowvar=False))
+    np.testing.assert_allclose(st.low, np.maximum(t.min(0) - MARGIN_STD * t.std(0), 0))
+    np.testing.assert_allclose(st.high, t.max(0) + MARGIN_STD * t.std(0))
+    with pytest.raises(ValueError, match="table"):
+        statistics_of(t[:, :5])
+
+
+def test_imputer_from_statistics_is_the_imputer_of_the_table():
+    t = _table()
+    rng = np.random.default_rng(1)
+    q = np.where(rng.random((50, 19)) < 0.6, np.nan, _table(50, seed=2))
+    q[:, 0] = _table(50, seed=2)[:, 0]  # at least one given
+    st = statistics_of(t)
+    a = Imputer.fit(t).impute(q)
+    b = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q)
+    np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-6)
+    with pytest.raises(ValueError, match="expected mean"):
+        Imputer.from_statistics(st.mean[:5], st.std, st.corr, st.n)
+    with pytest.raises(ValueError, match="imputer must be"):
+        imputer_for({"imputer": "tailor"}, "female", t)
+
+
+def test_shipped_statistics():
+    for sex, n in (("female", 1531), ("male", 1217)):
+        st = real_statistics(sex)
+        assert st.n == n
+        assert st.mean.shape == (19,) and st.corr.shape == (19, 19)
+        assert (st.low < st.mean).all() and (st.mean < st.high).all() and (st.low >= 0).all()
+        np.testing.assert_allclose(np.diag(st.corr), 1.0)
+    # Women are shorter and lighter than men on average, as in any adult population.
+    f, m = real_statistics("female"), real_statistics("male")
+    assert f.mean[1] < m.mean[1] - 100 and f.mean[0] < m.mean[0]
+    with pytest.raises(ValueError, match="sex"):
+        real_statistics("child")
+
+
+def test_implausible_values_are_still_refused_with_the_unit_hint():
+    st = real_statistics("female")
+    with pytest.raises(ValueError, match=r"height = 170 mm is outside .* \(is it in cm"):
+        check_plausible({"height": 170.0}, st.low, st.high)
+    with pytest.raises(ValueError, match="is it in cm"):
+        check_plausible({"chest": 99.0}, st.low, st.high)
+    with pytest.raises(ValueError, match="positive"):
+        check_plausible({"weight": 0.0}, st.low, st.high)
+
+
+def test_every_real_person_is_accepted_with_all_or_some_measurements(spring_dir):
+    rng = np.random.default_rng(0)
+    for sex in ("female", "male"):
+        t = _real(spring_dir, sex)
+        st = real_statistics(sex)
+        check_plausible({k: t[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}, st.low, st.high)
+        q = np.where(rng.random(t.shape) < rng.uniform(0.1, 0.9, (len(t), 1)), t, np.nan)
+        q[:, 1] = t[:, 1]  # height, always, so that every row has something
+        filled = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q)
+        assert np.isfinite(filled).all()
+        given = ~np.isnan(q)
+        np.testing.assert_allclose(filled[given], q[given])
+
+
+def test_the_calibrated_population_stays_near_the_real_statistics():
+    """Figures of the shipped fit (docs/real_people.md has them all): a regression guard, not the goals."""
+    for sex in ("female", "male"):
+        st = real_statistics(sex)
+        pheno, local, fitted = real_parameters(sex)
+        assert len(pheno) == len(local) == len(fitted) == st.n
+        assert (pheno >= 0).all() and (pheno <= 1).all() and (np.abs(local) <= 1).all()
+        z = (fitted.mean(0) - st.mean) / st.std
+        assert np.abs(z).mean() < 0.25  # the shipped fit: 0.20 women, 0.14 men
+        corr = np.abs(np.corrcoef(fitted, rowvar=False) - st.corr)[np.triu_indices(19, 1)].mean()
+        assert corr < 0.12  # the shipped fit: 0.109 women, 0.038 men (the issue's goal is 0.05)
+
+
+@pytest.mark.slow
+def test_calibrated_bodies_measure_what_was_shipped():
+    from jaxbody.measurements import load_definition, measure_batch
+    from jaxbody.training.pipeline import real_population
+
+    ds = real_population("male", rows=[0, 5, 17], progress=False)
+    assert list(ds.ids) == ["real-male-00000", "real-male-00005", "real-male-00017"]
+    got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
+    np.testing.assert_allclose(got, real_parameters("male")[2][[0, 5, 17]], atol=0.5)
+
+
+@pytest.mark.slow
+def test_calibration_moves_bodies_toward_their_people():
+    from jaxbody.data.calibration import calibrate
+    from jaxbody.measurements import load_definition, measure_batch
+
+    definition = load_definition("anny")
+    targets = real_parameters("female")[2][:8].astype(np.float64)
+    pop = calibrate("female", targets, lambda v: np.asarray(measure_batch(definition, v), np.float64), design=60,
+                    rounds=2)
+    assert pop.history[-1] < 0.7 * pop.history[0]
+    assert pop.fitted.shape == (8, 19) and (np.abs(pop.local) <= 1).all()
+    with pytest.raises(ValueError, match="targets"):
+        calibrate("female", targets[:, :3], lambda v: v)
+
+
+def test_default_config_is_the_calibrated_population():
+    from jaxbody.training.pipeline import load_config
+
+    for name in ("default", "quick"):
+        cfg = load_config(name)
+        assert cfg["data"]["source"] == "anny_real" and cfg["train"]["imputer"] == "real"
+
+
+@pytest.mark.slow
+def test_a_model_of_real_people_accepts_them_and_refuses_units(mini_model):
+    st = real_statistics(mini_model.sex)
+    low, high, what = mini_model.plausible_range
+    np.testing.assert_allclose(low, st.low)
+    np.testing.assert_allclose(high, st.high)
+    assert "real people" in what
+    np.testing.assert_allclose(mini_model.imputer.mean, st.mean)  # the Imputer is the real people's
+    tall = {"height": float(st.high[1]) - 1.0, "weight": float(st.mean[0])}
+    assert mini_model.reshape(tall).measured["height"] > 0
+    with pytest.raises(ValueError, match="is it in cm"):
+        mini_model.reshape({"height": 170.0})
