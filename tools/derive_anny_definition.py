@@ -9,7 +9,13 @@ are carried onto Anny by correspondence, not re-invented.
 1. Registration: the release's mean female mesh (SPRING topology) is sampled
    as 30000 surface points and fitted by ``fit_scan`` with the trained default
    female model (Anny topology; arms turned about the shoulders, then the body
-   conformed onto the points). Needs ``jaxbody train`` to have run.
+   conformed onto the points). Needs ``jaxbody train`` to have run, and the
+   result depends on that model: the shipped definition was registered with
+   the model of the synthetic distribution and the previous (Anny-native)
+   definition; rerun with today's calibrated default, the registration
+   changes by a few millimetres (chest 980 instead of 985 mm on body A), and
+   the shipped real-people fit (``tools/derive_real_people.py``), the
+   default model and the docs must then be regenerated with it.
 2. Each control point of each path (its position on the mean mesh) goes to its
    closest point on the registered Anny body's surface, stored as barycentric
    weights of that Anny triangle (``jaxbody.measurements.transfer``). Loop

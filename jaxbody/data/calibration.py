@@ -85,7 +85,7 @@ def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarra
     centre, spread = theta_design.mean(0), np.maximum(theta_design.std(0), 1e-3)
     x = (theta_design - centre) / spread
     y = (m_design - m_design.mean(0)) / sigma
-    coef, *_ = np.linalg.lstsq(np.column_stack([x, np.ones(len(x))]), np.column_stack([y]), rcond=None)
+    coef, *_ = np.linalg.lstsq(np.column_stack([x, np.ones(len(x))]), y, rcond=None)
     a = coef[:-1].T  # (19, p): d(measurement / sigma) / d(theta / spread)
 
     low = np.concatenate([np.zeros(5), -LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])

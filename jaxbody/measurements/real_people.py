@@ -17,6 +17,7 @@ lies outside.
 
 from __future__ import annotations
 
+import functools
 from importlib import resources
 from pathlib import Path
 from typing import NamedTuple
@@ -67,9 +68,18 @@ def shipped_path() -> Path:
     return Path(str(resources.files("jaxbody.measurements") / "real_people.npz"))
 
 
+@functools.lru_cache(maxsize=4)
+def _read_cached(path: str):
+    _, arrays = read_container(path, FORMAT, FORMAT_VERSION,
+                               remedy="regenerate it with python tools/derive_real_people.py")
+    for a in arrays.values():
+        a.setflags(write=False)  # shared between callers
+    return arrays
+
+
 def _read(path=None):
-    return read_container(path or shipped_path(), FORMAT, FORMAT_VERSION,
-                          remedy="regenerate it with python tools/derive_real_people.py")
+    # Every reshape checks its input against these ranges: the file is read once per process.
+    return None, _read_cached(str(Path(path or shipped_path()).resolve()))
 
 
 def real_statistics(sex: str, path: str | Path | None = None) -> RealStatistics:

@@ -29,14 +29,13 @@ CANDIDATES = 8  # nearest vertices whose triangles are searched for the closest 
 
 def closest_surface_points(
     points: Float[np.ndarray, "P 3"], vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"],
-    *, normals: Float[np.ndarray, "P 3"] | None = None, near: Int[np.ndarray, "P K"] | None = None,
+    *, normals: Float[np.ndarray, "P 3"] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The closest point of a triangle surface to each point, as barycentric weights.
 
     With ``normals`` (the surface normal where each point came from), only
     triangles facing within FACING of it count, where the nearest vertices
-    have any; otherwise all do. ``near`` restricts each point to the
-    triangles around those vertices (default: its CANDIDATES nearest).
+    have any; otherwise all do.
 
     Returns ``(corners (P, 3) int32, weights (P, 3) float64, distance (P,) metres)``:
     point p lands at ``weights[p] @ vertices[corners[p]]``, on triangle
@@ -54,9 +53,8 @@ def closest_surface_points(
     # Candidate triangles: those around the nearest vertices. The closest
     # surface point lies on a triangle of one of them unless the triangles are
     # far larger than the gap, which CANDIDATES covers for body meshes.
-    if near is None:
-        _, near = cKDTree(vertices[used]).query(points, k=min(CANDIDATES, len(used)))
-        near = used[np.atleast_2d(near.T).T]
+    _, near = cKDTree(vertices[used]).query(points, k=min(CANDIDATES, len(used)))
+    near = used[np.atleast_2d(near.T).T]
     corner = faces.ravel()
     order = np.argsort(corner, kind="stable")
     count = np.bincount(corner, minlength=len(vertices))
@@ -148,15 +146,10 @@ def carry_definition(
         if source.kinds[m] not in paths or keep.kinds[m] not in paths or not (which == m).any():
             continue
         kind = kinds[m] = source.kinds[m]
-        path = points[which == m]
-        gap = closest_surface_points(path, target, faces, normals=normals[which == m])[2]
+        c, w, gap = closest_surface_points(points[which == m], target, faces, normals=normals[which == m])
         if m in (native or {}):
             c, w = native[m]
-            report[m] = dict(how="kept (the target's own)", gap=gap)
-        else:
-            c, w, _ = closest_surface_points(path, target, faces, normals=normals[which == m])
-            how = "closest points"
-            report[m] = dict(how=how, gap=gap)
+        report[m] = dict(how="kept (the target's own)" if m in (native or {}) else "closest points", gap=gap)
         start = sum(len(x) for x in corners)
         corners.append(c)
         weights.append(w)

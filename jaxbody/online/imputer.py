@@ -39,6 +39,7 @@ from jaxtyping import Array, Bool, Float
 
 from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.real_people import real_statistics
 from jaxbody.precision import float64
 
 __all__ = ["Imputer", "as_table", "imputer_for"]
@@ -287,8 +288,6 @@ def imputer_for(train_config: dict, sex: str, train_measurements) -> "Imputer":
     ``imputer = "real"``, else fitted on the training bodies' measurements."""
     source = train_config.get("imputer", "population")
     if source == "real":
-        from jaxbody.measurements.real_people import real_statistics
-
         st = real_statistics(sex)
         return Imputer.from_statistics(st.mean, st.std, st.corr, st.n)
     if source != "population":
