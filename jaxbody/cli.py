@@ -143,7 +143,7 @@ def _cmd_reshape(args) -> int:
     known = parse_assignments(args.values)
     _check_output(args.output, MESH_SUFFIXES)
     model = load_model(args.model, sex=args.sex)
-    body = model.reshape(known, method=args.method)
+    body = model.reshape(known, method=args.method, exact=args.exact)
     if args.output:
         write_mesh(args.output, body.vertices, body.faces)
     if args.json:
@@ -215,6 +215,8 @@ def _register_online(sub):
                            help=f"stochastic imputations for a spread (2 to {MAX_DRAWS})")
         else:
             c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD)
+            c.add_argument("--exact", action="store_true",
+                           help="a body whose own measurements equal the used ones (0.5 mm, 0.05 kg)")
             c.add_argument("-o", "--output", default=None)
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output")

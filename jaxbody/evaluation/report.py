@@ -196,4 +196,6 @@ def _paper_paragraph(paper) -> list[str]:
             "ours in the per-measurement tables. It differs in what it measures: the paper rebuilds its training "
             "bodies (1531 women, 1517 men of SPRING, CAESAR people, 12 500 vertices) and measures them with the "
             "release's control points; ours are Anny bodies measured with jaxbody's Anny definition, held out "
-            "and training. Read it as a reference, not a like-for-like comparison.", ""]
+            "and training. Read it as a reference, not a like-for-like comparison; `docs/spring_topology.md` "
+            "runs the same experiment on the paper's topology (the population carried onto SPRING's mesh, "
+            "measured by the release's control points).", ""]

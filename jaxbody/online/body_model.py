@@ -80,6 +80,6 @@ class BodyModel(eqx.Module):
         return mean - PLAUSIBLE_STD * std, mean + PLAUSIBLE_STD * std, f"training mean +- {PLAUSIBLE_STD:g} std"
 
     def reshape(self, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
-                solver: str = "collapsed") -> Body:
+                solver: str = "collapsed", exact: bool = False) -> Body:
         """A body from measurements (mm, kg); see :func:`jaxbody.online.reshape.reshape`."""
-        return reshape(self, measurements, method, impute=impute, solver=solver)
+        return reshape(self, measurements, method, impute=impute, solver=solver, exact=exact)

@@ -24,6 +24,7 @@ from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformat
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible
+from jaxbody.online.exact import exact_vertices
 from jaxbody.online.maps import DEFAULT_METHOD, apply_facet_maps, check_method, features_of, reshape_vertices
 
 __all__ = ["Body", "reshape", "reshape_vertices_reference"]
@@ -63,16 +64,27 @@ class Body:
 
 
 def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
-            solver: str = "collapsed") -> Body:
+            solver: str = "collapsed", exact: bool = False) -> Body:
     """Build a body from measurements (mm, kg).
 
     measurements: {name: value} for one person, or {name: array} of equal length
     for many (a batch). Missing measurements are imputed (impute=True) or must all
     be given (impute=False).
+    exact: move the method's body within the model's body space until its own
+    measurements equal the given ones to 0.5 mm and 0.05 kg, moving as little
+    as it can in the population's shape space (:mod:`jaxbody.online.exact`;
+    collapsed solver only); ``used`` then holds the body's own values for the
+    imputed ones, so ``measured`` equals ``used``.
+
+    Raises:
+        ConvergenceError: (exact=True) a request the body space cannot reach; the
+            message says what was asked and what the nearest body measures.
     """
     check_method(model.methods, method)
     if solver not in ("collapsed", "reference"):
         raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
+    if exact and solver != "collapsed":
+        raise ValueError("exact=True works in the model's collapsed body space: use solver='collapsed'")
     arrays = {k: np.atleast_1d(np.asarray(v, np.float64)) for k, v in measurements.items()}
     lengths = {len(a) for a in arrays.values()}
     if len(lengths) > 1:
@@ -84,18 +96,26 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
     rows = np.full((n, 19), np.nan)
     for k, a in arrays.items():
         rows[:, MEASUREMENT_NAMES.index(k)] = a
+    given = ~np.isnan(rows)
     if np.isnan(rows).any():
         if not impute:
             missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
             raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
         rows = model.imputer.impute(rows)
-    x = features_of(model, jnp.asarray(rows, jnp.float32))
-    if solver == "collapsed":
-        verts = np.asarray(reshape_vertices(model, x, method))
+    if exact:
+        result = exact_vertices(model, rows, method, meet=given)
+        verts, measured = np.asarray(result.vertices), np.asarray(result.measured)
+        # The imputed values are the exact body's own: the nearest body to the method's that has the given ones.
+        rows = np.where(given, rows, measured)
     else:
-        ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
-        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver) for xi in x])
-    measured = measure_batch(model.definition, verts)
+        x = features_of(model, jnp.asarray(rows, jnp.float32))
+        if solver == "collapsed":
+            verts = np.asarray(reshape_vertices(model, x, method))
+        else:
+            ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+            verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver)
+                              for xi in x])
+        measured = measure_batch(model.definition, verts)
     pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
         lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
     return Body(vertices=verts if batch else verts[0], faces=np.asarray(model.faces), used=pack(rows),

@@ -1,0 +1,302 @@
+"""Exact mode: the body whose own tape measurements are the ones requested.
+
+A method's body for a request is a least-squares answer: its maps were fitted
+over the population, so the mesh misses its own inputs by millimetres (RFE-
+local's chest by about a centimetre). Exact mode moves the body within the
+model's body space,
+
+    v(x, z) = reshape_vertices(x) + z @ residual_modes,
+
+(x the 19 standardized features, z the K population residual modes, each one
+population std, so z ~ N(0, I) is the population prior) to the nearest body,
+in those whitened coordinates, whose measurements equal the request:
+
+    min ||x - x0||^2 + ||z||^2   subject to   measure(v(x, z)) = target,
+
+x0 the request's own features (the body space's prior is N(0, I) in these
+coordinates, so this asks for the most probable body that measures the request;
+the minimum-norm steps below, from x0, land on or near it).
+Gauss-Newton on the constraints: a step linearizes the 19 measurements about
+the current body and takes the minimum-norm step that meets them. The
+Jacobian comes from the parts of the measurement (path tangents, the volume's
+gradient, the height's top and bottom) against precomputed motions of the
+path segments, not from pushing 19 + K full meshes through the measurement;
+measurements are near-linear in the body, so one Jacobian serves a few chord
+steps (SCHEDULE), and what those leave short is solved again with a fresh one
+every step. The last residual is checked, never assumed.
+
+With ``meet`` only some values are constraints (the ones a user gave); the
+others follow the body, which moves as little as it can.
+
+The solve is pure and jit-compiled, and batched by ``vmap``; it reports
+failure one way, the largest miss in units of 1 mm and 0.1 kg
+(:class:`ExactResult`), which :func:`exact_vertices` raises as
+:class:`~jaxbody.errors.ConvergenceError` with ``throw=True``.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from jaxbody.data.mesh_graph import place_on_floor
+from jaxbody.errors import ConvergenceError
+from jaxbody.measurements.measure import measure
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.online.maps import DEFAULT_METHOD, check_method
+
+__all__ = ["ExactResult", "ExactSpace", "exact_space", "exact_vertices", "incident_corners", "TOLERANCE", "UNITS"]
+
+UNITS = np.array([0.1] + [1.0] * (len(MEASUREMENT_NAMES) - 1), np.float32)  # kg, then mm: the residual's units
+TOLERANCE = 0.5  # in UNITS: 0.5 mm and 0.05 kg
+# Per step: a fresh Jacobian (True) or the last one again (a chord step: the measurements are near-linear in
+# the body, so one Jacobian serves four steps for the population's requests). Requests it leaves short are
+# solved again with a fresh Jacobian every step (FALLBACK).
+SCHEDULE = (True, False, False, False)
+FALLBACK = (True, True, True, True, True, True)
+HEIGHT_SOFTNESS = 0.002  # metres
+MAX_STEP = 3.0  # population std, the longest step
+DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
+
+
+class ExactResult(eqx.Module):
+    """Exact-mode bodies, one per request of the batch.
+
+    vertices: (*B, V, 3) metres, feet on the floor; features, modes: where in
+    the body space they lie; measured: (*B, 19) their own measurements (mm,
+    kg); residual: (*B,) the largest |measured - target| in units of 1 mm and
+    0.1 kg (at most TOLERANCE when the request was reached).
+    """
+
+    vertices: Float[Array, "*B V 3"]
+    features: Float[Array, "*B 19"]
+    modes: Float[Array, "*B K"]
+    measured: Float[Array, "*B 19"]
+    residual: Float[Array, "*B"]
+
+    @property
+    def reached(self) -> Array:
+        return self.residual <= TOLERANCE
+
+
+def _directions(model, method):
+    """(U, V, 3) the body space's directions: the method's 19 feature displacements, then the K modes."""
+    linear = model.methods[method].linear.reshape(19, -1, 3)
+    return jnp.concatenate([linear, model.residual_modes.astype(linear.dtype)])
+
+
+def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V, D) for each vertex the flat indices (face * 3 + corner) of its face corners, padded with 3F.
+
+    A gather over this table sums per-corner terms into per-vertex ones, several
+    times faster on CPU than the scatter-add a gradient of the volume would do.
+    """
+    corner = np.asarray(faces, np.int64).ravel()
+    count = np.bincount(corner, minlength=n_vertices)
+    order = np.argsort(corner, kind="stable")
+    rank = np.arange(len(corner)) - np.repeat(np.cumsum(count) - count, count)
+    table = np.full((n_vertices, max(int(count.max()), 1)), len(corner), np.int32)
+    table[corner[order], rank] = order
+    return table
+
+
+def _volume_gradient(faces, incident, vertices):
+    """(V, 3) d signed volume / d vertices (m^2) of the closed surface ``faces``."""
+    a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    bc = jnp.cross(b, c)
+    per_corner = jnp.stack([bc, jnp.cross(c, a), jnp.cross(a, b)], 1).reshape(-1, 3) / 6.0
+    per_corner = jnp.concatenate([per_corner, jnp.zeros((1, 3), per_corner.dtype)])  # the padding's row
+    return per_corner[incident].sum(1)
+
+
+def _jacobian(definition, vertices, directions, segment_directions, incident, winding):
+    """(19, U) d measurements / d u at ``vertices``, for v = v0 + u @ directions (mm and kg per unit of u).
+
+    Built from the parts of :func:`measure` rather than by differentiating it
+    along all U directions, which would push U full meshes through it: a path
+    length moves with its segments' unit tangents along ``segment_directions``
+    (each direction's motion of every segment, precomputed), the volume with
+    its gradient, the height with its top and bottom vertices.
+    """
+    from jaxbody.measurements.measure import path_points
+    from jaxbody.measurements.names import N_MEASUREMENTS
+
+    points = path_points(definition, vertices)
+    seg = points[definition.point_next] - points
+    length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
+    tangent = jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
+    # Summed per measurement by a one-hot product (a GEMM), not a scatter.
+    owner = jax.nn.one_hot(definition.point_measurement, N_MEASUREMENTS, dtype=tangent.dtype)  # (P, 19)
+    d_len = jnp.einsum("pm,pd,upd->mu", owner, tangent, segment_directions)  # (19, U) metres per unit
+    grad_vol = _volume_gradient(definition.volume_faces, incident, vertices)
+    d_weight = jnp.tensordot(directions, grad_vol, axes=([1, 2], [0, 1])) * (definition.density * winding)
+    # The height's top and bottom vertices change as the body moves (a flat crown, a flat sole): their motion
+    # is averaged over the vertices within about HEIGHT_SOFTNESS of each, so a step anticipates the switch.
+    z = vertices[:, 2]
+    top = jax.nn.softmax((z - jnp.max(z)) / HEIGHT_SOFTNESS)
+    bottom = jax.nn.softmax((jnp.min(z) - z) / HEIGHT_SOFTNESS)
+    d_height = directions[:, :, 2] @ (top - bottom)
+    rows = []
+    for i, kind in enumerate(definition.kinds):
+        rows.append({"open": d_len[i] * 1000.0, "closed": d_len[i] * 1000.0, "vertical_extent": d_height * 1000.0,
+                     "volume": d_weight}[kind])
+    return jnp.stack(rows)
+
+
+class ExactSpace(eqx.Module):
+    """What exact mode needs of a model and method, built once (:func:`exact_space`) and shared by every call.
+
+    base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
+    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_directions:
+    (U, P, 3) each direction's motion of each path segment; incident: (V, D) each vertex's face corners
+    (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
+    """
+
+    linear: Float[Array, "19 3V"]
+    offset: Float[Array, " 3V"]
+    linear_by_axis: Float[Array, "19 3V"]
+    offset_by_axis: Float[Array, " 3V"]
+    feature_mean: Float[Array, "19"]
+    feature_std: Float[Array, "19"]
+    directions: Float[Array, "U V 3"]
+    segment_directions: Float[Array, "U P 3"]
+    incident: Array
+    winding: Array
+    definition: object
+
+
+@eqx.filter_jit
+def _build_space(model, method, incident):
+    mm = model.methods[method]
+    directions = _directions(model, method)
+    d = model.definition
+    moved = jnp.einsum("pk,upkd->upd", d.point_weights, directions[:, d.point_vertices])
+    t, f = model.template, d.volume_faces
+    # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
+    winding = jnp.sign(jnp.sum(t[f[:, 0]] * jnp.cross(t[f[:, 1]], t[f[:, 2]])))
+    return ExactSpace(mm.linear, mm.offset, mm.linear_by_axis, mm.offset_by_axis, model.feature_mean,
+                      model.feature_std, directions, moved[:, d.point_next] - moved, incident, winding, d)
+
+
+_SPACES: dict = {}
+
+
+def exact_space(model, method: str = DEFAULT_METHOD) -> ExactSpace:
+    """The model's :class:`ExactSpace` for a method, cached per model object (its arrays never change)."""
+    check_method(model.methods, method)
+    key = (id(model), method)
+    hit = _SPACES.get(key)
+    if hit is None or hit[0]() is not model:
+        faces = np.ascontiguousarray(np.asarray(model.definition.volume_faces, np.int32))
+        incident = jnp.asarray(incident_corners(faces, model.definition.n_vertices))
+        hit = (weakref.ref(model), _build_space(model, method, incident))
+        if len(_SPACES) > 16:
+            _SPACES.clear()
+        _SPACES[key] = hit
+    return hit[1]
+
+
+def _solve_one(space: ExactSpace, target, meet, schedule):
+    from jaxbody.data.mesh_graph import floor_shift
+    from jaxbody.measurements.features import standardize, transform
+
+    units = jnp.asarray(UNITS)
+    d = space.definition
+    x0 = standardize(transform(target), space.feature_mean, space.feature_std)
+    n = space.directions.shape[1]
+    by_axis = (x0 @ space.linear_by_axis + space.offset_by_axis).reshape(3, n)
+    base = (x0 @ space.linear + space.offset).reshape(n, 3) - floor_shift(by_axis.min(-1), by_axis.max(-1))
+    h = meet.astype(jnp.float32)
+    free = jnp.diag(1.0 - h)  # rows not met: decoupled, their multipliers zero
+
+    def body(u):
+        return base + jnp.tensordot(u, space.directions, axes=1)
+
+    u = jnp.zeros(space.directions.shape[0], jnp.float32)
+    best_u, best_m, best = u, target, jnp.inf
+    for refresh in schedule + (None,):  # static: unrolled; the last round only measures
+        v = body(u)
+        measured = measure(d, v)
+        r = (measured - target) / units * h
+        worst = jnp.max(jnp.abs(r))
+        better = worst < best
+        best_u, best_m = jnp.where(better, u, best_u), jnp.where(better, measured, best_m)
+        best = jnp.minimum(worst, best)
+        if refresh is None:
+            break
+        if refresh:
+            jac = _jacobian(d, v, space.directions, space.segment_directions, space.incident, space.winding)
+            jac = jac / units[:, None] * h[:, None]
+            # Cholesky of J J^T, kept for the chord steps that reuse this Jacobian.
+            factor = jax.scipy.linalg.cho_factor(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=u.dtype))
+        # The minimum-norm step meeting the linearized constraints r + J du = 0. (Steps, not the minimum-norm
+        # u itself: that would put the Jacobian's error, stale in a chord step, on all of u.) A step is at most
+        # MAX_STEP population std long, so an unreachable request stops near its nearest body, not far past it.
+        du = jac.T @ jax.scipy.linalg.cho_solve(factor, r)
+        u = u - du * jnp.minimum(1.0, MAX_STEP / jnp.maximum(jnp.linalg.norm(du), 1e-12))
+    # The best body seen (the last one unless the request is out of reach), its measurements from its round.
+    return ExactResult(place_on_floor(body(best_u)), x0 + best_u[:19], best_u[19:], best_m, best)
+
+
+@eqx.filter_jit
+def _solve(space, targets, meet, schedule):
+    return jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)
+
+
+def exact_vertices(model, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
+                   meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE,
+                   throw: bool = True) -> ExactResult:
+    """Exact-mode bodies for complete requests (19 values each, mm and kg; impute first).
+
+    Args:
+        targets: (*B, 19) the requests (mm, kg).
+        meet: (*B, 19) bool, the values the body must measure (default: all
+            19). The others are free: the body moves as little as it can, so
+            they keep the method's answer for the request as nearly as the met
+            ones allow (pass the given ones, and an imputed value follows the
+            body). A few of the 19 are nearly tied to each other on the body
+            (the two arm lengths and the back width), so a full set that
+            breaks the tie cannot be met; met values as given, the others free,
+            always can within the population.
+
+    Raises:
+        ConvergenceError: (with throw=True) a request the body space could not
+            reach to TOLERANCE; the message names the request's worst
+            measurements, what was asked and what the nearest body measures.
+            With throw=False the result's ``residual`` says so instead.
+    """
+    check_method(model.methods, method)
+    t = np.asarray(targets, np.float32)
+    if t.shape[-1:] != (19,) or not np.all(np.isfinite(t)):
+        raise ValueError(f"targets must be finite, of shape (..., 19), got shape {t.shape}")
+    lead = t.shape[:-1]
+    mask = np.ones(t.shape, bool) if meet is None else np.asarray(meet)
+    if mask.dtype != bool or mask.shape != t.shape:
+        raise ValueError(f"meet must be a bool mask of the targets' shape {t.shape}, got {mask.dtype} {mask.shape}")
+    space = exact_space(model, method)
+    out = _solve(space, jnp.asarray(t.reshape(-1, 19)), jnp.asarray(mask.reshape(-1, 19)),
+                 tuple(bool(b) for b in schedule))
+    short = np.nonzero(np.asarray(out.residual) > TOLERANCE)[0]
+    if len(short) and tuple(schedule) == SCHEDULE:
+        again = _solve(space, jnp.asarray(t.reshape(-1, 19)[short]), jnp.asarray(mask.reshape(-1, 19)[short]),
+                       FALLBACK)
+        out = jax.tree_util.tree_map(lambda a, b: a.at[short].set(b), out, again)
+    out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)
+    residual = np.asarray(out.residual).reshape(-1)
+    if throw and residual.size and residual.max() > TOLERANCE:
+        worst = int(residual.argmax())
+        asked, got = t.reshape(-1, 19)[worst], np.asarray(out.measured).reshape(-1, 19)[worst]
+        miss = np.where(mask.reshape(-1, 19)[worst], np.abs(got - asked) / UNITS, 0.0)
+        order = [i for i in np.argsort(-miss) if miss[i] > TOLERANCE][:3]
+        what = "; ".join(f"{MEASUREMENT_NAMES[i]} asked {asked[i]:.1f}, reached {got[i]:.1f}" for i in order)
+        raise ConvergenceError("exact reshape", float(residual[worst]), TOLERANCE,
+                               f"request {worst} of {residual.size} is outside what the body space reaches: {what} "
+                               "on the nearest body found "
+                               "(mm, kg; the residual is in units of 1 mm and 0.1 kg). Ask for values nearer the "
+                               "population's, or call without exact=True for the model's nearest body")
+    return out
