@@ -10,7 +10,15 @@ On the cached default model (trained if missing), timed in one run:
   (each chunk's meshes handed on and dropped, as a server would);
 - a re-implementation of the original release's way: a Python loop over facets
   building each facet's deformation from its selected measurements, then a
-  prefactored scipy sparse LU solve.
+  prefactored scipy sparse LU solve;
+- the core streamed in batches of 100 beside a plain numpy GEMM of the same
+  shape ((100 x 20) x (20 x 3V), float32), in the same run;
+- the Imputer: one query, 10 000 queries in one call, m = 20 draws of one;
+- ``model.reshape`` end to end: one person, and 10 000 people in one call
+  (measured values included, meshes built lazily), then their meshes streamed;
+- exact mode (``exact=True``): one person, a batch, and on the held-out bodies
+  the vertex error against the true body beside the plain body's, and the
+  locality edits of docs/results.md.
 
     python benchmarks/reshape_speed.py
 """
@@ -40,9 +48,13 @@ def main():
     import scipy.sparse.linalg as spla
 
     from jaxbody.deformation.vertex_solve import make_solver, normal_matrix
+    from jaxbody.evaluation.experiments import test_split
+    from jaxbody.evaluation.report import LOCALITY_EDITS
+    from jaxbody.measurements import MEASUREMENT_NAMES, measure_batch
     from jaxbody.model.file import default_model_path, load_model
     from jaxbody.online.maps import features_of, reshape_vertices
     from jaxbody.online.reshape import reshape_vertices_reference
+    from jaxbody.training.pipeline import config_dataset, load_config
 
     if not default_model_path("female").exists():
         from jaxbody.training.pipeline import train_from_config
@@ -97,6 +109,69 @@ def main():
         return v - v.mean(0) + template.mean(0)
 
     loop = best_time(loop_and_lu, repeat=3)
+
+    # The core beside a plain numpy GEMM of the same shape, streamed in batches of 100.
+    mmd = model.methods["local_all"]
+    lin, off = np.asarray(mmd.linear), np.asarray(mmd.offset)
+    xs_np = [np.concatenate([np.asarray(c), np.ones((len(c), 1), np.float32)], 1) for c in xs]
+    full_basis = np.concatenate([lin, off[None]]).astype(np.float32)
+
+    def gemm_stream():
+        for c in xs_np:
+            out = c @ full_basis
+        return out
+
+    gemm = 10_000 / best_time(gemm_stream, repeat=3)
+
+    def core_stream():
+        for chunk in xs:
+            v = reshape_vertices(model, chunk, "local_all")
+        return v
+
+    core_streamed = 10_000 / best_time(lambda: core_stream().block_until_ready(), repeat=3)
+
+    # The Imputer.
+    q2 = {"height": float(truth[0, 1]), "weight": float(truth[0, 0])}
+    imp_single = best_time(lambda: model.imputer.impute(q2), repeat=50)
+    rows_q = np.full((10_000, 19), np.nan)
+    pick = rng.integers(0, len(truth), 10_000)
+    for j in (0, 1, 3):
+        rows_q[:, j] = truth[pick, j]
+    imp_batch = 10_000 / best_time(lambda: model.imputer.impute(rows_q), repeat=3)
+    imp_draws = best_time(lambda: model.imputer.impute(q2, draws=20), repeat=10)
+
+    # The public API, end to end.
+    api_single = best_time(lambda: model.reshape(given), repeat=50)
+    people = {k: truth[pick, MEASUREMENT_NAMES.index(k)] for k in ("height", "weight", "chest")}
+    api_batch = 10_000 / best_time(lambda: model.reshape(people), repeat=2)
+    batch_body = model.reshape(people)
+    api_stream = 10_000 / best_time(lambda: [v for _, v in batch_body.iter_vertices()][-1], repeat=2)
+
+    # Exact mode.
+    exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
+    some = {k: v[:1000] for k, v in people.items()}
+    exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
+    test = test_split(model, config_dataset(load_config("default"), "female", progress=False)[0])
+    all19 = measure_batch(model.definition, test.vertices)
+    request = {k: all19[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
+    plain_body = model.reshape(request, impute=False)
+    exact_body = model.reshape(request, impute=False, exact=True)
+    verr = {label: np.linalg.norm(b.vertices - test.vertices, axis=-1).mean() * 1000
+            for label, b in (("plain", plain_body), ("exact", exact_body))}
+    miss = {label: np.abs(np.stack([b.measured[k] for k in MEASUREMENT_NAMES], 1) - all19)
+            for label, b in (("plain", plain_body), ("exact", exact_body))}
+    edits = []
+    base_values = np.asarray(model.train_measurements).mean(0)
+    base = {k: float(v) for k, v in zip(MEASUREMENT_NAMES, base_values)}
+    for name, delta in LOCALITY_EDITS.items():
+        for ex in (False, True):
+            b0 = model.reshape(base, impute=False, exact=ex)
+            b1 = model.reshape(dict(base, **{name: base[name] + delta}), impute=False, exact=ex)
+            change = np.array([b1.measured[k] - b0.measured[k] for k in MEASUREMENT_NAMES])
+            i = MEASUREMENT_NAMES.index(name)
+            others = np.delete(np.arange(19), [0, i])
+            edits.append((name, delta, "exact" if ex else "plain", change[i], np.abs(change[others]).mean(),
+                          np.abs(change[others]).max()))
     check = loop_and_lu()
     ours = np.asarray(reshape_vertices(model, x1, "rfe"), np.float64)
     check = check - check.min(0) * [0, 0, 1] - (check.min(0) + check.max(0)) / 2 * [1, 1, 0]
@@ -123,6 +198,49 @@ def main():
     ]
     lines += [f"| {n} (one call) | {v:,.0f} |" for n, v in throughput.items()]
     lines += [f"| 10000 (chunks of 100) | {streamed:,.0f} |"]
+    g = lambda ok: "met" if ok else "missed"  # noqa: E731
+    lines += [
+        "",
+        "## Issue 15's goals (default method `local_all`, same run)",
+        "",
+        "| what | measured | goal |",
+        "|---|---|---|",
+        f"| Imputer, one query (2 given) | {imp_single * 1e3:.2f} ms | <= 1 ms: {g(imp_single <= 1e-3)} |",
+        f"| Imputer, 10 000 queries in one call (3 given) | {imp_batch:,.0f} queries/s | >= 100 000: "
+        f"{g(imp_batch >= 1e5)} |",
+        f"| Imputer, m = 20 draws for one query | {imp_draws * 1e3:.1f} ms | <= 10 ms: {g(imp_draws <= 0.01)} |",
+        f"| `model.reshape`, one person, 3 given (checks, imputation, vertices, measured values) | "
+        f"{api_single * 1e3:.2f} ms | <= 2 ms: {g(api_single <= 2e-3)} |",
+        f"| `model.reshape`, 10 000 people in one call, measured values included (meshes built on first access) | "
+        f"{api_batch:,.0f} bodies/s | >= 10 000: {g(api_batch >= 1e4)} |",
+        f"| the same batch's 10 000 meshes then streamed (`Body.iter_vertices`, blocks of 1000) | "
+        f"{api_stream:,.0f} bodies/s | |",
+        f"| core (`reshape_vertices`) streamed in batches of 100 | {core_streamed:,.0f} bodies/s | >= 30 000: "
+        f"{g(core_streamed >= 3e4)} |",
+        f"| numpy GEMM of the same shape, same batches | {gemm:,.0f} bodies/s | (the core at "
+        f"{core_streamed / gemm:.0%} of it) |",
+        f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
+        f"| exact mode, 1000 people in one call | {exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
+        "",
+        f"Exact mode on the {len(all19)} held-out bodies (all 19 of each given, the paper's protocol): vertex error "
+        f"against the true body {verr['exact']:.2f} mm, plain {verr['plain']:.2f} mm (must not get worse: "
+        f"{g(verr['exact'] <= verr['plain'] * 1.02)}); largest miss of a requested length "
+        f"{miss['exact'][:, 1:].max():.3f} mm (plain {miss['plain'][:, 1:].max():.1f} mm), of weight "
+        f"{miss['exact'][:, 0].max():.3f} kg (plain {miss['plain'][:, 0].max():.2f} kg).",
+        "",
+        "Locality edits from the mean body, the other 18 held (docs/results.md's protocol):",
+        "",
+        "| edit | mode | achieved (mm) | other lengths: mean abs change (mm) | max (mm) |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [f"| {n} +{d:.0f} mm | {mode} | {a:+.1f} | {mean:.2f} | {mx:.2f} |" for n, d, mode, a, mean, mx in edits]
+    lines += [
+        "",
+        "How the batch figure is made: `model.reshape` of a batch returns the measured values at once, computed "
+        "from the features (`jaxbody.online.basis_measure`: path points linear in the features, the volume a "
+        "cubic form), and builds the meshes only when `vertices` is read or `iter_vertices` streams them; the "
+        "first row is that call, the second the meshes streamed after it.",
+    ]
     lines += [
         "",
         f"- Batched throughput for 10 000 people: {throughput[10_000]:,.0f} bodies/s as one call returning all "

@@ -10,7 +10,8 @@ plain sweeps contract slowly, and more slowly the fewer the rows. The
 deterministic path therefore starts at the conditional Gaussian mean of the
 missing given the known (which the fixed point lies next to: only the query's
 own row in the regressions differs) and solves sweep(z) = z by Newton's method
-(the sweep's 19 x 19 Jacobian by forward-mode autodiff): a handful of steps,
+with the Jacobian of the training-only sweep (a linear map, built in one pass
+of rank-one row updates; the query moves it by O(1/n)): two or three steps,
 whatever the conditioning. The result is still the chained equations' fixed
 point, checked by one more sweep.
 
@@ -29,6 +30,7 @@ has no within-draw variance).
 
 from __future__ import annotations
 
+import weakref
 from typing import Mapping
 
 import equinox as eqx
@@ -171,8 +173,10 @@ class Imputer(eqx.Module):
             return _pack(result, single)
         if draws < 2:
             raise ValueError(f"draws must be at least 2 for Rubin's rules, got {draws}")
-        keys = jax.random.split(jax.random.PRNGKey(seed), draws)
-        outs = np.stack([_run(self, z, missing, k, max_iter, tol)[0] for k in keys])
+        # All m runs of all queries in one vmapped call (row i of draw k is query i).
+        tiled_z, tiled_missing = np.tile(z, (draws, 1)), np.tile(missing, (draws, 1))
+        outs = _run(self, tiled_z, tiled_missing, jax.random.PRNGKey(seed), max_iter, tol)[0].reshape(
+            (draws,) + z.shape)
         vals = np.where(missing, np.asarray(outs) * np.asarray(self.std) + np.asarray(self.mean), rows)
         est = vals.mean(0)
         spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
@@ -225,8 +229,10 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
     """One query's chained-equation run, in standardized units. Returns (z, iterations, residual).
 
     Deterministic: Newton's method on the fixed-point equation sweep(z) = z,
-    from the conditional mean; the residual is the larger of the last Newton
-    step and the sweep's own change at the answer. Stochastic (a key): MICE's
+    from the conditional mean, with the Jacobian of the training-only sweep
+    (:func:`_training_sweep_jacobian`: exact up to the query's O(1/n) share of
+    the regressions, so two or three steps reach 1e-5); the residual is the
+    larger of the last step and the sweep's own change at the answer. Stochastic (a key): MICE's
     20 burn-in sweeps from the same start.
     """
     z = _conditional_mean(imputer, jnp.where(missing, 0.0, z), missing)
@@ -236,19 +242,18 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
 
     both = missing[:, None] & missing[None, :]
     eye = jnp.eye(D, dtype=z.dtype)
+    jac = _training_sweep_jacobian(imputer, missing)
+    # Only the missing entries move: the known rows and columns are decoupled (identity). The step's matrix
+    # is fixed, so it is inverted once, outside the loop (a LAPACK solve inside a vmapped while_loop also
+    # hung XLA's CPU runtime on batches of more than about a thousand queries).
+    step_matrix = jnp.linalg.inv(jnp.where(both, jac - eye, -eye))
 
     def change(z):
         return _sweep(imputer, z, missing, None)[0] - z  # zero at the known entries
 
-    def change_twice(z):  # the value rides along as jacfwd's aux: one sweep per step, not two
-        g = change(z)
-        return g, g
-
     def step(state):
         z, it, _ = state
-        jac, g = jax.jacfwd(change_twice, has_aux=True)(z)
-        # Only the missing entries move: the known rows and columns are decoupled (identity).
-        delta = jnp.linalg.solve(jnp.where(both, jac, -eye), g)
+        delta = step_matrix @ change(z)
         return z - delta, it + 1, jnp.max(jnp.abs(delta))
 
     def not_done(state):
@@ -260,6 +265,23 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
     return z, it, residual
 
 
+def _training_sweep_jacobian(imputer: Imputer, missing):
+    """(19, 19) the Jacobian of one sweep with the training-only regressions (the query's own row left out).
+
+    A sweep with fixed regressions is linear: updating entry j replaces row j of
+    the running Jacobian by beta_j^T times it. The true sweep's regressions also
+    see the query (the Sherman-Morrison term), which changes its Jacobian by
+    O(1/n), so Newton's steps with this one contract by about 1/n each.
+    """
+    # The training-only regressions of each variable on the others (the query's inputs do not enter).
+    masks = 1.0 - jnp.eye(D + 1, dtype=imputer.gram.dtype)[:D]
+    betas = jnp.einsum("jab,jb->ja", imputer.inverses, imputer.gram[:, :D].T * masks)  # (D, D + 1)
+    jac = jnp.eye(D, dtype=imputer.gram.dtype)
+    for j in range(D):  # unrolled: a loop here, vmapped over a large batch, hung XLA's CPU runtime
+        jac = jnp.where(missing[j], jac.at[j].set(betas[j, :D] @ jac), jac)
+    return jac
+
+
 def _run(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int, float]:
     """Chained equations for (m, 19) standardized queries, in float64.
 
@@ -268,11 +290,26 @@ def _run(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int, floa
     if len(z) == 0:
         return np.zeros((0, D)), 0, 0.0
     with float64():
-        imp = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), imputer)
+        imp = _on_device(imputer)
         # max_iter and tol as arrays: traced, so other values do not recompile.
         out, sweeps, remaining = _impute_batch(imp, jnp.asarray(z, jnp.float64), jnp.asarray(missing), key,
                                                jnp.int32(max_iter), jnp.float64(tol))
         return np.asarray(out), int(np.max(sweeps)), float(np.max(remaining))
+
+
+_DEVICE: dict = {}
+
+
+def _on_device(imputer):
+    """The Imputer's arrays as float64 device arrays, made once per Imputer object (a query is ~0.3 ms, the
+    copies alone would be as much again)."""
+    hit = _DEVICE.get(id(imputer))
+    if hit is None or hit[0]() is not imputer:
+        if len(_DEVICE) > 16:
+            _DEVICE.clear()
+        hit = (weakref.ref(imputer), jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64), imputer))
+        _DEVICE[id(imputer)] = hit
+    return hit[1]
 
 
 @eqx.filter_jit

@@ -23,7 +23,7 @@ from jaxbody.data.mesh_graph import floor_shift
 from jaxbody.measurements.features import standardize, transform
 
 __all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "DEFAULT_METHOD", "check_method", "features_of",
-           "reshape_vertices", "apply_facet_maps"]
+           "reshape_vertices", "collapsed_vertices", "apply_facet_maps"]
 
 #: local_all: ours, the per-facet maps on all 19 measurements (no selection), the default (docs/selector.md
 #: says why); rfe: the paper's RFE-local; spring and global: the baselines as the release builds them;
@@ -78,13 +78,17 @@ def features_of(model, measurements: Float[Array, "*B 19"]) -> Float[Array, "*B 
 def reshape_vertices(model, x: Float[Array, "*B 19"], method: str = DEFAULT_METHOD) -> Float[Array, "*B V 3"]:
     """Vertices (metres) from standardized features via the collapsed basis, feet on the floor."""
     check_method(model.methods, method)
-    mm = model.methods[method]
-    n = model.template.shape[0]
+    return collapsed_vertices(model.methods[method], x)
+
+
+def collapsed_vertices(maps: MethodMaps, x: Float[Array, "*B 19"]) -> Float[Array, "*B V 3"]:
+    """:func:`reshape_vertices` given the method's maps alone (a small PyTree, cheap to pass to a jit)."""
+    n = maps.basis.shape[0]
     # One (B, D) x (D, 3V) product gives the vertices (the template sits in the
     # offset); a second, coordinate-major one gives the bounding box by
     # contiguous reductions, far cheaper on CPU than reducing the (V, 3) layout.
-    v = (x @ mm.linear + mm.offset).reshape(x.shape[:-1] + (n, 3))
-    by_axis = (x @ mm.linear_by_axis + mm.offset_by_axis).reshape(x.shape[:-1] + (3, n))
+    v = (x @ maps.linear + maps.offset).reshape(x.shape[:-1] + (n, 3))
+    by_axis = (x @ maps.linear_by_axis + maps.offset_by_axis).reshape(x.shape[:-1] + (3, n))
     shift = floor_shift(by_axis.min(axis=-1), by_axis.max(axis=-1))
     return v - shift[..., None, :]
 

@@ -13,21 +13,30 @@ its method.
 
 from __future__ import annotations
 
-import dataclasses
-
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Float
 
 from jaxbody.data.mesh_graph import place_on_floor
 from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformations
+from jaxbody.measurements.features import standardize, transform
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible
+from jaxbody.online.basis_measure import measure_basis, measure_features
 from jaxbody.online.exact import exact_vertices
-from jaxbody.online.maps import DEFAULT_METHOD, apply_facet_maps, check_method, features_of, reshape_vertices
+from jaxbody.online.maps import (
+    DEFAULT_METHOD,
+    apply_facet_maps,
+    check_method,
+    collapsed_vertices,
+    features_of,
+)
 
 __all__ = ["Body", "reshape", "reshape_vertices_reference"]
+
+CHUNK = 1000  # bodies per block of a batch: measured together, built together
 
 
 def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = DEFAULT_METHOD,
@@ -48,19 +57,50 @@ def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = 
     return np.asarray(place_on_floor(v))
 
 
-@dataclasses.dataclass(frozen=True)
 class Body:
     """A reshaped body (or a batch of them).
 
-    vertices: (V, 3) or (B, V, 3) metres; faces: (F, 3);
+    vertices: (V, 3) or (B, V, 3) float32 metres; faces: (F, 3);
     used: the 19 values the body was built from, after imputation (mm, kg);
     measured: the 19 values measured on the output mesh.
+
+    A batch's measured values are computed with the batch; its vertices (165 kB
+    a body) are built on first access of ``vertices`` and kept, or streamed in
+    blocks by :meth:`iter_vertices` without holding them all.
     """
 
-    vertices: np.ndarray
-    faces: np.ndarray
-    used: dict
-    measured: dict
+    def __init__(self, vertices, faces, used: dict, measured: dict, *, build=None, n: int | None = None):
+        self._vertices, self._build, self._n = vertices, build, n
+        self.faces, self.used, self.measured = faces, used, measured
+
+    @property
+    def vertices(self) -> np.ndarray:
+        if self._vertices is None:
+            self._vertices = np.concatenate([v for _, v in self.iter_vertices()])
+        return self._vertices
+
+    def iter_vertices(self, chunk: int = CHUNK):
+        """Yield ``(start, (c, V, 3) vertices)`` blocks of a batch, in order, each built when asked for."""
+        if self._vertices is not None or self._build is None:
+            v = self.vertices
+            yield 0, v if v.ndim == 3 else v[None]
+            return
+        for start in range(0, self._n, chunk):
+            yield start, self._build(start, min(start + chunk, self._n))
+
+    def __repr__(self):
+        shape = "(%d, V, 3)" % self._n if self._n is not None else "(V, 3)"
+        return f"Body(vertices {shape}, faces {np.shape(self.faces)}, {len(self.used)} measurements)"
+
+
+@jax.jit
+def _measured_rows(basis, feature_mean, feature_std, rows):
+    return measure_features(basis, standardize(transform(rows), feature_mean, feature_std))
+
+
+@jax.jit
+def _vertices_rows(maps, feature_mean, feature_std, rows):
+    return collapsed_vertices(maps, standardize(transform(rows), feature_mean, feature_std))
 
 
 def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
@@ -102,21 +142,31 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
             missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
             raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
         rows = model.imputer.impute(rows)
+    build = None
     if exact:
         result = exact_vertices(model, rows, method, meet=given)
         verts, measured = np.asarray(result.vertices), np.asarray(result.measured)
         # The imputed values are the exact body's own: the nearest body to the method's that has the given ones.
         rows = np.where(given, rows, measured)
+    elif solver == "collapsed":
+        # Measured from the features (jaxbody.online.basis_measure): the mesh itself is only built when the
+        # caller looks at it, so a batch costs its measurements, not 165 kB of fresh memory a body.
+        basis = measure_basis(model, method)
+        rows32 = rows.astype(np.float32)
+        measured = np.concatenate([np.asarray(_measured_rows(basis, model.feature_mean, model.feature_std,
+                                                             rows32[i:i + CHUNK])) for i in range(0, n, CHUNK)])
+        maps = model.methods[method]
+        build = (lambda i, j: np.asarray(_vertices_rows(maps, model.feature_mean, model.feature_std,  # noqa: E731
+                                                        rows32[i:j])))
+        verts = build(0, 1) if not batch else None
     else:
         x = features_of(model, jnp.asarray(rows, jnp.float32))
-        if solver == "collapsed":
-            verts = np.asarray(reshape_vertices(model, x, method))
-        else:
-            ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
-            verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver)
-                              for xi in x])
+        ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+        verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver) for xi in x])
         measured = measure_batch(model.definition, verts)
     pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
         lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
-    return Body(vertices=verts if batch else verts[0], faces=np.asarray(model.faces), used=pack(rows),
-                measured=pack(measured))
+    faces = np.asarray(model.faces)
+    if verts is None:
+        return Body(None, faces, pack(rows), pack(measured), build=build, n=n)
+    return Body(verts if batch else verts[0], faces, pack(rows), pack(measured))
