@@ -129,6 +129,14 @@ def main():
         return v
 
     core_streamed = 10_000 / best_time(lambda: core_stream().block_until_ready(), repeat=3)
+    product = jax.jit(lambda x: x @ mmd.linear + mmd.offset)
+
+    def product_stream():
+        for chunk in xs:
+            v = product(chunk)
+        return v
+
+    product_streamed = 10_000 / best_time(lambda: product_stream().block_until_ready(), repeat=3)
 
     # The Imputer.
     q2 = {"height": float(truth[0, 1]), "weight": float(truth[0, 0])}
@@ -151,6 +159,8 @@ def main():
     exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
     some = {k: v[:1000] for k, v in people.items()}
     exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
+    sample = np.asarray(model.reshape(some).vertices[:256])
+    measure_each = best_time(lambda: measure_batch(model.definition, sample), repeat=3) / len(sample)
     test = test_split(model, config_dataset(load_config("default"), "female", progress=False)[0])
     all19 = measure_batch(model.definition, test.vertices)
     request = {k: all19[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
@@ -219,6 +229,8 @@ def main():
         f"{g(core_streamed >= 3e4)} |",
         f"| numpy GEMM of the same shape, same batches | {gemm:,.0f} bodies/s | (the core at "
         f"{core_streamed / gemm:.0%} of it) |",
+        f"| the core's vertex product alone, without the floor placement (jit) | {product_streamed:,.0f} bodies/s "
+        "| (what limits the core: the bounding box for the floor) |",
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
         f"| exact mode, 1000 people in one call | {exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
         "",
@@ -235,6 +247,20 @@ def main():
     ]
     lines += [f"| {n} +{d:.0f} mm | {mode} | {a:+.1f} | {mean:.2f} | {mx:.2f} |" for n, d, mode, a, mean, mx in edits]
     lines += [
+        "",
+        "Where the missed goals stand and why (same run):",
+        "",
+        f"- Imputer batch: {1e6 / imp_batch:.0f} us a query, {imp_batch / 1e5:.0%} of the goal. A query has three "
+        "parts: the conditional mean (a 19 x 19 solve), the sweep that confirms it (19 regression updates one "
+        "after another: MICE itself, so it stays), and the Newton net's matrix, built and inverted for every "
+        "query because a vmapped loop runs on the whole batch.",
+        f"- Core: the vertex product alone streams {product_streamed:,.0f} bodies/s, the core with its floor "
+        f"placement {core_streamed:,.0f}: the bounding box (a second product and its reductions) costs the rest. "
+        "A bounding box from a few candidate vertices was tried and dropped: on bodies far from the mean it "
+        "missed the extreme vertex by centimetres.",
+        f"- Exact batch: {1e3 / exact_batch:.1f} ms a body, {exact_batch / 500:.0%} of the goal. A body takes a "
+        "Jacobian round, three chord steps and the final check, each measuring the whole mesh "
+        f"({measure_each * 1e3:.2f} ms a body here, mostly the volume over every triangle).",
         "",
         "How the batch figure is made: `model.reshape` of a batch returns the measured values at once, computed "
         "from the features (`jaxbody.online.basis_measure`: path points linear in the features, the volume a "

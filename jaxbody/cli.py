@@ -10,34 +10,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
+from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.errors import ConvergenceError
 from jaxbody.online.maps import DEFAULT_METHOD, METHODS
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
 MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
-
-
-def _check_output(path: str | None, suffixes: tuple[str, ...]) -> None:
-    """Refuse an output path that cannot be written, before the work that would fill it."""
-    if path is None:
-        return
-    p = Path(path)
-    if p.suffix.lower() not in suffixes:
-        raise ValueError(f"-o must end in {', '.join(suffixes)}, got {path}")
-    if p.is_dir():
-        raise ValueError(f"-o {path} is a folder: name a file inside it")
-    parent = p.parent if str(p.parent) else Path(".")
-    for ancestor in (parent, *parent.parents):
-        if ancestor.exists():
-            if not ancestor.is_dir():
-                raise ValueError(f"cannot write {path}: {ancestor} is a file, not a folder")
-            if not os.access(ancestor, os.W_OK | os.X_OK):
-                raise ValueError(f"cannot write {path}: no permission to write in {ancestor}")
-            break
 
 
 def _cmd_synth(args) -> int:
@@ -120,6 +101,7 @@ def _register_train(sub):
 def _cmd_impute(args) -> int:
     from jaxbody.measurements.units import check_plausible, parse_assignments
     from jaxbody.model.file import load_model
+    from jaxbody.online.plausibility import check_values
 
     if args.draws is not None and not 2 <= args.draws <= MAX_DRAWS:
         raise ValueError(f"--draws must be from 2 to {MAX_DRAWS} (Rubin's rules need at least 2), got {args.draws}")
@@ -127,12 +109,17 @@ def _cmd_impute(args) -> int:
     model = load_model(args.model, sex=args.sex)
     low, high, what = model.plausible_range
     check_plausible(known, low, high, what=what)
+    _warn(check_values(model.imputer, known))
     est, spread = model.imputer.impute(known, draws=args.draws) if args.draws else (model.imputer.impute(known), None)
     out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
     if spread:
         out["spread"] = {k: round(v, 2) for k, v in spread.items() if k not in known}
     print(json.dumps(out) if args.json else "\n".join(f"{k:30s} {v:9.1f}" for k, v in est.items()))
     return 0
+
+
+def _warn(warnings) -> None:
+    print("".join(f"warning: {w}\n" for w in warnings), end="", file=sys.stderr)
 
 
 def _cmd_reshape(args) -> int:
@@ -144,6 +131,7 @@ def _cmd_reshape(args) -> int:
     _check_output(args.output, MESH_SUFFIXES)
     model = load_model(args.model, sex=args.sex)
     body = model.reshape(known, method=args.method, exact=args.exact)
+    _warn(body.warnings)
     if args.output:
         write_mesh(args.output, body.vertices, body.faces)
     if args.json:

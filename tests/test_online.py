@@ -201,3 +201,35 @@ def test_demo_retrains_an_outdated_cache(mini_model_path, tmp_path, monkeypatch,
     out = capsys.readouterr().out
     assert len(calls) == 1 and "format version 1" in out and "training it again" in out
     assert len(list((tmp_path / "demo").glob("*.obj"))) == 5
+
+
+def test_imputer_fast_path_is_the_chained_sweeps_fixed_point():
+    """Newton with the training-only sweep's Jacobian lands where plain chained sweeps end up (0.01 mm)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxbody.online import imputer as imputer_module
+    from jaxbody.precision import float64
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(19, 19))
+    cov = a @ a.T / 19 + 0.05 * np.eye(19)  # collinear, so plain sweeps contract slowly
+    x = rng.multivariate_normal(rng.uniform(300, 1500, 19), cov * 400, size=60)  # few rows: the query matters
+    imp = Imputer.fit(x)
+    q = x[:4] + rng.normal(size=(4, 19)) * 20
+    mask = np.zeros((4, 19), bool)
+    mask[:, 5:] = True
+    fast = imp.impute(np.where(mask, np.nan, q))
+    with float64():
+        dev = imputer_module._on_device(imp)
+        z = jnp.asarray(np.where(mask, 0.0, (q - np.asarray(imp.mean)) / np.asarray(imp.std)))
+        missing = jnp.asarray(mask)
+        start = jax.vmap(lambda a, b: imputer_module._conditional_mean(dev, a, b))(z, missing)
+        sweeps = jax.jit(jax.vmap(lambda a, b: jax.lax.fori_loop(
+            0, 20000, lambda _, s: imputer_module._sweep(dev, s, b, None)[0], a)))
+        plain = np.asarray(sweeps(start, missing)) * np.asarray(imp.std) + np.asarray(imp.mean)
+    np.testing.assert_allclose(fast[mask], plain[mask], atol=0.01)
+    # And the fixed point is the conditional mean itself: a query on every regression's plane leaves the fits as
+    # they are (the fast path's premise), even with the query's row in the regressions and only 60 rows.
+    cond = np.asarray(start) * np.asarray(imp.std) + np.asarray(imp.mean)
+    np.testing.assert_allclose(cond[mask], plain[mask], atol=1e-6)

@@ -1,16 +1,19 @@
 """The interactive reshaping app (the paper's Fig. 2), in the browser, with viser.
 
-`jaxbody app` serves a page with the body in the centre (smooth shading, floor
-grid, a camera framing the whole body) and one control panel: an input form
-where the user types any subset of measurements (``height=170cm weight=65kg``)
-and presses Predict (the Imputer fills the rest, with its uncertainty), the 19
-sliders (cm, kg; mean +- 3 std of the model's population), sex and method
-switches, the measurements read off the current mesh beside the requested
-ones, Reset, and OBJ / GLB downloads. viser has a single control panel, so the
-paper's "inputs right, sliders left" become two folders of that panel.
+`jaxbody app` serves a page with the body in the centre and one control panel
+(viser has one, so the paper's "inputs right, sliders left" are two folders):
+an input form for any subset of measurements (``height=170cm weight=65kg``)
+and Predict (the Imputer fills the rest, with its uncertainty), the 19
+sliders (cm, kg; mean +- 3 std) each with a lock, sex and method switches,
+requested and measured values side by side, Reset, OBJ / GLB downloads.
 
-Each browser tab (viser client) has its own state. A slider move re-renders
-through the collapsed basis only (well under 50 ms server-side).
+Sliders move as a person expects: typed, moved or locked values stay, and the
+unlocked ones are re-imputed from them on every move, so "weight up" makes
+the whole body heavier. "Hold all values" is the paper's mode (the others
+unchanged); "Exact" (on) makes the body measure the locked values exactly
+(:mod:`jaxbody.online.exact`). A locked combination far outside the real
+population (Mahalanobis distance) is flagged. Each browser tab has its own
+state; a re-render takes a few milliseconds server-side.
 """
 
 from __future__ import annotations
@@ -25,10 +28,12 @@ import numpy as np
 
 from jaxbody.data.mesh_io import mesh_bytes
 from jaxbody.measurements.measure import measure
-from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible, parse_assignments
 from jaxbody.online.body_model import BodyModel
+from jaxbody.online.exact import TOLERANCE, exact_vertices
 from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, features_of, reshape_vertices
+from jaxbody.online.plausibility import check_request
 
 __all__ = ["BodyApp", "slider_units"]
 
@@ -54,7 +59,11 @@ class _Session:
     sex: str
     method: str
     values: np.ndarray  # (19,) mm, kg: what the body is built from
+    locked: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(19, bool))  # typed, moved or locked
+    exact: bool = True  # the body measures exactly the locked values
+    hold: bool = False  # the paper's mode: every value stays as it is, none re-imputed
     spread: np.ndarray | None = None
+    warning: str = ""
     updating: bool = False
     renders: int = 0
     last_render_ms: float = 0.0
@@ -82,9 +91,12 @@ class BodyApp:
         self.lock = threading.Lock()
         self._stats = {m: (np.asarray(model.train_measurements).mean(0), np.asarray(model.train_measurements).std(0))
                        for m, model in models.items()}
-        # Compile the reshape and measuring once, before the first visitor.
+        # Compile the reshape, the exact solve and the Imputer once, before the first visitor.
         for model in models.values():
-            self._render_values(model, DEFAULT_METHOD, self._stats[model.sex][0])
+            mean = self._stats[model.sex][0]
+            self._render_values(model, DEFAULT_METHOD, mean)
+            self._render_values(model, DEFAULT_METHOD, mean, np.arange(19) == 1)
+            model.imputer.impute(np.where(np.arange(19) == 1, mean, np.nan)[None])
         self.server = viser.ViserServer(host=host, port=port, label="jaxbody", verbose=False)
         self.server.scene.set_up_direction("+z")
         self.server.on_client_connect(self._connect)
@@ -99,9 +111,28 @@ class BodyApp:
 
     # --- rendering ------------------------------------------------------------
     @staticmethod
-    def _render_values(model, method, values):
+    def _render_values(model, method, values, meet=None):
+        """(vertices, measured, worst miss of the met values in units of 1 mm / 0.1 kg or None)."""
+        if meet is not None and meet.any():
+            r = exact_vertices(model, np.asarray(values, np.float32), method, meet=meet, throw=False)
+            return np.asarray(r.vertices), np.asarray(r.measured), float(r.residual)
         v, m = _render(model, jnp.asarray(values, jnp.float32), method)
-        return np.asarray(v), np.asarray(m)
+        return np.asarray(v), np.asarray(m), None
+
+    def _reimpute(self, s: _Session) -> None:
+        """The unlocked values again from the locked ones (unless the paper's mode holds them all)."""
+        if s.hold:
+            return
+        model = self.models[s.sex]
+        s.values = model.imputer.impute(np.where(s.locked, s.values, np.nan)[None])[0]
+
+    def _plausibility(self, s: _Session) -> str:
+        """The one joint check of :mod:`jaxbody.online.plausibility`, on the locked values, as page text."""
+        try:
+            found = check_request(self.models[s.sex].imputer, np.where(s.locked, s.values, np.nan))
+        except ValueError as e:
+            found = [str(e)]
+        return "".join(f"**Warning:** {w}. The body is an extrapolation.\n\n" for w in found)
 
     def _connect(self, client) -> None:
         sex = "female" if "female" in self.models else next(iter(self.models))
@@ -115,12 +146,13 @@ class BodyApp:
             client.scene.add_light_directional("/key", intensity=2.0, wxyz=(0.82, 0.41, -0.2, 0.35))
         client.scene.add_grid("/floor", width=3.0, height=3.0, plane="xy", cell_size=0.1, section_size=0.5)
         model = self.models[sex]
-        v, measured = self._render_values(model, s.method, s.values)
+        v, measured, _ = self._render_values(model, s.method, s.values)
         mesh = client.scene.add_mesh_simple("/body", vertices=v.astype(np.float32),
                                             faces=np.asarray(model.faces, np.uint32), color=(225, 190, 165),
                                             flat_shading=False)
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        client.camera.position = (0.0, -2.9, 1.0)
+        # Close enough that the body fills most of the view's height when the page opens.
+        client.camera.position = (0.0, -1.7, 0.9)
         client.camera.look_at = (0.0, 0.0, 0.85)
 
         gui = client.gui
@@ -132,28 +164,45 @@ class BodyApp:
         with gui.add_folder("Body"):
             sex_dd = gui.add_dropdown("Sex", tuple(self.models), initial_value=sex)
             method_dd = gui.add_dropdown("Method", tuple(METHOD_BY_LABEL), initial_value=METHOD_LABELS[DEFAULT_METHOD])
+            exact_cb = gui.add_checkbox("Exact", initial_value=True,
+                                        hint="the body measures exactly the locked values")
+            hold_cb = gui.add_checkbox("Hold all values", initial_value=False,
+                                       hint="the paper's mode: a slider changes its value only, none re-imputed")
             reset = gui.add_button("Reset")
             obj_btn = gui.add_button("Download OBJ")
             glb_btn = gui.add_button("Download GLB")
-        sliders = {}
+        sliders, locks = {}, {}
         with gui.add_folder("Measurements"):
             for i, name in enumerate(MEASUREMENT_NAMES):
                 unit, f = slider_units(name)
                 lo, hi = self._range(sex, i)
-                sliders[name] = gui.add_slider(f"{name} ({unit})", min=round(lo * f, 1), max=round(hi * f, 1),
-                                               step=0.1, initial_value=round(float(s.values[i]) * f, 1))
+                sliders[name] = gui.add_slider(f"{DISPLAY_NAMES[name]} ({unit})", min=round(lo * f, 1),
+                                               max=round(hi * f, 1), step=0.1,
+                                               initial_value=round(float(s.values[i]) * f, 1))
+                locks[name] = gui.add_checkbox(f"lock {DISPLAY_NAMES[name].lower()}", initial_value=False)
+        warning = gui.add_markdown("")
         table = gui.add_markdown(self._table(s, measured))
 
         def rerender():
             t0 = time.perf_counter()
             m = self.models[s.sex]
-            verts, measured = self._render_values(m, s.method, s.values)
+            meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
+            verts, measured, miss = self._render_values(m, s.method, s.values, meet)
+            if miss is not None and not s.hold:
+                # Unlocked values are the exact body's own (the nearest body with the locked ones).
+                s.values = np.where(s.locked, s.values, measured)
             mesh.vertices = verts.astype(np.float32)
             table.content = self._table(s, measured)
+            text = self._plausibility(s)
+            if miss is not None and miss > TOLERANCE:
+                text += (f"\n\n**Not exactly reachable:** the nearest body misses a held value by {miss:.1f} "
+                         "(mm, or 0.1 kg for weight).")
+            s.warning = warning.content = text
+            set_controls()
             s.renders += 1
             s.last_render_ms = (time.perf_counter() - t0) * 1000
 
-        def set_sliders():
+        def set_controls():
             s.updating = True
             try:
                 for i, name in enumerate(MEASUREMENT_NAMES):
@@ -161,7 +210,11 @@ class BodyApp:
                     lo, hi = self._range(s.sex, i)
                     sl = sliders[name]
                     sl.min, sl.max = round(lo * f, 1), round(hi * f, 1)
-                    sl.value = float(np.clip(round(float(s.values[i]) * f, 1), sl.min, sl.max))
+                    value = float(np.clip(round(float(s.values[i]) * f, 1), sl.min, sl.max))
+                    if sl.value != value:
+                        sl.value = value
+                    if locks[name].value != bool(s.locked[i]):
+                        locks[name].value = bool(s.locked[i])
             finally:
                 s.updating = False
 
@@ -171,9 +224,32 @@ class BodyApp:
                     return
                 with self.lock:
                     s.values[i] = sliders[name].value / slider_units(name)[1]
+                    s.locked[i] = True  # a moved value stays
                     s.spread = None
+                    self._reimpute(s)
+                    rerender()
+
+            def on_lock(event, i=i, name=name):
+                if s.updating:
+                    return
+                with self.lock:
+                    s.locked[i] = locks[name].value
+                    self._reimpute(s)
                     rerender()
             sliders[name].on_update(on_slide)
+            locks[name].on_update(on_lock)
+
+        @exact_cb.on_update
+        def _(event) -> None:
+            with self.lock:
+                s.exact = exact_cb.value
+                rerender()
+
+        @hold_cb.on_update
+        def _(event) -> None:
+            with self.lock:
+                s.hold = hold_cb.value
+                rerender()
 
         @predict.on_click
         def _(event) -> None:
@@ -189,8 +265,8 @@ class BodyApp:
                 est, spread = imputer.impute(known, draws=10)
                 det = imputer.impute(known)
                 s.values = np.array([det[k] for k in MEASUREMENT_NAMES])
+                s.locked = np.array([k in known for k in MEASUREMENT_NAMES])
                 s.spread = np.array([spread[k] for k in MEASUREMENT_NAMES])
-                set_sliders()
                 rerender()
             message.content = f"Predicted from {', '.join(known)}; the other {19 - len(known)} imputed (MICE)."
 
@@ -199,8 +275,8 @@ class BodyApp:
             with self.lock:
                 s.sex = sex_dd.value
                 s.values = self._stats[s.sex][0].copy()
+                s.locked[:] = False
                 s.spread = None
-                set_sliders()
                 rerender()
 
         @method_dd.on_update
@@ -213,14 +289,15 @@ class BodyApp:
         def _(event) -> None:
             with self.lock:
                 s.values = self._stats[s.sex][0].copy()
+                s.locked[:] = False
                 s.spread = None
-                set_sliders()
                 rerender()
             message.content = ""
 
         def download(suffix):
             m = self.models[s.sex]
-            verts, _ = self._render_values(m, s.method, s.values)
+            meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
+            verts, _, _ = self._render_values(m, s.method, s.values, meet)
             client.send_file_download(f"jaxbody_{s.sex}_{s.method}.{suffix}", mesh_bytes(verts, m.faces, suffix),
                                       save_immediately=True)
 
@@ -236,8 +313,8 @@ class BodyApp:
         rows = ["| measurement | requested | on the mesh |", "|---|---|---|"]
         for i, name in enumerate(MEASUREMENT_NAMES):
             unit, f = slider_units(name)
-            req = f"{s.values[i] * f:.1f}"
+            req = f"{s.values[i] * f:.1f}" + (" (locked)" if s.locked[i] else "")
             if s.spread is not None and s.spread[i] > 0:
                 req += f" ± {s.spread[i] * f:.1f}"
-            rows.append(f"| {name} ({unit}) | {req} | {measured[i] * f:.1f} |")
+            rows.append(f"| {DISPLAY_NAMES[name]} ({unit}) | {req} | {measured[i] * f:.1f} |")
         return "\n".join(rows)

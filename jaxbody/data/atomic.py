@@ -13,7 +13,7 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "TMP_SUFFIX"]
+__all__ = ["atomic_write_bytes", "check_output_path", "TMP_SUFFIX"]
 
 TMP_SUFFIX = ".jaxbody-tmp"
 
@@ -41,3 +41,22 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def check_output_path(path: str | None, suffixes: tuple[str, ...]) -> None:
+    """Refuse an output path that cannot be written, before the work that would fill it."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ValueError(f"-o must end in {', '.join(suffixes)}, got {path}")
+    if p.is_dir():
+        raise ValueError(f"-o {path} is a folder: name a file inside it")
+    parent = p.parent if str(p.parent) else Path(".")
+    for ancestor in (parent, *parent.parents):
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise ValueError(f"cannot write {path}: {ancestor} is a file, not a folder")
+            if not os.access(ancestor, os.W_OK | os.X_OK):
+                raise ValueError(f"cannot write {path}: no permission to write in {ancestor}")
+            break

@@ -6,7 +6,7 @@ millimetres, weight in kilograms.
 
 from __future__ import annotations
 
-__all__ = ["MEASUREMENT_NAMES", "LENGTH_NAMES", "N_MEASUREMENTS", "WEIGHT", "unit_of"]
+__all__ = ["MEASUREMENT_NAMES", "LENGTH_NAMES", "N_MEASUREMENTS", "WEIGHT", "unit_of", "DISPLAY_NAMES"]
 
 #: The 19 measurements of Table 1 of Zeng, Fu and Chao (2017), in this order
 #: everywhere in jaxbody (arrays of shape (..., 19) follow it).
@@ -31,6 +31,28 @@ MEASUREMENT_NAMES: tuple[str, ...] = (
     "knee",
     "maximum_thigh",
 )
+#: Each measurement as people write it (Table 1's wording), for labels.
+DISPLAY_NAMES: dict[str, str] = {
+    "weight": "Weight",
+    "height": "Height",
+    "neck": "Neck",
+    "chest": "Chest",
+    "belly_button_waist": "Belly-button waist",
+    "gluteal_hip": "Gluteal hip",
+    "neck_shoulder_elbow_wrist": "Neck-shoulder-elbow-wrist",
+    "crotch_knee_floor": "Crotch-knee-floor",
+    "across_back_shoulder_neck": "Across back shoulder-neck",
+    "neck_to_gluteal_hip": "Neck to gluteal hip",
+    "natural_waist": "Natural waist",
+    "maximum_hip": "Maximum hip",
+    "natural_waist_rise": "Natural waist rise",
+    "shoulder_to_midhand": "Shoulder to mid-hand",
+    "upper_arm": "Upper arm",
+    "wrist": "Wrist",
+    "outer_natural_waist_to_floor": "Outer natural waist to floor",
+    "knee": "Knee",
+    "maximum_thigh": "Maximum thigh",
+}
 #: The 18 measurements that are lengths (mm); ``weight`` (kg) is the other one.
 LENGTH_NAMES: tuple[str, ...] = MEASUREMENT_NAMES[1:]
 N_MEASUREMENTS = len(MEASUREMENT_NAMES)

@@ -5,27 +5,20 @@ others, fitted on the training table plus the query row with its current
 imputed values; the missing entries are updated one after another, and the
 imputation is the sweep's fixed point. Known values are never altered.
 
-Body measurements are highly collinear (the synthesized ones more so), so
-plain sweeps contract slowly, and more slowly the fewer the rows. The
-deterministic path therefore starts at the conditional Gaussian mean of the
-missing given the known (which the fixed point lies next to: only the query's
-own row in the regressions differs) and solves sweep(z) = z by Newton's method
-with the Jacobian of the training-only sweep (a linear map, built in one pass
-of rank-one row updates; the query moves it by O(1/n)): two or three steps,
-whatever the conditioning. The result is still the chained equations' fixed
-point, checked by one more sweep.
-
-For one query the regressions need only the (D + 1)^2 sufficient statistics
-of the training table plus the query's own outer product, a rank-one change:
-with the inverse of each variable's training-only system precomputed at fit
-time, each update is a Sherman-Morrison correction, O(D^2) instead of a fresh
-O(D^3) solve. A whole run is jit-compiled and vmap-ed over queries.
+The deterministic path starts at the conditional Gaussian mean of the missing
+given the known, which is that fixed point (a query lying on every
+regression's plane leaves the fits as they are, query row included), and
+confirms it with one sweep; should a sweep still move it, Newton's method with
+the training-only sweep's Jacobian (a linear map) finishes in a step or two,
+whatever the table's conditioning. Each update is a Sherman-Morrison
+correction of the training-only system, O(D^2); a run is jit-compiled and
+vmap-ed over queries.
 
 With ``draws=m``, each of m runs adds to every update a draw of the
-regression's residual noise (MICE's "norm" predictive draw); the m completed
-rows are pooled with Rubin's rules: the estimate is their mean and the spread
-sqrt((1 + 1/m) B), B the between-draw variance (a single query's imputation
-has no within-draw variance).
+regression's residual noise (MICE's "norm" predictive draw), all in one
+vmapped call; the m completed rows are pooled with Rubin's rules: the
+estimate is their mean and the spread sqrt((1 + 1/m) B), B the between-draw
+variance (a single query's imputation has no within-draw variance).
 """
 
 from __future__ import annotations
@@ -228,12 +221,10 @@ def _conditional_mean(imputer: Imputer, z, missing):
 def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"], key, max_iter, tol):
     """One query's chained-equation run, in standardized units. Returns (z, iterations, residual).
 
-    Deterministic: Newton's method on the fixed-point equation sweep(z) = z,
-    from the conditional mean, with the Jacobian of the training-only sweep
-    (:func:`_training_sweep_jacobian`: exact up to the query's O(1/n) share of
-    the regressions, so two or three steps reach 1e-5); the residual is the
-    larger of the last step and the sweep's own change at the answer. Stochastic (a key): MICE's
-    20 burn-in sweeps from the same start.
+    Deterministic: the conditional mean, confirmed by a sweep, else Newton's
+    steps on sweep(z) = z with the training-only sweep's Jacobian; the residual
+    is the larger of the last step and the sweep's change at the answer.
+    Stochastic (a key): MICE's 20 burn-in sweeps from the same start.
     """
     z = _conditional_mean(imputer, jnp.where(missing, 0.0, z), missing)
     if key is not None:
@@ -260,20 +251,17 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
         _, it, last = state
         return (last > tol) & (it < max_iter)
 
-    z, it, last = jax.lax.while_loop(not_done, step, (z, jnp.int32(0), jnp.asarray(jnp.inf, z.dtype)))
-    residual = jnp.where(jnp.any(missing), jnp.maximum(last, jnp.max(jnp.abs(change(z)))), 0.0)
-    return z, it, residual
+    # The first sweep normally confirms the conditional mean and no step is taken; the steps are the net.
+    first = jnp.max(jnp.abs(change(z)))
+    z, it, last = jax.lax.while_loop(not_done, step, (z, jnp.int32(0), first))
+    residual = jnp.where(it == 0, first, jnp.maximum(last, jnp.max(jnp.abs(change(z)))))
+    return z, it, jnp.where(jnp.any(missing), residual, 0.0)
 
 
 def _training_sweep_jacobian(imputer: Imputer, missing):
-    """(19, 19) the Jacobian of one sweep with the training-only regressions (the query's own row left out).
-
-    A sweep with fixed regressions is linear: updating entry j replaces row j of
-    the running Jacobian by beta_j^T times it. The true sweep's regressions also
-    see the query (the Sherman-Morrison term), which changes its Jacobian by
-    O(1/n), so Newton's steps with this one contract by about 1/n each.
-    """
-    # The training-only regressions of each variable on the others (the query's inputs do not enter).
+    """(19, 19) the Jacobian of one sweep with the training-only regressions (the query's row left out, which
+    moves it by O(1/n)): a sweep with fixed regressions is linear, entry j's update replacing row j of the
+    running Jacobian by beta_j^T times it."""
     masks = 1.0 - jnp.eye(D + 1, dtype=imputer.gram.dtype)[:D]
     betas = jnp.einsum("jab,jb->ja", imputer.inverses, imputer.gram[:, :D].T * masks)  # (D, D + 1)
     jac = jnp.eye(D, dtype=imputer.gram.dtype)
@@ -283,10 +271,7 @@ def _training_sweep_jacobian(imputer: Imputer, missing):
 
 
 def _run(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int, float]:
-    """Chained equations for (m, 19) standardized queries, in float64.
-
-    Returns (values, most sweeps, largest estimated distance to the fixed point).
-    """
+    """Chained equations for (m, 19) standardized queries, in float64: (values, most steps, largest residual)."""
     if len(z) == 0:
         return np.zeros((0, D)), 0, 0.0
     with float64():

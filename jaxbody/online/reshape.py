@@ -33,6 +33,7 @@ from jaxbody.online.maps import (
     collapsed_vertices,
     features_of,
 )
+from jaxbody.online.plausibility import check_request
 
 __all__ = ["Body", "reshape", "reshape_vertices_reference"]
 
@@ -62,16 +63,19 @@ class Body:
 
     vertices: (V, 3) or (B, V, 3) float32 metres; faces: (F, 3);
     used: the 19 values the body was built from, after imputation (mm, kg);
-    measured: the 19 values measured on the output mesh.
+    measured: the 19 values measured on the output mesh;
+    warnings: what the joint plausibility check (:mod:`jaxbody.online.plausibility`) had to say.
 
     A batch's measured values are computed with the batch; its vertices (165 kB
     a body) are built on first access of ``vertices`` and kept, or streamed in
     blocks by :meth:`iter_vertices` without holding them all.
     """
 
-    def __init__(self, vertices, faces, used: dict, measured: dict, *, build=None, n: int | None = None):
+    def __init__(self, vertices, faces, used: dict, measured: dict, *, build=None, n: int | None = None,
+                 warnings: list[str] | None = None):
         self._vertices, self._build, self._n = vertices, build, n
         self.faces, self.used, self.measured = faces, used, measured
+        self.warnings = list(warnings or [])
 
     @property
     def vertices(self) -> np.ndarray:
@@ -137,11 +141,18 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
     for k, a in arrays.items():
         rows[:, MEASUREMENT_NAMES.index(k)] = a
     given = ~np.isnan(rows)
+    warnings = check_request(model.imputer, rows)
     if np.isnan(rows).any():
         if not impute:
             missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
             raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
         rows = model.imputer.impute(rows)
+        bad = ~given & ((rows < low) | (rows > high) | ~np.isfinite(rows))
+        if bad.any():
+            r, i = (int(a[0]) for a in np.nonzero(bad))
+            raise ValueError(f"the given values make {MEASUREMENT_NAMES[i]} about {rows[r, i]:.0f} "
+                             f"{'kg' if i == 0 else 'mm'} (imputed), outside the plausible range {low[i]:.0f} to "
+                             f"{high[i]:.0f} ({what}): check the given values")
     build = None
     if exact:
         result = exact_vertices(model, rows, method, meet=given)
@@ -168,5 +179,5 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
         lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
     faces = np.asarray(model.faces)
     if verts is None:
-        return Body(None, faces, pack(rows), pack(measured), build=build, n=n)
-    return Body(verts if batch else verts[0], faces, pack(rows), pack(measured))
+        return Body(None, faces, pack(rows), pack(measured), build=build, n=n, warnings=warnings)
+    return Body(verts if batch else verts[0], faces, pack(rows), pack(measured), warnings=warnings)

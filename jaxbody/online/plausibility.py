@@ -1,0 +1,123 @@
+"""Is a request a human body? The whole request judged at once, beside the per-measurement ranges.
+
+Each value alone may be plausible while the combination is not (a 165 cm
+woman of 27 kg; a 30 cm chest on an average height). A request's given values
+are judged jointly under the Imputer's model of the population (a Gaussian
+with its mean and correlation; the default models' is real people's): the
+squared Mahalanobis distance of k given values would follow a chi-square
+with k degrees of freedom if people were Gaussian, so its tail probability
+says how rare the combination is. Real people are not Gaussian in the tails:
+among the release's 2748 people the farthest lies 20.8 std out (a woman, all
+19 given; chi-square would call that a share of 1e-80), so the refusal is a
+distance well beyond every real person, not a tail probability. The body mass
+index is bounded too, as a direct physical check. Two thresholds:
+
+- warn (tail share below WARN_SHARE): the answer carries a warning (the CLI
+  prints it to stderr, the app shows it);
+- refuse (distance above REFUSE_DISTANCE, or a BMI outside BMI_LIMITS): a
+  ValueError naming the given value furthest from what the others make
+  typical, and that typical value.
+
+BMI_LIMITS are wider than any adult in the release's tables (CAESAR: 15 to
+58 kg/m^2): below 10 or above 100 kg/m^2 no living adult has been recorded
+(the WHO's severe thinness starts below 16; the heaviest documented people
+are near 100+).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
+
+__all__ = ["check_request", "check_values", "distance", "WARN_SHARE", "REFUSE_DISTANCE", "BMI_LIMITS"]
+
+WARN_SHARE = 1e-3  # a combination rarer than this among the population is answered with a warning
+REFUSE_DISTANCE = 30.0  # std: refused beyond (the farthest of the release's real people is 20.8)
+BMI_LIMITS = (10.0, 100.0)  # kg/m^2, refused outside
+_W, _H = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
+
+
+def _unit(i):
+    return "kg" if i == _W else "mm"
+
+
+def check_request(imputer, rows: np.ndarray) -> list[str]:
+    """Judge each (19,) request of ``rows`` ((n, 19) mm and kg, NaN where not given). Returns the warnings.
+
+    Raises:
+        ValueError: a request no person could have (see the module docstring),
+            with the value furthest off and what the others make typical.
+    """
+    rows = np.atleast_2d(np.asarray(rows, np.float64))
+    warnings = []
+    bmi = rows[:, _W] / (rows[:, _H] / 1000.0) ** 2
+    bad = ~np.isnan(bmi) & ((bmi < BMI_LIMITS[0]) | (bmi > BMI_LIMITS[1]))
+    if bad.any():
+        r = int(np.argmax(bad))
+        raise ValueError(f"weight {rows[r, _W]:g} kg at height {rows[r, _H]:g} mm is a body mass index of "
+                         f"{bmi[r]:.1f} kg/m^2, outside what any adult has ({BMI_LIMITS[0]:g} to "
+                         f"{BMI_LIMITS[1]:g}): check the two values and their units")
+    mean, std = np.asarray(imputer.mean, np.float64), np.asarray(imputer.std, np.float64)
+    corr = np.asarray(imputer.gram, np.float64)[:19, :19] / imputer.n
+    z = (rows - mean) / std
+    known = ~np.isnan(rows)
+    for pattern in np.unique(known, axis=0):
+        k = int(pattern.sum())
+        if k == 0:
+            continue
+        sel = np.nonzero((known == pattern).all(1))[0]
+        idx = np.nonzero(pattern)[0]
+        c = corr[np.ix_(idx, idx)]
+        zk = z[np.ix_(sel, idx)]
+        inv = np.linalg.inv(c)
+        d2 = np.einsum("ni,ij,nj->n", zk, inv, zk)
+        share = chi2.sf(d2, k)
+        worst = int(np.argmax(d2))
+        if share[worst] >= WARN_SHARE:
+            continue
+        r = sel[worst]
+        # Each given value against what the other given ones make typical (its conditional mean): the
+        # leave-one-out residual of a Gaussian is (inv @ z) / diag(inv) in std, its conditional spread
+        # 1 / sqrt(diag(inv)); the value furthest off is the one with the largest residual in those spreads.
+        pz = inv @ zk[worst]
+        resid = pz / np.diag(inv)
+        j = int(np.argmax(np.abs(pz) / np.sqrt(np.diag(inv)))) if k > 1 else 0
+        m = idx[j]
+        typical = rows[r, m] - resid[j] * std[m] if k > 1 else mean[m]
+        what = (f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {_unit(m)} is furthest off; the other given values "
+                f"make about {typical:.0f} {_unit(m)} typical" if k > 1 else
+                f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {_unit(m)} against a population mean of "
+                f"{typical:.0f} {_unit(m)}")
+        text = (f"the given values lie {np.sqrt(d2[worst]):.1f} std from the population (Mahalanobis distance; "
+                f"a Gaussian population would have a share of {share[worst]:.0e} as far out): {what}")
+        if np.sqrt(d2[worst]) > REFUSE_DISTANCE:
+            raise ValueError(f"no person has this combination: {text}. Check the values and their units")
+        warnings.append(("request %d: " % r if len(rows) > 1 else "") + f"far outside the population: {text}")
+    return warnings
+
+
+def check_values(imputer, values: dict) -> list[str]:
+    """:func:`check_request` of one person's ``{name: value}`` (mm, kg)."""
+    return check_request(imputer, np.array([float(values.get(k, np.nan)) for k in MEASUREMENT_NAMES]))
+
+
+def distance(imputer, values) -> tuple[float, int]:
+        """How far a person's known values lie from the table: (Mahalanobis distance, how many were known).
+
+        ``values``: (19,) mm and kg, NaN where unknown. The distance is in std
+        under the Imputer's Gaussian (mean, correlation); its square follows a
+        chi-square with as many degrees of freedom as values were known, so
+        ``scipy.stats.chi2.sf(d ** 2, k)`` is the share of the table at least
+        as far out.
+        """
+        v = np.asarray(values, np.float64).reshape(-1)
+        if v.shape != (N_MEASUREMENTS,):
+            raise ValueError(f"values must have shape (19,) with NaN for unknowns, got {np.shape(values)}")
+        known = ~np.isnan(v)
+        if not known.any():
+            return 0.0, 0
+        z = ((v - np.asarray(imputer.mean)) / np.asarray(imputer.std))[known]
+        corr = (np.asarray(imputer.gram, np.float64)[:19, :19] / imputer.n)[np.ix_(known, known)]
+        return float(np.sqrt(max(z @ np.linalg.solve(corr, z), 0.0))), int(known.sum())

@@ -1,0 +1,84 @@
+"""The joint plausibility check (jaxbody.online.plausibility) and Imputer.distance."""
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import mahalanobis
+
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.online.imputer import Imputer
+from jaxbody.online.plausibility import REFUSE_DISTANCE, check_request, distance
+
+
+@pytest.fixture(scope="module")
+def imputer():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(19, 19))
+    cov = a @ a.T / 19 + 0.2 * np.eye(19)
+    mean = np.r_[65.0, 1650.0, rng.uniform(300, 1200, 17)]
+    std = np.r_[10.0, 60.0, rng.uniform(15, 60, 17)]
+    corr = cov / np.sqrt(np.outer(np.diag(cov), np.diag(cov)))
+    return Imputer.from_statistics(mean, std, corr, 2000), mean, std, corr
+
+
+def row(**given):
+    r = np.full(19, np.nan)
+    for k, v in given.items():
+        r[MEASUREMENT_NAMES.index(k)] = v
+    return r
+
+
+def test_distance_agrees_with_scipy(imputer):
+    imp, mean, std, corr = imputer
+    v = mean + std * np.linspace(-1, 1, 19)
+    v[[4, 7, 11]] = np.nan
+    known = ~np.isnan(v)
+    d, k = distance(imp, v)
+    cov = corr * np.outer(std, std)
+    want = mahalanobis(v[known], mean[known], np.linalg.inv(cov[np.ix_(known, known)]))
+    assert k == 16 and d == pytest.approx(want, rel=1e-9)
+    assert distance(imp, np.full(19, np.nan)) == (0.0, 0)
+    with pytest.raises(ValueError, match="shape"):
+        distance(imp, np.zeros(5))
+
+
+def test_typical_requests_pass_and_far_ones_warn_or_refuse(imputer):
+    imp, mean, std, corr = imputer
+    assert check_request(imp, row(height=1650, weight=65)) == []
+    assert check_request(imp, np.stack([row(height=1650, weight=65), row(height=1700, weight=70)])) == []
+    i = 5
+    far = mean[i] + 8 * std[i]  # 8 std out on one value: rare, but some person might be: a warning
+    warnings = check_request(imp, row(height=1650, weight=65, **{MEASUREMENT_NAMES[i]: far}))
+    assert len(warnings) == 1 and MEASUREMENT_NAMES[i] in warnings[0] and "far outside" in warnings[0]
+    absurd = mean[i] + 1.2 * REFUSE_DISTANCE * std[i]
+    with pytest.raises(ValueError, match=f"{MEASUREMENT_NAMES[i]} = .* is furthest off"):
+        check_request(imp, row(height=1650, weight=65, **{MEASUREMENT_NAMES[i]: absurd}))
+
+
+def test_body_mass_index_limits(imputer):
+    imp = imputer[0]
+    with pytest.raises(ValueError, match="body mass index of 10.0"):
+        check_request(imp, row(height=1650, weight=27.2))  # 60 lb typed as kg
+    with pytest.raises(ValueError, match="body mass index"):
+        check_request(imp, row(height=1000, weight=150))
+
+
+def test_every_real_person_is_accepted(spring_dir):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    from derive_real_people import read_table
+
+    from jaxbody.measurements.real_people import real_statistics
+
+    rng = np.random.default_rng(3)
+    for sex in ("female", "male"):
+        st = real_statistics(sex)
+        imp = Imputer.from_statistics(st.mean, st.std, st.corr, st.n)
+        table = read_table(spring_dir / f"{sex}_measurements.csv")
+        check_request(imp, table)  # all 19 given: never refused
+        for _ in range(5):
+            cols = rng.choice(19, rng.integers(2, 8), replace=False)
+            sub = np.full_like(table, np.nan)
+            sub[:, cols] = table[:, cols]
+            check_request(imp, sub)
