@@ -53,6 +53,7 @@ def main():
     from jaxbody.measurements import MEASUREMENT_NAMES, measure_batch
     from jaxbody.model.file import default_model_path, load_model
     from jaxbody.online.maps import features_of, reshape_vertices
+    from jaxbody.online.plausibility import check_values
     from jaxbody.online.reshape import reshape_vertices_reference
     from jaxbody.training.pipeline import config_dataset, load_config
 
@@ -145,13 +146,14 @@ def main():
     pick = rng.integers(0, len(truth), 10_000)
     for j in (0, 1, 3):
         rows_q[:, j] = truth[pick, j]
-    imp_batch = 10_000 / best_time(lambda: model.imputer.impute(rows_q), repeat=3)
+    imp_batch = 10_000 / best_time(lambda: model.imputer.impute(rows_q), repeat=5)
     imp_draws = best_time(lambda: model.imputer.impute(q2, draws=20), repeat=10)
 
     # The public API, end to end.
     api_single = best_time(lambda: model.reshape(given), repeat=50)
+    plausibility = best_time(lambda: check_values(model.imputer, given), repeat=50)
     people = {k: truth[pick, MEASUREMENT_NAMES.index(k)] for k in ("height", "weight", "chest")}
-    api_batch = 10_000 / best_time(lambda: model.reshape(people), repeat=2)
+    api_batch = 10_000 / best_time(lambda: model.reshape(people), repeat=4)
     batch_body = model.reshape(people)
     api_stream = 10_000 / best_time(lambda: [v for _, v in batch_body.iter_vertices()][-1], repeat=2)
 
@@ -254,6 +256,9 @@ def main():
         "parts: the conditional mean (a 19 x 19 solve), the sweep that confirms it (19 regression updates one "
         "after another: MICE itself, so it stays), and the Newton net's matrix, built and inverted for every "
         "query because a vmapped loop runs on the whole batch.",
+        f"- `model.reshape` for one person: {api_single * 1e3:.2f} ms against 2 ms"
+        + (f"; of it the joint plausibility check takes {plausibility * 1e3:.2f} ms (numpy) and the Imputer "
+           f"{imp_single * 1e3:.2f} ms." if api_single > 2e-3 else " (met)."),
         f"- Core: the vertex product alone streams {product_streamed:,.0f} bodies/s, the core with its floor "
         f"placement {core_streamed:,.0f}: the bounding box (a second product and its reductions) costs the rest. "
         "A bounding box from a few candidate vertices was tried and dropped: on bodies far from the mean it "

@@ -61,6 +61,7 @@ SCHEDULE = (True, False, False, False)
 FALLBACK = (True, True, True, True, True, True)
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
+CHUNK = 256  # requests solved together (memory: a few meshes each)
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
 
 
@@ -248,6 +249,13 @@ def _solve(space, targets, meet, schedule):
     return jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)
 
 
+def _solve_in_chunks(space, targets, meet, schedule):
+    """:func:`_solve` over CHUNK requests at a time (each holds a few meshes in flight), joined."""
+    parts = [_solve(space, jnp.asarray(targets[i:i + CHUNK]), jnp.asarray(meet[i:i + CHUNK]), schedule)
+             for i in range(0, len(targets), CHUNK)]
+    return jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
+
+
 def exact_vertices(model, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
                    meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE,
                    throw: bool = True) -> ExactResult:
@@ -272,19 +280,18 @@ def exact_vertices(model, targets: Float[np.ndarray, "*B 19"], method: str = DEF
     """
     check_method(model.methods, method)
     t = np.asarray(targets, np.float32)
-    if t.shape[-1:] != (19,) or not np.all(np.isfinite(t)):
-        raise ValueError(f"targets must be finite, of shape (..., 19), got shape {t.shape}")
+    if t.shape[-1:] != (19,) or not np.all(np.isfinite(t)) or t.size == 0:
+        raise ValueError(f"targets must be finite, of shape (..., 19) with at least one request, got shape {t.shape}")
     lead = t.shape[:-1]
     mask = np.ones(t.shape, bool) if meet is None else np.asarray(meet)
     if mask.dtype != bool or mask.shape != t.shape:
         raise ValueError(f"meet must be a bool mask of the targets' shape {t.shape}, got {mask.dtype} {mask.shape}")
     space = exact_space(model, method)
-    out = _solve(space, jnp.asarray(t.reshape(-1, 19)), jnp.asarray(mask.reshape(-1, 19)),
-                 tuple(bool(b) for b in schedule))
+    flat_t, flat_m = t.reshape(-1, 19), mask.reshape(-1, 19)
+    out = _solve_in_chunks(space, flat_t, flat_m, tuple(bool(b) for b in schedule))
     short = np.nonzero(np.asarray(out.residual) > TOLERANCE)[0]
     if len(short) and tuple(schedule) == SCHEDULE:
-        again = _solve(space, jnp.asarray(t.reshape(-1, 19)[short]), jnp.asarray(mask.reshape(-1, 19)[short]),
-                       FALLBACK)
+        again = _solve_in_chunks(space, flat_t[short], flat_m[short], FALLBACK)
         out = jax.tree_util.tree_map(lambda a, b: a.at[short].set(b), out, again)
     out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)
     residual = np.asarray(out.residual).reshape(-1)

@@ -223,7 +223,7 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
 
     Deterministic: the conditional mean, confirmed by a sweep, else Newton's
     steps on sweep(z) = z with the training-only sweep's Jacobian; the residual
-    is the larger of the last step and the sweep's change at the answer.
+    is the sweep's change at the answer.
     Stochastic (a key): MICE's 20 burn-in sweeps from the same start.
     """
     z = _conditional_mean(imputer, jnp.where(missing, 0.0, z), missing)
@@ -243,19 +243,18 @@ def _chained(imputer: Imputer, z: Float[Array, "19"], missing: Bool[Array, "19"]
         return _sweep(imputer, z, missing, None)[0] - z  # zero at the known entries
 
     def step(state):
-        z, it, _ = state
-        delta = step_matrix @ change(z)
-        return z - delta, it + 1, jnp.max(jnp.abs(delta))
+        z, it, g = state
+        z = z - step_matrix @ g
+        return z, it + 1, change(z)
 
     def not_done(state):
-        _, it, last = state
-        return (last > tol) & (it < max_iter)
+        _, it, g = state
+        return (jnp.max(jnp.abs(g)) > tol) & (it < max_iter)
 
-    # The first sweep normally confirms the conditional mean and no step is taken; the steps are the net.
-    first = jnp.max(jnp.abs(change(z)))
-    z, it, last = jax.lax.while_loop(not_done, step, (z, jnp.int32(0), first))
-    residual = jnp.where(it == 0, first, jnp.maximum(last, jnp.max(jnp.abs(change(z)))))
-    return z, it, jnp.where(jnp.any(missing), residual, 0.0)
+    # The residual is the sweep's own change at the answer: the first sweep normally confirms the conditional
+    # mean (one sweep a query) and no step is taken; the steps are the net.
+    z, it, g = jax.lax.while_loop(not_done, step, (z, jnp.int32(0), change(z)))
+    return z, it, jnp.where(jnp.any(missing), jnp.max(jnp.abs(g)), 0.0)
 
 
 def _training_sweep_jacobian(imputer: Imputer, missing):

@@ -63,7 +63,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
     corr = np.asarray(imputer.gram, np.float64)[:19, :19] / imputer.n
     z = (rows - mean) / std
     known = ~np.isnan(rows)
-    for pattern in np.unique(known, axis=0):
+    for pattern in (known[:1] if len(known) == 1 else np.unique(known, axis=0)):
         k = int(pattern.sum())
         if k == 0:
             continue
