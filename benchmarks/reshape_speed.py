@@ -259,6 +259,10 @@ def main():
         f"- `model.reshape` for one person: {api_single * 1e3:.2f} ms against 2 ms"
         + (f"; of it the joint plausibility check takes {plausibility * 1e3:.2f} ms (numpy) and the Imputer "
            f"{imp_single * 1e3:.2f} ms." if api_single > 2e-3 else " (met)."),
+        f"- `model.reshape` for 10 000 people: {1e4 / api_batch:.2f} s"
+        + (f" against 1 s; of it the imputation of the 16 missing values takes {1e4 / imp_batch:.2f} s (the "
+           "Imputer's batch figure above), the rest the checks, the measurements from the features and the "
+           "packing." if api_batch < 1e4 else " (met)."),
         f"- Core: the vertex product alone streams {product_streamed:,.0f} bodies/s, the core with its floor "
         f"placement {core_streamed:,.0f}: the bounding box (a second product and its reductions) costs the rest. "
         "A bounding box from a few candidate vertices was tried and dropped: on bodies far from the mean it "
