@@ -269,7 +269,8 @@ def _cmd_app(args) -> int:
         models = {s: load_model(sex=s) for s in ("female", "male") if default_model_path(s).exists()}
         if not models:
             raise FileNotFoundError("no trained model in the cache: run `jaxbody demo` or `jaxbody train` first")
-    app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map)
+    app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map,
+                  allow_other_port=args.any_port)
     print(f"jaxbody app: open {app.url} in a browser (Ctrl-C stops)", flush=True)
     try:
         while True:
@@ -284,6 +285,7 @@ def _register_app(sub):
     a.add_argument("--model", default=None, help="one model file (default: the cached default models)")
     a.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
     a.add_argument("--port", type=int, default=8080)
+    a.add_argument("--any-port", action="store_true", help="if --port is busy, take the next free one")
     a.add_argument("--no-environment-map", action="store_true", help="plain lighting (fast under software WebGL)")
     a.set_defaults(func=_cmd_app)
 

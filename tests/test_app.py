@@ -148,3 +148,25 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
         other = next(x for x in app.sessions.values() if x is not session)
         assert other.values[1] != pytest.approx(1720.0) and session.values[1] == pytest.approx(1720.0)
         browser.close()
+
+
+def test_bad_addresses_are_refused_at_once(app, mini_model_path, capsys):
+    from jaxbody.app.address import check_address
+    from jaxbody.cli import main
+
+    for port in (0, 99999, -1):
+        with pytest.raises(ValueError, match="--port must be"):
+            check_address("127.0.0.1", port)
+    with pytest.raises(ValueError, match="--host 'not_a_host'"):
+        check_address("not_a_host", 8080)
+    with pytest.raises(ValueError, match="cannot listen"):
+        check_address("10.255.255.1", free_port())  # not this machine's address
+    busy = app.server.get_port()
+    with pytest.raises(ValueError, match="in use"):
+        check_address("127.0.0.1", busy)
+    check_address("127.0.0.1", busy, allow_other_port=True)
+    t0 = time.time()
+    assert main(["app", "--model", str(mini_model_path), "--port", "99999"]) == 2
+    assert main(["app", "--model", str(mini_model_path), "--port", str(busy)]) == 2
+    err = capsys.readouterr().err
+    assert "--port must be" in err and "in use" in err and time.time() - t0 < 60

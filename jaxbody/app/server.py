@@ -26,6 +26,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from jaxbody.app.address import check_address
 from jaxbody.data.mesh_io import mesh_bytes
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
@@ -70,21 +71,17 @@ class _Session:
 
 
 class BodyApp:
-    """The viser server and its per-client sessions.
-
-    Args:
-        models: {sex: BodyModel}, one or both sexes.
-        host, port: where to serve (loopback by default).
-        environment_map: viser's environment lighting (slow to decode under
-            software WebGL; the tests turn it off).
-    """
+    """The viser server and its per-client sessions: ``models`` {sex: BodyModel}; ``host``, ``port`` where to
+    serve (loopback by default; checked first, :func:`check_address`, a busy port refused unless
+    ``allow_other_port``); ``environment_map``: viser's lighting (slow under software WebGL; tests turn it off)."""
 
     def __init__(self, models: dict[str, BodyModel], host: str = "127.0.0.1", port: int = 8080, *,
-                 environment_map: bool = True):
+                 environment_map: bool = True, allow_other_port: bool = False):
         import viser
 
         if not models:
             raise ValueError("the app needs at least one trained model")
+        check_address(host, port, allow_other_port=allow_other_port)
         self.models = models
         self.environment_map = environment_map
         self.sessions: dict[int, _Session] = {}
