@@ -107,6 +107,14 @@ def _vertices_rows(maps, feature_mean, feature_std, rows):
     return collapsed_vertices(maps, standardize(transform(rows), feature_mean, feature_std))
 
 
+def _padded(fn, first, model, rows):
+    """``fn(first, mean, std, rows)``, a short block padded to a power of two: any batch size uses one of a
+    handful of compiled shapes (a new shape would compile for about a second)."""
+    size = CHUNK if len(rows) == CHUNK else 1 << max(len(rows) - 1, 0).bit_length()
+    padded = np.concatenate([rows, np.repeat(rows[-1:], size - len(rows), axis=0)])
+    return np.asarray(fn(first, model.feature_mean, model.feature_std, padded))[:len(rows)]
+
+
 def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
             solver: str = "collapsed", exact: bool = False) -> Body:
     """Build a body from measurements (mm, kg).
@@ -164,11 +172,10 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
         # caller looks at it, so a batch costs its measurements, not 165 kB of fresh memory a body.
         basis = measure_basis(model, method)
         rows32 = rows.astype(np.float32)
-        measured = np.concatenate([np.asarray(_measured_rows(basis, model.feature_mean, model.feature_std,
-                                                             rows32[i:i + CHUNK])) for i in range(0, n, CHUNK)])
+        measured = np.concatenate([_padded(_measured_rows, basis, model, rows32[i:i + CHUNK])
+                                   for i in range(0, n, CHUNK)])
         maps = model.methods[method]
-        build = (lambda i, j: np.asarray(_vertices_rows(maps, model.feature_mean, model.feature_std,  # noqa: E731
-                                                        rows32[i:j])))
+        build = (lambda i, j: _padded(_vertices_rows, maps, model, rows32[i:j]))  # noqa: E731
         verts = build(0, 1) if not batch else None
     else:
         x = features_of(model, jnp.asarray(rows, jnp.float32))
