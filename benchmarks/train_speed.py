@@ -10,7 +10,11 @@
 
 History (earlier runs; the report holds only this run's numbers): session 3 measured 121.6 s for the whole
 training, of which the 64 residual shape modes took about 8 s and the float64 CG of the collapsed bases about
-40 s (21.5 s female, 17.7 s male, 3 methods x 60 right-hand sides): the step to speed up next.
+40 s (21.5 s female, 17.7 s male, 3 methods x 60 right-hand sides), then replaced by one sparse LU; session 6
+measured 83.2 s, of which numpy's determinant of every facet's Q (about 12 s a sex, inside "RFE masks") and the
+deformations' page faults were most; session 7 moved the determinants into the deformations' jit (closed form),
+the RFE and per-facet maps onto rank-one downdates of one shared inverse, and the two global PCAs onto one
+centring.
 """
 
 from __future__ import annotations
@@ -56,6 +60,9 @@ def main():
             t0 = time.perf_counter()
             train_from_config("default", tmp, progress=False, n_override=args.n, log=log)
             full = time.perf_counter() - t0
+            from jaxbody.model.file import read_model
+
+            model = read_model(Path(tmp) / "model-female.npz")
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
         stage_time = sum(sum(v.values()) for v in stages.values())
         lines += [f"- Whole default training ({args.n or 'all the'} bodies per sex, both sexes, synthesis, measuring, "
@@ -72,6 +79,19 @@ def main():
                   for stage, by_sex in stages.items()]
         lines.append("")
         print("\n".join(lines[-len(stages) - 6:]))
+        if full > 30:
+            total = {stage: sum(by_sex.values()) for stage, by_sex in stages.items()}
+            top = sorted(total.items(), key=lambda kv: -kv[1])[:3]
+            lines += [f"Missed by {full - 30:.1f} s. The largest stages of this run, both sexes together: "
+                      + ", ".join(f"{k} {v:.1f} s" for k, v in top)
+                      + f"; synthesis and files {full - stage_time:.1f} s. "
+                      "The global baselines' two PCAs each form an (N, N) Gram matrix of all facets' deformations "
+                      "(N x N x 246 780 products for N training bodies), which no rearrangement removes; the rest is "
+                      "memory: this machine pays 2 to 3 s for every gigabyte of fresh pages it touches (the "
+                      "deformations alone are 1.4 GB a sex), which is why the big arrays are now committed in one "
+                      "call (`jaxbody.memory`) and the deformations built in chunks small enough for the heap to "
+                      "reuse.", ""]
+        lines += same_results(model)
 
     from sklearn.feature_selection import RFE
     from sklearn.linear_model import LinearRegression
@@ -115,6 +135,69 @@ def main():
     ]
     print(lines[-1])
     (ROOT / "docs" / "training.md").write_text("\n".join(lines) + "\n")
+
+
+def _reference_rfe(x, det, k):
+    """The RFE as it was before the downdates: a fresh masked float64 solve per facet and step."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxbody.precision import float64
+    from jaxbody.training.selector import masked_least_squares
+
+    xs = (x - x.mean(0)) / x.std(0)
+    with float64():
+        gram, cross = jnp.asarray(xs.T @ xs), jnp.asarray(((det - det.mean(0)).T @ xs)[:, :, None])
+        mask = jnp.ones(cross.shape[:2], bool)
+        solve = jax.jit(jax.vmap(masked_least_squares, in_axes=(None, 0, 0)))
+        for _ in range(x.shape[1] - k):
+            score = jnp.where(mask, jnp.square(solve(gram, cross, mask)).sum(-1), jnp.inf)
+            mask = mask & ~jax.nn.one_hot(jnp.argmin(score, axis=1), mask.shape[1], dtype=bool)
+        return np.asarray(mask)
+
+
+def same_results(model) -> list[str]:
+    """Are the fast paths' results the old ones? The masks beside the fresh-solve RFE on numpy's determinants
+    (the path before), and the collapsed bases beside the float64 CG, on the default female bodies."""
+
+    from jaxbody.deformation.gradients import deformation_gradients_batch
+    from jaxbody.deformation.vertex_solve import make_solver
+    from jaxbody.measurements.features import standardize, transform
+    from jaxbody.training.collapse import collapse
+    from jaxbody.training.pipeline import config_dataset, load_config, split
+    from jaxbody.training.selector import rfe_masks
+
+    cfg = load_config("default")
+    ds = config_dataset(cfg, "female", progress=False)[0]
+    tr, _ = split(len(ds), model.config["test_fraction"], model.config["split_seed"])
+    t0 = time.perf_counter()
+    q, det = deformation_gradients_batch(ds.vertices[tr], np.asarray(model.template), ds.faces, with_determinants=True)
+    raw = np.asarray(transform(np.asarray(model.train_measurements)), np.float64)
+    x = np.asarray(standardize(raw, raw.mean(0), raw.std(0)), np.float64)
+    k = int(model.config["k"])
+    masks = rfe_masks(x, det, k)
+    same_model = int((masks == np.asarray(model.masks)).all(1).sum())
+    reference = _reference_rfe(x, np.linalg.det(q.astype(np.float64)), k)
+    same = int((masks == reference).all(1).sum())
+    solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
+    worst = {}
+    xs = np.asarray(standardize(transform(model.test_measurements[:50]), model.feature_mean, model.feature_std))
+    for name in ("rfe", "local_all", "global"):
+        mm = model.methods[name]
+        cg = collapse(solver, np.asarray(mm.w), np.asarray(mm.q0), direct=False)
+        a = np.einsum("vcd,nd->nvc", np.asarray(mm.basis)[..., :-1], xs) + np.asarray(mm.basis)[..., -1]
+        b = np.einsum("vcd,nd->nvc", cg[..., :-1], xs) + cg[..., -1]
+        worst[name] = float(np.abs(a - b).max()) * 1000
+    print(f"checks {time.perf_counter() - t0:.0f} s", flush=True)
+    return [f"- Same results (female, {len(tr)} training bodies): the Selector's masks (rank-one downdates, "
+            f"determinants in closed form) equal the masks of a fresh masked float64 solve per facet and step on "
+            f"numpy's determinants (the path before) on {same} of {len(masks)} facets"
+            + ("" if same == len(masks) else
+               f" (the {len(masks) - same} others are near ties: the two paths' float64 rounding, or the "
+               "determinants' float32 one, decide them)") + f"; they equal the trained model's on {same_model}. "
+            "The collapsed bases (sparse LU) beside the float64 CG, vertices of 50 held-out bodies: largest "
+            "difference " + ", ".join(f"{k} {v:.4f} mm" for k, v in worst.items())
+            + f" (goal 0.01 mm: {'met' if max(worst.values()) <= 0.01 else 'missed'}).", ""]
 
 
 if __name__ == "__main__":

@@ -15,16 +15,20 @@ from pathlib import Path
 
 from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.errors import ConvergenceError
+from jaxbody.online.imputer import MAX_DRAWS
 from jaxbody.online.maps import DEFAULT_METHOD, METHODS
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
-MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
+MESH_BYTES = 2 * 2**20  # about what one written body takes (an OBJ of Anny's 13 718 vertices is 1 MB)
+BODY_BYTES = 165_000  # one body's float32 vertices in a dataset
 
 
 def _cmd_synth(args) -> int:
-    from jaxbody.data.synth import synthesize
+    from jaxbody.data.synth import MAX_BODIES, synthesize
 
-    _check_output(args.output, (".npz",))
+    if not 1 <= args.n <= MAX_BODIES:
+        raise ValueError(f"--n must be from 1 to {MAX_BODIES} bodies, got {args.n}")
+    _check_output(args.output, (".npz",), size_hint=args.n * BODY_BYTES)
     out = Path(args.output)
     ds = synthesize(args.sex, args.n, args.seed, progress=not args.quiet)
     ds.save(out)
@@ -33,18 +37,16 @@ def _cmd_synth(args) -> int:
 
 
 def _cmd_measure(args) -> int:
-    import numpy as np
-
     from jaxbody.data.mesh_io import read_mesh
+    from jaxbody.data.topology import check_body_mesh, restore_vertex_order
     from jaxbody.measurements.loading import load_definition
     from jaxbody.measurements.measure import as_dict, measure
 
-    if Path(args.mesh).is_dir():
-        raise ValueError(f"{args.mesh} is a folder: name a mesh file")
     vertices, faces = read_mesh(args.mesh)
-    if not np.all(np.isfinite(vertices)):
-        raise ValueError(f"{args.mesh} has NaN or infinite vertex coordinates")
     definition = load_definition(args.definition, mesh=(vertices, faces))
+    if len(vertices) != definition.n_vertices or Path(args.mesh).suffix.lower() == ".stl":
+        vertices, faces = restore_vertex_order(vertices, faces, definition.topology)  # STL keeps no numbering
+    check_body_mesh(vertices, faces, definition, source=args.mesh)
     values = as_dict(measure(definition, vertices, tape=args.tape))
     values = {k: round(v, 3) for k, v in values.items()}
     if args.json:
@@ -99,9 +101,11 @@ def _register_train(sub):
 
 
 def _cmd_impute(args) -> int:
+    import numpy as np
+
     from jaxbody.measurements.units import check_plausible, parse_assignments
     from jaxbody.model.file import load_model
-    from jaxbody.online.plausibility import check_values
+    from jaxbody.online.plausibility import check_imputed, check_values
 
     if args.draws is not None and not 2 <= args.draws <= MAX_DRAWS:
         raise ValueError(f"--draws must be from 2 to {MAX_DRAWS} (Rubin's rules need at least 2), got {args.draws}")
@@ -109,8 +113,10 @@ def _cmd_impute(args) -> int:
     model = load_model(args.model, sex=args.sex)
     low, high, what = model.plausible_range
     check_plausible(known, low, high, what=what)
-    _warn(check_values(model.imputer, known))
-    est, spread = model.imputer.impute(known, draws=args.draws) if args.draws else (model.imputer.impute(known), None)
+    _warn(check_values(model.imputer, known))  # printed here, so the Imputer's own check is not repeated
+    est, spread = (model.imputer.impute(known, draws=args.draws, check=False) if args.draws else
+                   (model.imputer.impute(known, check=False), None))
+    check_imputed(np.array([list(est.values())]), np.array([[k in known for k in est]]))
     out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
     if spread:
         out["spread"] = {k: round(v, 2) for k, v in spread.items() if k not in known}
@@ -128,7 +134,7 @@ def _cmd_reshape(args) -> int:
     from jaxbody.model.file import load_model
 
     known = parse_assignments(args.values)
-    _check_output(args.output, MESH_SUFFIXES)
+    _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
     model = load_model(args.model, sex=args.sex)
     body = model.reshape(known, method=args.method, exact=args.exact)
     _warn(body.warnings)
@@ -220,9 +226,7 @@ def _cmd_fit_scan(args) -> int:
     from jaxbody.inverse.fit import fit_scan
     from jaxbody.model.file import load_model
 
-    _check_output(args.output, MESH_SUFFIXES)
-    if Path(args.scan).is_dir():
-        raise ValueError(f"{args.scan} is a folder: name a scan file")
+    _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
     points = read_points(args.scan) * {"m": 1.0, "cm": 0.01, "mm": 0.001}[args.scan_units]
     model = load_model(args.model, sex=args.sex)
     fit = fit_scan(model, points, method=args.method, conform_surface=not args.no_conform)
@@ -270,7 +274,7 @@ def _cmd_app(args) -> int:
         if not models:
             raise FileNotFoundError("no trained model in the cache: run `jaxbody demo` or `jaxbody train` first")
     app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map,
-                  allow_other_port=args.any_port)
+                  allow_other_port=args.any_port, allowed_origins=tuple(args.allow_origin))
     print(f"jaxbody app: open {app.url} in a browser (Ctrl-C stops)", flush=True)
     try:
         while True:
@@ -286,6 +290,9 @@ def _register_app(sub):
     a.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
     a.add_argument("--port", type=int, default=8080)
     a.add_argument("--any-port", action="store_true", help="if --port is busy, take the next free one")
+    a.add_argument("--allow-origin", action="append", default=[], metavar="URL",
+                   help="a page address other than the app's own that may connect (a reverse proxy's, e.g. "
+                        "https://bodies.example.com); repeatable")
     a.add_argument("--no-environment-map", action="store_true", help="plain lighting (fast under software WebGL)")
     a.set_defaults(func=_cmd_app)
 

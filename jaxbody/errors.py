@@ -13,7 +13,7 @@ line on stderr and a non-zero exit.
 
 from __future__ import annotations
 
-__all__ = ["ConvergenceError", "FileFormatError"]
+__all__ = ["ConvergenceError", "FileFormatError", "PlausibilityWarning"]
 
 
 class ConvergenceError(RuntimeError):
@@ -42,3 +42,7 @@ class FileFormatError(ValueError):
     or format version, and one whose contents do not match its checksum; the
     message names the file, what is wrong and how to get a good one.
     """
+
+
+class PlausibilityWarning(UserWarning):
+    """A request far outside the population, answered anyway (:mod:`jaxbody.online.plausibility`)."""

@@ -170,3 +170,97 @@ def test_bad_addresses_are_refused_at_once(app, mini_model_path, capsys):
     assert main(["app", "--model", str(mini_model_path), "--port", str(busy)]) == 2
     err = capsys.readouterr().err
     assert "--port must be" in err and "in use" in err and time.time() - t0 < 60
+
+
+# --- without a browser: viser's protocol (jaxbody.app.remote), the hardening of the app ------------------------
+
+@pytest.fixture(scope="module")
+def remote_app(mini_model_path):
+    from jaxbody.app.server import BodyApp
+    from jaxbody.model.file import read_model
+
+    app = BodyApp({"female": read_model(mini_model_path)}, port=free_port(), environment_map=False,
+                  allowed_origins=("https://proxy.example",))
+    yield app
+    app.stop()
+
+
+def _tab(app, origin="self", timeout=60):
+    from jaxbody.app.remote import RemoteSession
+
+    r = RemoteSession(app.url, origin=app.url if origin == "self" else origin, timeout=timeout)
+    r.wait_for(lambda r: "Height (cm)" in r.labels)
+    return r
+
+
+def test_origin_rule():
+    from jaxbody.app.origin import origin_allowed
+
+    assert origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080")
+    assert origin_allowed("http://LOCALHOST:8080", "localhost:8080")
+    assert origin_allowed("https://bodies.example.com", "bodies.example.com")  # the scheme's default port
+    assert origin_allowed(None, "127.0.0.1:8080")  # not a browser
+    assert not origin_allowed("http://evil.example", "127.0.0.1:8080")
+    assert not origin_allowed("http://127.0.0.1:9999", "127.0.0.1:8080")
+    assert not origin_allowed("null", "127.0.0.1:8080")
+    assert not origin_allowed("http://127.0.0.1:8080", None)
+    assert not origin_allowed("file://", "127.0.0.1:8080")
+    assert origin_allowed("https://proxy.example/", "127.0.0.1:8080", ("https://proxy.example",))
+    assert origin_allowed("http://anything", "x", ("*",))
+
+
+def test_websocket_of_another_origin_is_closed(remote_app):
+    from websockets.exceptions import ConnectionClosed
+
+    from jaxbody.app.origin import POLICY_VIOLATION
+
+    before = len(remote_app.sessions)
+    for origin in ("http://evil.example", "null", remote_app.url.rsplit(":", 1)[0] + ":1"):
+        with pytest.raises(ConnectionClosed) as info:
+            _tab(remote_app, origin, timeout=20)
+        assert info.value.rcvd.code == POLICY_VIOLATION
+    assert len(remote_app.sessions) == before  # no session was made for them
+    for origin in ("self", None, "https://proxy.example"):
+        _tab(remote_app, origin).close()
+
+
+def test_input_box_is_escaped_and_empty_input_says_so(remote_app):
+    r = _tab(remote_app)
+    try:
+        r.set_value("Measurements", "   ")
+        r.click("Predict")
+        r.wait_for(lambda r: r.markdown_containing("Nothing to predict"))
+        for typed, raw in (("<b>bold</b>", "<b>"), ("<img src=x onerror=alert(1)>", "<img"),
+                           ("[x](http://evil.example)", "](")):
+            r.set_value("Measurements", typed)
+            r.click("Predict")
+            r.wait_for(lambda r: r.markdown_containing("Could not read"))
+            (shown,) = r.markdown_containing("Could not read")
+            assert raw not in shown
+            r.contents = {k: v for k, v in r.contents.items() if "Could not read" not in v}
+        r.set_value("Measurements", "height=165cm " * 100)
+        r.click("Predict")
+        r.wait_for(lambda r: r.markdown_containing("more than 1000"))
+        r.set_value("Measurements", "height=165cm weight=60lb")
+        r.click("Predict")
+        r.wait_for(lambda r: r.markdown_containing("body mass index"))
+    finally:
+        r.close()
+
+
+def test_sessions_do_not_see_each_other(remote_app):
+    tabs = [_tab(remote_app) for _ in range(3)]
+    try:
+        for i, r in enumerate(tabs):
+            r.set_value("Height (cm)", 160.0 + 5 * i)
+        for i, r in enumerate(tabs):
+            r.wait_for(lambda r, i=i: r.markdown_containing(f"| {160.0 + 5 * i:.1f} (locked)"))
+            for j in range(3):
+                if j != i:
+                    assert not r.markdown_containing(f"| {160.0 + 5 * j:.1f} (locked)")
+        tabs[0].set_value("Height (cm)", 10_000.0)  # past the slider's range: taken at its end
+        tabs[0].wait_for(lambda r: r.markdown_containing("(locked)") and not r.markdown_containing("| 160.0 (locked)"))
+        assert not tabs[0].markdown_containing("10000.0")
+    finally:
+        for r in tabs:
+            r.close()

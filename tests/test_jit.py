@@ -52,7 +52,7 @@ def test_facet_maps_and_selector_compile_once():
     q = rng.normal(size=(40, 30, 3, 3)).astype(np.float32)
     m = rfe_masks(x, np.linalg.det(q), 9)
     a, b = twice(lambda: fit_facet_maps(x, q, m, ridge=0.0), lambda: fit_facet_maps(x, q, m, ridge=0.3))
-    assert any("masked_least_squares" in n for n in a) and b == []
+    assert any("_solve_all" in n for n in a) and b == []
     a, b = twice(lambda: rfe_masks(x, np.linalg.det(q), 9), lambda: rfe_masks(x + 1.0, np.linalg.det(q) * 2, 9))
     assert b == []
 
@@ -75,7 +75,8 @@ def test_imputer_compiles_once_across_tolerances():
     rng = np.random.default_rng(0)
     imp = Imputer.fit(rng.normal(size=(200, 19)) @ rng.normal(size=(19, 19)) + 1000.0)
     q = np.where(np.arange(19) < 4, 1000.0, np.nan)[None].repeat(3, 0)
-    a, b = twice(lambda: imp.impute(q, tol=1e-5), lambda: imp.impute(q + 1.0, tol=1e-6, max_iter=30))
+    a, b = twice(lambda: imp.impute(q, tol=1e-5, check=False),
+                 lambda: imp.impute(q + 1.0, tol=1e-6, max_iter=30, check=False))
     assert any("impute_batch" in n for n in a) and b == []
 
 

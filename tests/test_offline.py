@@ -207,6 +207,75 @@ def test_facet_maps_match_lstsq():
         np.testing.assert_allclose(q0[i], coef[-1], atol=1e-4)
 
 
+def test_downdated_solves_equal_fresh_masked_solves():
+    """The per-facet inverses restricted by downdates give the fresh masked (ridge) solves: maps and RFE alike."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxbody.precision import float64
+    from jaxbody.training.selector import downdate, masked_least_squares
+
+    rng = np.random.default_rng(4)
+    n, d, f = 200, 19, 25
+    x = rng.normal(size=(n, d)) @ (np.eye(d) + 0.4 * rng.normal(size=(d, d)))  # correlated, as measurements are
+    x = (x - x.mean(0)) / x.std(0)
+    q = rng.normal(size=(n, f, 3, 3))
+    masks = rng.uniform(size=(f, d)) < 0.6
+    masks[0] = False  # a facet bound to no feature: Q0 only
+    for ridge in (0.0, 0.3):
+        w, _ = fit_facet_maps(x, q, masks, ridge=ridge)
+        full, _ = fit_facet_maps(x, q, np.ones_like(masks), ridge=ridge)
+        gram = x.T @ x / n
+        # X^T Q as fit_facet_maps forms it (float32 products), so that only the solves are compared.
+        cross = np.einsum("nd,nfk->fdk", x.astype(np.float32), q.reshape(n, f, 9).astype(np.float32),
+                          optimize=True).astype(np.float64) / n
+        with float64():
+            ref = np.asarray(jax.vmap(masked_least_squares, in_axes=(None, 0, 0, None))(
+                jnp.asarray(gram), jnp.asarray(cross), jnp.asarray(masks), ridge))
+            ref_full = np.asarray(jax.vmap(masked_least_squares, in_axes=(None, 0, 0, None))(
+                jnp.asarray(gram), jnp.asarray(cross), jnp.ones((f, d), bool), ridge))
+        np.testing.assert_allclose(w, ref, rtol=1e-4, atol=1e-5)  # float32 X^T Q, conditioning ~1e3
+        np.testing.assert_allclose(full, ref_full, rtol=1e-4, atol=1e-5)
+        assert np.all(w[0] == 0)
+    g = x.T @ x
+    inv = np.linalg.inv(g)
+    with float64():
+        for j in (0, 7, 18):
+            keep = np.arange(d) != j
+            got = np.asarray(downdate(jnp.asarray(inv), j))
+            np.testing.assert_allclose(got[np.ix_(keep, keep)], np.linalg.inv(g[np.ix_(keep, keep)]), rtol=1e-9,
+                                       atol=1e-12)
+            assert np.all(got[j] == 0) and np.all(got[:, j] == 0)
+
+
+def test_global_pair_equals_the_two_fits():
+    from jaxbody.training.global_map import fit_global, fit_global_pair
+
+    rng = np.random.default_rng(9)
+    x = rng.normal(size=(50, 19))
+    x = (x - x.mean(0)) / x.std(0)
+    q = (np.eye(3) + 0.1 * rng.normal(size=(50, 40, 3, 3))).astype(np.float32)
+    q[:, 3] = np.eye(3)  # a facet that never changes: its entries keep scale 1
+    standardized, raw = fit_global_pair(x, q, 6)
+    for got, want in zip((standardized, raw), (fit_global(x, q, 6, standardize=True),
+                                              fit_global(x, q, 6, standardize=False))):
+        for a, b in zip(got, want):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_determinants_in_closed_form():
+    from jaxbody.deformation.gradients import deformation_gradients_batch, determinants
+
+    rng = np.random.default_rng(10)
+    m = rng.normal(size=(200, 3, 3))
+    np.testing.assert_allclose(determinants(m), np.linalg.det(m), rtol=1e-10, atol=1e-12)
+    v, f = icosphere(2)
+    bodies = (v[None] * rng.uniform(0.9, 1.1, (5, 1, 3))).astype(np.float32)
+    q, det = deformation_gradients_batch(bodies, v, f, with_determinants=True)
+    np.testing.assert_allclose(det, np.linalg.det(q.astype(np.float64)), rtol=1e-5)
+    np.testing.assert_allclose(q, deformation_gradients_batch(bodies, v, f), rtol=0, atol=0)
+
+
 def test_global_baseline_matches_sklearn_pca():
     from sklearn.decomposition import PCA
 

@@ -25,7 +25,7 @@ def test_imputer_equals_conditional_mean(gaussian):
     mean, cov = x.mean(0), np.cov(x.T, bias=True)
     q = x[:6] + rng.normal(size=(6, 19))
     mask = rng.uniform(size=q.shape) < 0.6
-    out = imp.impute(np.where(mask, np.nan, q))
+    out = imp.impute(np.where(mask, np.nan, q), check=False)
     for i in range(len(q)):
         m, k = mask[i], ~mask[i]
         cond = mean[m] + cov[np.ix_(m, k)] @ np.linalg.solve(cov[np.ix_(k, k)], q[i, k] - mean[k])
@@ -35,9 +35,9 @@ def test_imputer_equals_conditional_mean(gaussian):
 
 def test_imputer_none_and_all_known(gaussian):
     x, imp, _ = gaussian
-    none = imp.impute(np.full((1, 19), np.nan))
+    none = imp.impute(np.full((1, 19), np.nan), check=False)
     np.testing.assert_allclose(none[0], x.mean(0), rtol=1e-5)
-    full = imp.impute(x[:3])
+    full = imp.impute(x[:3], check=False)
     np.testing.assert_array_equal(full, x[:3])
 
 
@@ -45,16 +45,16 @@ def test_imputer_dict_api_and_draws(gaussian):
     x, imp, _ = gaussian
     table = {k: x[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
     imp2 = Imputer.fit(table)
-    a = imp2.impute({"height": float(x[0, 1]), "weight": float(x[0, 0])})
+    a = imp2.impute({"height": float(x[0, 1]), "weight": float(x[0, 0])}, check=False)
     assert set(a) == set(MEASUREMENT_NAMES) and a["height"] == float(x[0, 1])
-    est, spread = imp2.impute({"height": float(x[0, 1])}, draws=8, seed=3)
+    est, spread = imp2.impute({"height": float(x[0, 1])}, draws=8, seed=3, check=False)
     assert spread["height"] == 0.0 and all(spread[k] > 0 for k in MEASUREMENT_NAMES if k != "height")
     with pytest.raises(ValueError, match="unknown measurement"):
-        imp2.impute({"hat": 3.0})
+        imp2.impute({"hat": 3.0}, check=False)
     with pytest.raises(ValueError, match="draws"):
-        imp2.impute({"height": 1.0}, draws=1)
+        imp2.impute({"height": 1.0}, draws=1, check=False)
     with pytest.raises(ValueError, match="inf"):
-        imp2.impute(np.full((1, 19), np.inf))
+        imp2.impute(np.full((1, 19), np.inf), check=False)
     with pytest.raises(ValueError, match="19 keys"):
         Imputer.fit({"height": [1, 2]})
     with pytest.raises(ValueError, match="NaN"):
@@ -144,16 +144,16 @@ def test_cli_reshape_and_impute(mini_model_path, tmp_path, capsys):
 def test_imputer_batch_equals_single_and_raises(gaussian):
     x, imp, _ = gaussian
     q = np.where(np.arange(19) < 3, x[:4], np.nan)
-    batch = imp.impute(q)
+    batch = imp.impute(q, check=False)
     for i in range(4):
-        one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])})
+        one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])}, check=False)
         np.testing.assert_allclose([one[k] for k in MEASUREMENT_NAMES], batch[i], rtol=1e-9, atol=1e-6)
     with pytest.raises(ConvergenceError, match="imputer did not converge") as info:
-        imp.impute(q, max_iter=1, tol=0.0)
+        imp.impute(q, max_iter=1, tol=0.0, check=False)
     assert info.value.residual > 0.0
-    loose = imp.impute(q, max_iter=1, tol=0.0, throw=False)  # what it reached, not raised
+    loose = imp.impute(q, max_iter=1, tol=0.0, throw=False, check=False)  # what it reached, not raised
     assert np.isfinite(loose).all()
-    assert imp.impute(np.zeros((0, 19))).shape == (0, 19)
+    assert imp.impute(np.zeros((0, 19)), check=False).shape == (0, 19)
 
 
 @pytest.mark.slow
@@ -219,7 +219,7 @@ def test_imputer_fast_path_is_the_chained_sweeps_fixed_point():
     q = x[:4] + rng.normal(size=(4, 19)) * 20
     mask = np.zeros((4, 19), bool)
     mask[:, 5:] = True
-    fast = imp.impute(np.where(mask, np.nan, q))
+    fast = imp.impute(np.where(mask, np.nan, q), check=False)
     with float64():
         dev = imputer_module._on_device(imp)
         z = jnp.asarray(np.where(mask, 0.0, (q - np.asarray(imp.mean)) / np.asarray(imp.std)))

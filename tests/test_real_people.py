@@ -43,8 +43,8 @@ def test_imputer_from_statistics_is_the_imputer_of_the_table():
     q = np.where(rng.random((50, 19)) < 0.6, np.nan, _table(50, seed=2))
     q[:, 0] = _table(50, seed=2)[:, 0]  # at least one given
     st = statistics_of(t)
-    a = Imputer.fit(t).impute(q)
-    b = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q)
+    a = Imputer.fit(t).impute(q, check=False)  # a made-up table, not people
+    b = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q, check=False)
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="expected mean"):
         Imputer.from_statistics(st.mean[:5], st.std, st.corr, st.n)

@@ -8,6 +8,7 @@ bind itself first and says what is wrong.
 
 from __future__ import annotations
 
+import os
 import socket
 
 __all__ = ["check_address"]
@@ -27,6 +28,8 @@ def check_address(host: str, port: int, *, allow_other_port: bool = False) -> No
         raise ValueError(f"--host {host!r} is not an address or a name this machine can resolve ({e})") from e
     family, _, _, _, address = infos[0]
     with socket.socket(family, socket.SOCK_STREAM) as probe:
+        if os.name == "posix":  # as asyncio's server does: a port whose last connections linger in TIME_WAIT is free
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind(address)
         except PermissionError as e:

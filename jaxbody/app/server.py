@@ -27,6 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxbody.app.address import check_address
+from jaxbody.app.origin import guard_origin
+from jaxbody.app.page import MAX_INPUT_CHARS, escape, slider_units, values_table, warning_text
 from jaxbody.data.mesh_io import mesh_bytes
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
@@ -34,9 +36,9 @@ from jaxbody.measurements.units import check_plausible, parse_assignments
 from jaxbody.online.body_model import BodyModel
 from jaxbody.online.exact import TOLERANCE, exact_vertices
 from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, features_of, reshape_vertices
-from jaxbody.online.plausibility import check_request
+from jaxbody.online.plausibility import check_request, check_values
 
-__all__ = ["BodyApp", "slider_units"]
+__all__ = ["BodyApp"]
 
 
 @eqx.filter_jit
@@ -46,11 +48,6 @@ def _render(model, values, method):
     return v, measure(model.definition, v)
 
 METHOD_BY_LABEL = {label: m for m, label in METHOD_LABELS.items()}
-
-
-def slider_units(name: str) -> tuple[str, float]:
-    """(unit label, factor from the API's mm/kg to the slider's unit)."""
-    return ("kg", 1.0) if name == "weight" else ("cm", 0.1)
 
 
 @dataclasses.dataclass
@@ -73,10 +70,11 @@ class _Session:
 class BodyApp:
     """The viser server and its per-client sessions: ``models`` {sex: BodyModel}; ``host``, ``port`` where to
     serve (loopback by default; checked first, :func:`check_address`, a busy port refused unless
-    ``allow_other_port``); ``environment_map``: viser's lighting (slow under software WebGL; tests turn it off)."""
+    ``allow_other_port``); ``environment_map``: viser's lighting (slow under software WebGL; tests turn it off);
+    ``allowed_origins``: pages of other addresses that may connect (a reverse proxy's; :mod:`.origin`)."""
 
     def __init__(self, models: dict[str, BodyModel], host: str = "127.0.0.1", port: int = 8080, *,
-                 environment_map: bool = True, allow_other_port: bool = False):
+                 environment_map: bool = True, allow_other_port: bool = False, allowed_origins: tuple = ()):
         import viser
 
         if not models:
@@ -95,6 +93,7 @@ class BodyApp:
             self._render_values(model, DEFAULT_METHOD, mean, np.arange(19) == 1)
             model.imputer.impute(np.where(np.arange(19) == 1, mean, np.nan)[None])
         self.server = viser.ViserServer(host=host, port=port, label="jaxbody", verbose=False)
+        guard_origin(self.server, tuple(allowed_origins))
         self.server.scene.set_up_direction("+z")
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(lambda client: self.sessions.pop(client.client_id, None))
@@ -129,7 +128,7 @@ class BodyApp:
             found = check_request(self.models[s.sex].imputer, np.where(s.locked, s.values, np.nan))
         except ValueError as e:
             found = [str(e)]
-        return "".join(f"**Warning:** {w}. The body is an extrapolation.\n\n" for w in found)
+        return warning_text(found)
 
     def _connect(self, client) -> None:
         sex = "female" if "female" in self.models else next(iter(self.models))
@@ -178,7 +177,7 @@ class BodyApp:
                                                initial_value=round(float(s.values[i]) * f, 1))
                 locks[name] = gui.add_checkbox(f"lock {DISPLAY_NAMES[name].lower()}", initial_value=False)
         warning = gui.add_markdown("")
-        table = gui.add_markdown(self._table(s, measured))
+        table = gui.add_markdown(values_table(s.values, s.locked, s.spread, measured))
 
         def rerender():
             t0 = time.perf_counter()
@@ -189,7 +188,7 @@ class BodyApp:
                 # Unlocked values are the exact body's own (the nearest body with the locked ones).
                 s.values = np.where(s.locked, s.values, measured)
             mesh.vertices = verts.astype(np.float32)
-            table.content = self._table(s, measured)
+            table.content = values_table(s.values, s.locked, s.spread, measured)
             text = self._plausibility(s)
             if miss is not None and miss > TOLERANCE:
                 text += (f"\n\n**Not exactly reachable:** the nearest body misses a held value by {miss:.1f} "
@@ -219,8 +218,9 @@ class BodyApp:
             def on_slide(event, i=i, name=name):
                 if s.updating:
                     return
-                with self.lock:
-                    s.values[i] = sliders[name].value / slider_units(name)[1]
+                with self.lock:  # a value past the slider's range (a scripted client) is taken at the range's end
+                    sl = sliders[name]
+                    s.values[i] = float(np.clip(sl.value, sl.min, sl.max)) / slider_units(name)[1]
                     s.locked[i] = True  # a moved value stays
                     s.spread = None
                     self._reimpute(s)
@@ -250,17 +250,24 @@ class BodyApp:
 
         @predict.on_click
         def _(event) -> None:
+            text = form.value
+            if not text.strip():
+                message.content = "**Nothing to predict from:** type one or more measurements, e.g. height=165cm"
+                return
             try:
-                known = parse_assignments(form.value.replace(",", " ").split())
+                if len(text) > MAX_INPUT_CHARS:
+                    raise ValueError(f"the input is {len(text)} characters, more than {MAX_INPUT_CHARS}")
+                known = parse_assignments(text.replace(",", " ").split())
                 low, high, what = self.models[s.sex].plausible_range
                 check_plausible(known, low, high, what=what)
+                check_values(self.models[s.sex].imputer, known)  # an impossible combination is refused here
             except ValueError as e:
-                message.content = f"**Could not read the input:** {e}"
+                message.content = f"**Could not read the input:** {escape(e)}"
                 return
             with self.lock:
                 imputer = self.models[s.sex].imputer
-                est, spread = imputer.impute(known, draws=10)
-                det = imputer.impute(known)
+                est, spread = imputer.impute(known, draws=10, check=False)
+                det = imputer.impute(known, check=False)
                 s.values = np.array([det[k] for k in MEASUREMENT_NAMES])
                 s.locked = np.array([k in known for k in MEASUREMENT_NAMES])
                 s.spread = np.array([spread[k] for k in MEASUREMENT_NAMES])
@@ -304,14 +311,3 @@ class BodyApp:
     def _range(self, sex, i):
         mean, std = self._stats[sex]
         return float(max(mean[i] - 3 * std[i], 0.0)), float(mean[i] + 3 * std[i])
-
-    @staticmethod
-    def _table(s: _Session, measured: np.ndarray) -> str:
-        rows = ["| measurement | requested | on the mesh |", "|---|---|---|"]
-        for i, name in enumerate(MEASUREMENT_NAMES):
-            unit, f = slider_units(name)
-            req = f"{s.values[i] * f:.1f}" + (" (locked)" if s.locked[i] else "")
-            if s.spread is not None and s.spread[i] > 0:
-                req += f" ± {s.spread[i] * f:.1f}"
-            rows.append(f"| {DISPLAY_NAMES[name]} ({unit}) | {req} | {measured[i] * f:.1f} |")
-        return "\n".join(rows)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
 import zipfile
 import zlib
 from pathlib import Path
@@ -74,6 +75,8 @@ def read_container(path: str | Path, kind: str, version: int, *, required: tuple
         FileNotFoundError: nothing at path.
         FileFormatError: everything else that is wrong with the file.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"a {kind} file is named by a path (str or Path), got {type(path).__name__}")
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no file at {path}")

@@ -8,15 +8,19 @@ a file appears whole or not at all.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
 from jaxbody.data.atomic import atomic_write_bytes
 
-__all__ = ["read_mesh", "read_obj", "read_points", "write_mesh", "mesh_bytes", "MESH_FORMATS"]
+__all__ = ["read_mesh", "read_obj", "read_points", "write_mesh", "mesh_bytes", "MESH_FORMATS", "MAX_FILE_BYTES",
+           "MAX_SCAN_POINTS"]
 
 MESH_FORMATS = ("obj", "ply", "glb", "stl", "off")
+MAX_FILE_BYTES = 2 * 2**30  # a mesh or scan file jaxbody reads (a 10-million-point binary PLY is 120 MB)
+MAX_SCAN_POINTS = 10_000_000  # points in a scan: 240 MB as float64
 
 
 def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -47,7 +51,7 @@ def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     try:
         v = np.asarray(verts, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    except ValueError as e:
+    except (ValueError, OverflowError) as e:
         raise ValueError(f"{path}: malformed vertex or face entry ({e})") from e
     f = np.where(f > 0, f - 1, f + len(v))  # OBJ is 1-based; negatives count from the end
     if f.size and (f.min() < 0 or f.max() >= len(v)):
@@ -55,40 +59,89 @@ def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return v, f.astype(np.int32)
 
 
-def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangle faces of an OBJ, PLY, STL, OFF or GLB file, in file order."""
+def _file(path, what: str) -> Path:
+    """A readable file's Path, or the error that says why it is not one."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"a {what} file is named by a path (str or Path), got {type(path).__name__}")
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"no mesh file at {path}")
+        raise FileNotFoundError(f"no {what} file at {path}")
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder: name a {what} file")
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise ValueError(f"{path} is {size / 2**30:.1f} GiB, more than the {MAX_FILE_BYTES / 2**30:.0f} GiB a {what} "
+                         "file may be: decimate or downsample it first")
+    return path
+
+
+def _trimesh_load(path: Path, what: str, **kwargs):
+    import trimesh
+
+    try:
+        return trimesh.load(path, process=False, **kwargs)
+    except Exception as e:  # trimesh and its format readers raise many types for unreadable files
+        raise ValueError(f"{path} could not be read as a {what} ({type(e).__name__}: {e}); is it a whole "
+                         f"{path.suffix.lstrip('.').upper() or 'mesh'} file?") from None
+
+
+def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangle faces of an OBJ, PLY, STL, OFF or GLB file, in file order.
+
+    An STL stores each triangle's corners on their own, so its coincident
+    corners are merged into vertices, numbered in order of first appearance
+    (:func:`jaxbody.data.topology.restore_vertex_order` recovers a known
+    topology's numbering from the face order).
+    """
+    path = _file(path, "mesh")
     if path.suffix.lower() == ".obj":
         return read_obj(path)
     import trimesh
 
-    mesh = trimesh.load(path, process=False, force="mesh")
-    faces = np.asarray(mesh.faces)
+    mesh = _trimesh_load(path, "mesh", force="mesh")
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
+    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    if not isinstance(mesh, trimesh.Trimesh) or len(vertices) == 0:
+        raise ValueError(f"{path}: no mesh found (0 vertices): is it really a {path.suffix} mesh file?")
     if faces.ndim != 2 or (faces.size and faces.shape[1] != 3):
         raise ValueError(f"{path}: jaxbody needs a triangle mesh")
-    return np.asarray(mesh.vertices, dtype=np.float64), faces.astype(np.int32)
+    if path.suffix.lower() == ".stl":
+        vertices, first, inverse = np.unique(vertices, axis=0, return_index=True, return_inverse=True)[:3]
+        order = np.argsort(first)  # keep the order in which the triangles reach each vertex
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        vertices, faces = vertices[order], rank[np.asarray(inverse).reshape(-1)][faces]
+    return vertices, faces.astype(np.int32)
 
 
 def read_points(path: str | Path) -> np.ndarray:
-    """(N, 3) points of a scan file: a mesh's vertices or a point cloud (.ply, .obj, .stl, .off, .xyz)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no scan file at {path}")
-    if path.suffix.lower() == ".obj":
-        return read_obj_points(path)
-    if path.suffix.lower() == ".xyz":
-        return np.loadtxt(path, usecols=(0, 1, 2), ndmin=2)
+    """(N, 3) points of a scan file: a mesh's vertices or a point cloud (.ply, .obj, .stl, .off, .xyz).
+
+    Raises ValueError for a file that holds no points, more than
+    MAX_SCAN_POINTS, or cannot be read.
+    """
     import trimesh
 
-    try:
-        loaded = trimesh.load(path, process=False)
-    except Exception as e:  # trimesh raises many types for unreadable files
-        raise ValueError(f"{path} could not be read as a scan ({type(e).__name__}: {e})") from e
-    if isinstance(loaded, trimesh.Scene):
-        loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
-    return np.asarray(loaded.vertices, dtype=np.float64)
+    path = _file(path, "scan")
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        points = read_obj_points(path)
+    elif suffix == ".xyz":
+        try:
+            points = np.loadtxt(path, usecols=(0, 1, 2), ndmin=2)
+        except (ValueError, UnicodeDecodeError, IndexError) as e:
+            raise ValueError(f"{path}: an .xyz scan is lines of 'x y z' numbers ({e})") from None
+    else:
+        loaded = _trimesh_load(path, "scan")
+        if isinstance(loaded, trimesh.Scene):
+            loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
+        points = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        raise ValueError(f"{path}: no points found: is it really a {suffix or 'scan'} scan file?")
+    if len(points) > MAX_SCAN_POINTS:
+        raise ValueError(f"{path} has {len(points)} points, more than {MAX_SCAN_POINTS}: downsample it first "
+                         "(for example a voxel grid of 5 mm)")
+    return points
 
 
 def read_obj_points(path: Path) -> np.ndarray:

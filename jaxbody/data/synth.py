@@ -133,7 +133,7 @@ class PopulationDistribution:
 _AGE_YEARS = np.array([0.0, 1.0, 4.0, 11.0, 16.0, 18.0, 64.0, 110.0])
 _AGE_SLIDER = np.array([0.0, 0.05, 0.215, 0.415, 0.67, 0.77, 0.83, 1.0])
 FEMALE, MALE = 1.0, 0.0  # Anny's gender slider: 1.0 is female, 0.0 male
-MAX_BODIES = 200_000  # ~11 GB of float32 vertices; more would not fit this kind of machine
+MAX_BODIES = 50_000  # 8.2 GB of float32 vertices (165 kB a body): room to save them on a 24 GB machine
 
 
 def age_slider(years):

@@ -14,7 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
-__all__ = ["facet_frames", "deformation_gradients", "deformation_gradients_batch"]
+from jaxbody.memory import committed_empty
+
+__all__ = ["facet_frames", "deformation_gradients", "deformation_gradients_batch", "determinants"]
 
 
 def facet_frames(vertices: Float[Array, "V 3"], faces: Int[Array, "F 3"]) -> Float[Array, "F 3 3"]:
@@ -30,12 +32,22 @@ def deformation_gradients(
     vertices: Float[Array, "V 3"], template_inverse_frames: Float[Array, "F 3 3"], faces: Int[Array, "F 3"]
 ) -> Float[Array, "F 3 3"]:
     """(F, 3, 3) Q = E_body E_template^-1 of one body."""
-    return facet_frames(vertices, faces) @ template_inverse_frames
+    e = facet_frames(vertices, faces)
+    # The product written out over E's three columns: XLA's CPU batched 3x3 dot is several times slower.
+    return sum(e[..., :, j, None] * template_inverse_frames[..., j, None, :] for j in range(3))
+
+
+def determinants(q: Float[Array, "*B 3 3"]) -> Float[Array, "*B"]:
+    """det of 3x3 matrices in closed form (numpy's LU per matrix is far slower on millions of them)."""
+    return (q[..., 0, 0] * (q[..., 1, 1] * q[..., 2, 2] - q[..., 1, 2] * q[..., 2, 1])
+            - q[..., 0, 1] * (q[..., 1, 0] * q[..., 2, 2] - q[..., 1, 2] * q[..., 2, 0])
+            + q[..., 0, 2] * (q[..., 1, 0] * q[..., 2, 1] - q[..., 1, 1] * q[..., 2, 0]))
 
 
 @jax.jit
 def _batch(vertices, inv, faces):
-    return jax.vmap(deformation_gradients, in_axes=(0, None, None))(vertices, inv, faces)
+    q = jax.vmap(deformation_gradients, in_axes=(0, None, None))(vertices, inv, faces)
+    return q, determinants(q)
 
 
 def deformation_gradients_batch(
@@ -43,17 +55,22 @@ def deformation_gradients_batch(
     template: Float[np.ndarray, "V 3"],
     faces: Int[np.ndarray, "F 3"],
     *,
-    chunk: int = 64,
-) -> Float[np.ndarray, "N F 3 3"]:
-    """Deformation gradients of many bodies, in chunks of bodies (bounded memory). numpy out."""
+    chunk: int = 8,
+    with_determinants: bool = False,
+):
+    """Deformation gradients (N, F, 3, 3) of many bodies, in chunks of bodies (bounded memory), numpy out;
+    with_determinants: also their determinants (N, F), the Selector's targets, computed with them."""
     faces = jnp.asarray(faces)
     inv = jnp.linalg.inv(facet_frames(jnp.asarray(template, jnp.float32), faces))
     n = len(vertices)
-    out = np.empty((n, faces.shape[0], 3, 3), dtype=np.float32)
+    # Small chunks: their outputs (a few MB) are reused from the heap, not mapped afresh each time.
+    out = committed_empty((n, faces.shape[0], 3, 3), np.float32)
+    det = committed_empty((n, faces.shape[0]), np.float32)
     for i in range(0, n, chunk):
         block = np.asarray(vertices[i : i + chunk], dtype=np.float32)
         m = len(block)
         if m < chunk:  # pad, so that every chunk has the one compiled shape
             block = np.concatenate([block, np.repeat(block[-1:], chunk - m, axis=0)])
-        out[i : i + m] = np.asarray(_batch(jnp.asarray(block), inv, faces))[:m]
-    return out
+        q, d = _batch(jnp.asarray(block), inv, faces)
+        out[i : i + m], det[i : i + m] = np.asarray(q)[:m], np.asarray(d)[:m]
+    return (out, det) if with_determinants else out

@@ -60,6 +60,7 @@ from jaxbody.deformation.articulation import rotation_matrix as _rotation
 from jaxbody.errors import ConvergenceError
 from jaxbody.inverse.body import body, paired, population_whitening, rows_body, shoulder_rows
 from jaxbody.inverse.conform import conform
+from jaxbody.inverse.is_body import check_is_body
 from jaxbody.inverse.scan import ScanError, check_scan, even_subsample, upright_rotations
 from jaxbody.inverse.uncertainty import measurement_uncertainty
 from jaxbody.measurements.measure import measure
@@ -167,8 +168,9 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
         conform_surface: conform the fitted body to the scan before measuring.
 
     Raises:
-        ScanError: a bad scan (see :func:`check_scan`), or a fitted body that
-            does not fit it.
+        ScanError: a bad scan (see :func:`check_scan`), a fitted body that
+            does not fit it, or a scan that is not a body
+            (:func:`jaxbody.inverse.is_body.check_is_body`).
         ConvergenceError: the ICP loop ran out of rounds before settling.
     """
     check_scan(points)
@@ -245,6 +247,8 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
         fitted, _ = conform(np.asarray(fitted, np.float64), faces, dense)
         fitted = jnp.asarray(fitted, jnp.float32)
     values = np.asarray(measure(model.definition, fitted))
+    check_is_body(model, x, values, np.asarray(fitted, np.float64),
+                  sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t)
     unc = measurement_uncertainty(model, method, x, z, theta, np.asarray(whitening, np.float64),
                                   sub[inliers] @ np.asarray(_rotation(jnp.asarray(w))).T + t, idx[inliers],
                                   n[inliers], plane[inliers], PRIOR)

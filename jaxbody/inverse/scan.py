@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxbody.data.mesh_io import MAX_SCAN_POINTS
+
 __all__ = ["ScanError", "check_scan", "even_subsample", "upright_rotations", "UPRIGHT_ANGLE"]
 
 UPRIGHT_ANGLE = 30.0  # degrees: a scan whose longest axis is this close to z keeps its own vertical
@@ -30,6 +32,9 @@ def check_scan(points: np.ndarray) -> None:
         raise ScanError(f"scan points must have shape (N, 3), got {p.shape}")
     if len(p) < 200:
         raise ScanError(f"the scan has {len(p)} points; at least 200 are needed to fit a body")
+    if len(p) > MAX_SCAN_POINTS:
+        raise ScanError(f"the scan has {len(p)} points, more than {MAX_SCAN_POINTS}: downsample it first (for "
+                        "example one point per 5 mm voxel)")
     if not np.isfinite(p).all():
         raise ScanError("the scan has NaN or infinite coordinates")
     extent = float(np.max(p.max(0) - p.min(0)))

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Mapping
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -34,6 +35,7 @@ KINDS: tuple[str, ...] = ("open", "closed", "vertical_extent", "volume")
 ARRAY_FIELDS = ("point_vertices", "point_weights", "point_next", "point_measurement", "plane_basis", "volume_faces")
 FORMAT = "jaxbody.MeasurementDefinition"
 FORMAT_VERSION = 1
+DENSITY_RANGE = (800.0, 1200.0)  # kg/m^3: whole bodies lie near 1000 to 1100 (fat 900, muscle 1060)
 
 
 class MeasurementDefinition(eqx.Module):
@@ -76,8 +78,21 @@ class MeasurementDefinition(eqx.Module):
             raise ValueError(f"plane_basis must have shape (19, 2, 3), got {self.plane_basis.shape}")
         if self.volume_faces.ndim != 2 or self.volume_faces.shape[1] != 3:
             raise ValueError(f"volume_faces must be triangles (Fv, 3), got {self.volume_faces.shape}")
-        if not self.density > 0:
-            raise ValueError(f"density must be positive (kg/m^3), got {self.density}")
+        if not DENSITY_RANGE[0] <= self.density <= DENSITY_RANGE[1]:
+            raise ValueError(f"density must be a body's, {DENSITY_RANGE[0]:g} to {DENSITY_RANGE[1]:g} kg/m^3 (the "
+                             f"release uses 1026), got {self.density}")
+        if isinstance(self.point_vertices, jax.core.Tracer):
+            return  # rebuilt inside a transformation: checked when it was made
+        n, pv, pn = self.n_vertices, np.asarray(self.point_vertices), np.asarray(self.point_next)
+        pm, pw, vf = np.asarray(self.point_measurement), np.asarray(self.point_weights), np.asarray(self.volume_faces)
+        if p and (pv.min() < 0 or pv.max() >= n or pn.min() < 0 or pn.max() >= p or pm.min() < 0
+                  or pm.max() >= N_MEASUREMENTS):
+            raise ValueError(f"path points must name vertices below {n}, points below {p} and measurements "
+                             f"below {N_MEASUREMENTS}")
+        if not np.isfinite(pw).all() or (p and np.abs(pw.sum(1) - 1.0).max() > 1e-3):
+            raise ValueError("point_weights must be finite barycentric weights, each row summing to 1")
+        if vf.size and (vf.min() < 0 or vf.max() >= n):
+            raise ValueError(f"volume_faces must name vertices below {n}")
 
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -27,6 +28,8 @@ def load_definition(name_or_path: str | Path = "anny", mesh: tuple | None = None
             for a control-point file only: the file names vertices, and the
             weight needs the faces.
     """
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise TypeError(f"a definition is 'anny' or a file path (str or Path), got {type(name_or_path).__name__}")
     if str(name_or_path) == "anny":
         return read_definition(shipped_definition_path("anny"))
     path = Path(name_or_path)

@@ -21,6 +21,7 @@ from jaxbody.data.container import read_container, write_container
 from jaxbody.errors import FileFormatError
 from jaxbody.measurements.definition import ARRAY_FIELDS, definition_from_arrays, definition_header
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
+from jaxbody.measurements.real_people import real_statistics
 from jaxbody.online.body_model import BodyModel
 from jaxbody.online.imputer import imputer_for
 from jaxbody.online.maps import METHODS, MethodMaps
@@ -95,12 +96,30 @@ def _check_arrays(path, header, arrays) -> None:
         a = arrays[name]
         if a.shape != shape:
             raise refuse(f"{name} has shape {a.shape}, expected {shape}")
-        if a.dtype.kind == "f" and not np.isfinite(a).all():
+        kind = "b" if name.endswith("masks") else "f"
+        if a.dtype.kind != kind:
+            raise refuse(f"{name} holds {a.dtype} values, expected {'booleans' if kind == 'b' else 'floats'}")
+        if kind == "f" and not np.isfinite(a).all():
             raise refuse(f"{name} holds NaN or infinite values")
-    if not np.isfinite(template).all():
-        raise refuse("template holds NaN or infinite values")
+    if template.dtype.kind != "f" or not np.isfinite(template).all():
+        raise refuse("template must hold finite floats (metres)")
+    if arrays["test_ids"].dtype.kind != "U":
+        raise refuse("test_ids must be strings")
+    _check_sex(header["sex"], arrays["train_measurements"], refuse)
     if not (arrays["feature_std"] > 0).all():
         raise refuse("feature_std must be positive")
+
+
+def _check_sex(sex, train, refuse) -> None:
+    """The training bodies must be of the header's sex: nearer real people of that sex than of the other."""
+    if len(train) == 0:
+        return
+    mean = np.asarray(train, np.float64).mean(0)
+    gap = {s: float(np.mean(np.abs(mean - st.mean) / st.std)) for s, st in
+           ((s, real_statistics(s)) for s in ("female", "male"))}
+    other = "male" if sex == "female" else "female"
+    if gap[other] < gap[sex]:
+        raise refuse(f"its header says {sex}, but its training bodies are {other} ones")
 
 
 def read_model(path: str | Path) -> BodyModel:

@@ -23,6 +23,7 @@ variance (a single query's imputation has no within-draw variance).
 
 from __future__ import annotations
 
+import warnings
 import weakref
 from typing import Mapping
 
@@ -32,14 +33,18 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from jaxbody.errors import ConvergenceError
+from jaxbody.errors import ConvergenceError, PlausibilityWarning
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.real_people import real_statistics
+from jaxbody.measurements.request import query_rows
+from jaxbody.online.plausibility import check_imputed, check_request
 from jaxbody.precision import float64
 
 __all__ = ["Imputer", "as_table", "imputer_for"]
 
 D = len(MEASUREMENT_NAMES)
+MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
+MAX_DRAWN_ROWS = 2_000_000  # draws x queries in one call: 300 MB of float64 rows, tripled while running
 
 
 def as_table(table) -> np.ndarray:
@@ -121,7 +126,7 @@ class Imputer(eqx.Module):
         return Imputer._from_gram(mean, std, z.T @ z, len(t))
 
     def impute(self, known, *, draws: int | None = None, seed: int = 0, max_iter: int = 50, tol: float = 1e-5,
-               throw: bool = True):
+               throw: bool = True, check: bool = True):
         """Fill the missing measurements.
 
         Args:
@@ -133,6 +138,9 @@ class Imputer(eqx.Module):
             tol: stop when the last Newton step and a sweep's change at the
                 answer are both below tol, in standardized units (1e-5 is about
                 1e-3 mm).
+            check: judge the request (:mod:`jaxbody.online.plausibility`): an impossible
+                one, or an imputed value that is not positive, raises ValueError;
+                a far-fetched one warns (:class:`jaxbody.errors.PlausibilityWarning`).
             throw: a deterministic run that does not reach tol in max_iter steps
                 raises :class:`ConvergenceError` (its residual in standardized
                 units); with False it returns what it reached.
@@ -140,22 +148,15 @@ class Imputer(eqx.Module):
         The chained equations run in float64 (the float64 policy of
         :mod:`jaxbody.precision`): the measurements are highly correlated.
         """
-        single = isinstance(known, Mapping)
-        if single:
-            unknown = sorted(set(known) - set(MEASUREMENT_NAMES))
-            if unknown:
-                raise ValueError(f"unknown measurement names {unknown}; known names are {list(MEASUREMENT_NAMES)}")
-            rows = np.full((1, D), np.nan)
-            for k, v in known.items():
-                rows[0, MEASUREMENT_NAMES.index(k)] = float(v)
-        else:
-            rows = np.asarray(known, np.float64)
-            if rows.ndim == 1:
-                rows = rows[None]
-            if rows.ndim != 2 or rows.shape[1] != D:
-                raise ValueError(f"queries must have shape (m, 19) with NaN for unknowns, got {rows.shape}")
-        if np.isinf(rows).any():
-            raise ValueError("inf is not a measurement: use NaN for unknown values")
+        rows, single = query_rows(known)
+        if draws is not None and not (isinstance(draws, int) and 2 <= draws <= MAX_DRAWS):
+            raise ValueError(f"draws must be a whole number from 2 to {MAX_DRAWS} (Rubin's rules need 2), got {draws}")
+        if draws is not None and draws * len(rows) > MAX_DRAWN_ROWS:
+            raise ValueError(f"{draws} draws of {len(rows)} queries exceed {MAX_DRAWN_ROWS} rows: split the queries")
+        found = check_request(self, rows) if check else []
+        if found:  # one warning a call, however many queries
+            more = f" (and {len(found) - 1} more of the {len(rows)} queries)" if len(found) > 1 else ""
+            warnings.warn(found[0] + more, PlausibilityWarning, stacklevel=3)
         missing = np.isnan(rows)
         z = np.where(missing, 0.0, (rows - np.asarray(self.mean)) / np.asarray(self.std))
         if draws is None:
@@ -163,15 +164,17 @@ class Imputer(eqx.Module):
             if throw and not remaining <= tol:
                 raise ConvergenceError("imputer", remaining, tol, f"{sweeps} Newton steps on the chained equations")
             result = np.where(missing, np.asarray(out) * np.asarray(self.std) + np.asarray(self.mean), rows)
+            if check:
+                check_imputed(result, ~missing)
             return _pack(result, single)
-        if draws < 2:
-            raise ValueError(f"draws must be at least 2 for Rubin's rules, got {draws}")
         # All m runs of all queries in one vmapped call (row i of draw k is query i).
         tiled_z, tiled_missing = np.tile(z, (draws, 1)), np.tile(missing, (draws, 1))
         outs = _run(self, tiled_z, tiled_missing, jax.random.PRNGKey(seed), max_iter, tol)[0].reshape(
             (draws,) + z.shape)
         vals = np.where(missing, np.asarray(outs) * np.asarray(self.std) + np.asarray(self.mean), rows)
         est = vals.mean(0)
+        if check:
+            check_imputed(est, ~missing)
         spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
         return _pack(est, single), _pack(spread, single)
 

@@ -18,6 +18,12 @@ index is bounded too, as a direct physical check. Two thresholds:
   ValueError naming the given value furthest from what the others make
   typical, and that typical value.
 
+Before either, every given value must be a positive finite number, and height
+and weight within HUMAN_LIMITS: the extremes ever recorded for adults (Guinness
+World Records: shortest Chandra Bahadur Dangi, 54.6 cm, 2012; tallest Robert
+Wadlow, 272 cm, 1940; lightest Lucia Zarate, 2.1 kg at 17, 1881; heaviest
+Jon Brower Minnoch, an estimated 635 kg, 1978).
+
 BMI_LIMITS are wider than any adult in the release's tables (CAESAR: 15 to
 58 kg/m^2): below 10 or above 100 kg/m^2 no living adult has been recorded
 (the WHO's severe thinness starts below 16; the heaviest documented people
@@ -31,11 +37,13 @@ from scipy.stats import chi2
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
 
-__all__ = ["check_request", "check_values", "distance", "WARN_SHARE", "REFUSE_DISTANCE", "BMI_LIMITS"]
+__all__ = ["check_request", "check_values", "check_imputed", "distance", "WARN_SHARE", "REFUSE_DISTANCE",
+           "BMI_LIMITS", "HUMAN_LIMITS"]
 
 WARN_SHARE = 1e-3  # a combination rarer than this among the population is answered with a warning
 REFUSE_DISTANCE = 30.0  # std: refused beyond (the farthest of the release's real people is 20.8)
 BMI_LIMITS = (10.0, 100.0)  # kg/m^2, refused outside
+HUMAN_LIMITS = {"height": (546.0, 2720.0), "weight": (2.1, 635.0)}  # mm, kg: adult records (module docstring)
 _W, _H = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
 
 
@@ -52,6 +60,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
     """
     rows = np.atleast_2d(np.asarray(rows, np.float64))
     warnings = []
+    _check_physical(rows)
     bmi = rows[:, _W] / (rows[:, _H] / 1000.0) ** 2
     bad = ~np.isnan(bmi) & ((bmi < BMI_LIMITS[0]) | (bmi > BMI_LIMITS[1]))
     if bad.any():
@@ -96,6 +105,32 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
             raise ValueError(f"no person has this combination: {text}. Check the values and their units")
         warnings.append(("request %d: " % r if len(rows) > 1 else "") + f"far outside the population: {text}")
     return warnings
+
+
+def _check_physical(rows: np.ndarray) -> None:
+    """Positive finite values, height and weight within the adult records."""
+    bad = np.isinf(rows) | (rows <= 0)
+    if bad.any():
+        r, i = (int(a[0]) for a in np.nonzero(bad))
+        raise ValueError(f"{MEASUREMENT_NAMES[i]} = {rows[r, i]:g} {_unit(i)}: a body's measurements are positive "
+                         "finite numbers (NaN marks one not given)")
+    for name, (low, high) in HUMAN_LIMITS.items():
+        i = MEASUREMENT_NAMES.index(name)
+        v = rows[:, i]
+        out = ~np.isnan(v) & ((v < low) | (v > high))
+        if out.any():
+            x = float(v[np.argmax(out)])
+            raise ValueError(f"{name} = {x:g} {_unit(i)} is beyond any adult ever recorded ({low:g} to {high:g} "
+                             f"{_unit(i)}): check the value and its unit ({'kg' if i == _W else 'mm'})")
+
+
+def check_imputed(rows: np.ndarray, given: np.ndarray) -> None:
+    """Refuse imputed values (``~given``) that are not positive finite numbers: the request is too far out."""
+    bad = ~given & ~(np.isfinite(rows) & (rows > 0))
+    if bad.any():
+        r, i = (int(a[0]) for a in np.nonzero(bad))
+        raise ValueError(f"the given values make {MEASUREMENT_NAMES[i]} {rows[r, i]:.4g} {_unit(i)} (imputed), "
+                         "which no body measures: check the given values and their units")
 
 
 def check_values(imputer, values: dict) -> list[str]:

@@ -23,6 +23,7 @@ from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformat
 from jaxbody.measurements.features import standardize, transform
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.request import request_rows
 from jaxbody.measurements.units import check_plausible
 from jaxbody.online.basis_measure import measure_basis, measure_features
 from jaxbody.online.exact import exact_vertices
@@ -137,24 +138,20 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
         raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
     if exact and solver != "collapsed":
         raise ValueError("exact=True works in the model's collapsed body space: use solver='collapsed'")
-    arrays = {k: np.atleast_1d(np.asarray(v, np.float64)) for k, v in measurements.items()}
-    lengths = {len(a) for a in arrays.values()}
-    if len(lengths) > 1:
-        raise ValueError(f"batched measurements must have equal lengths, got {sorted(lengths)}")
-    batch = not all(np.ndim(v) == 0 for v in measurements.values())
+    rows, batch = request_rows(measurements)
+    n = len(rows)
     low, high, what = model.plausible_range
-    check_plausible(arrays, low, high, what=what)
-    n = lengths.pop() if lengths else 1
-    rows = np.full((n, 19), np.nan)
-    for k, a in arrays.items():
-        rows[:, MEASUREMENT_NAMES.index(k)] = a
+    check_plausible({k: rows[:, i] for i, k in enumerate(MEASUREMENT_NAMES) if k in measurements}, low, high,
+                    what=what)
     given = ~np.isnan(rows)
     warnings = check_request(model.imputer, rows)
+    if not given.any():
+        warnings.append("no measurements given: this is the population's typical body")
     if np.isnan(rows).any():
         if not impute:
             missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
             raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
-        rows = model.imputer.impute(rows)
+        rows = model.imputer.impute(rows, check=False)  # checked above, with the model's own range
         bad = ~given & ((rows < low) | (rows > high) | ~np.isfinite(rows))
         if bad.any():
             r, i = (int(a[0]) for a in np.nonzero(bad))

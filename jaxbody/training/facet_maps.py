@@ -3,7 +3,9 @@
 Each facet f gets Q_f(x) = Q0_f + sum_j x_j W_fj over its masked features x
 (standardized), fitted by least squares with intercept (optionally ridge) over
 the training bodies; features outside the mask get zero weight. One batched
-closed-form solve for all facets. (The maps are evaluated online by
+closed-form solve for all facets: the features' Gram matrix is the same for
+every facet, so its inverse is computed once and restricted to each facet's
+features by downdates (float64; :mod:`jaxbody.training.selector`). (The maps are evaluated online by
 :func:`jaxbody.online.maps.apply_facet_maps`.)
 """
 
@@ -14,13 +16,20 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Bool, Float
 
-from jaxbody.training.selector import masked_least_squares
+from jaxbody.precision import float64
+from jaxbody.training.selector import downdate
 from jaxbody.training.sharding import shard_facets
 
 __all__ = ["fit_facet_maps"]
 
-# Built once: a jit made inside fit_facet_maps would compile again on every call.
-_solve_all = jax.jit(jax.vmap(masked_least_squares, in_axes=(None, 0, 0, None)))
+@jax.jit
+def _solve_all(inverse, cross, masks):
+    """Each facet's coefficients (F, D, 9): the shared inverse restricted to the facet's features by one
+    downdate per feature left out (:func:`jaxbody.training.selector.downdate`), times the facet's X^T Q."""
+    def restricted(mask):
+        return jax.lax.fori_loop(0, mask.shape[0], lambda j, inv: jnp.where(mask[j], inv, downdate(inv, j)), inverse)
+
+    return jnp.einsum("fij,fjk->fik", jax.vmap(restricted)(masks), cross)
 
 
 def fit_facet_maps(
@@ -41,7 +50,13 @@ def fit_facet_maps(
     # X^T (Q - Q0) for all facets: (F, D, 9); X has zero mean so Q0 drops out.
     cross = np.einsum("nd,nfk->fdk", x.astype(np.float32), q, optimize=True) / n
     cross = cross - x.mean(0)[None, :, None] * q0[:, None, :]
-    gram = jnp.asarray(x.T @ x / n, jnp.float32)
-    c, m, f = shard_facets(cross.astype(np.float32), np.asarray(masks))
-    w = np.asarray(_solve_all(gram, c, m, jnp.float32(ridge)))[:f]
+    inverse = np.linalg.inv(x.T @ x / n + ridge * np.eye(d))  # the ridge of the masked features, restricted
+    masks = np.asarray(masks)
+    with float64():
+        if masks.all():  # every facet on every feature: one product
+            w = np.einsum("ij,fjk->fik", inverse, cross)
+        else:
+            c, m, f = shard_facets(cross.astype(np.float64), masks)
+            w = np.asarray(_solve_all(jnp.asarray(inverse), c, m))[:f]
+    w = w.astype(np.float32)
     return w, (q0 - np.einsum("d,fdk->fk", x.mean(0), w)).astype(np.float32)

@@ -31,7 +31,7 @@ from jaxbody.online.imputer import imputer_for
 from jaxbody.training.body_parts import anny_vertex_parts, facet_parts, spring_vertex_parts, union_masks
 from jaxbody.training.collapse import build_methods
 from jaxbody.training.facet_maps import fit_facet_maps
-from jaxbody.training.global_map import fit_global
+from jaxbody.training.global_map import fit_global_pair
 from jaxbody.training.residual import residual_modes
 from jaxbody.training.selector import rfe_masks
 
@@ -80,13 +80,13 @@ def train(
     log(f"[{sex}] measured {len(dataset)} bodies ({time.perf_counter() - t0:.1f}s)")
     verts = dataset.vertices[tr]
     template = verts.mean(axis=0, dtype=np.float64).astype(np.float32)
-    q = deformation_gradients_batch(verts, template, dataset.faces)
+    q, det = deformation_gradients_batch(verts, template, dataset.faces, with_determinants=True)
     log(f"[{sex}] deformations {q.shape} ({time.perf_counter() - t0:.1f}s)")
 
     raw = np.asarray(transform(measurements[tr]), np.float64)
     mean, std = raw.mean(0), raw.std(0)
     x = np.asarray(standardize(raw, mean, std), np.float64)
-    masks = rfe_masks(x, np.linalg.det(q), k=int(cfg["k"]))
+    masks = rfe_masks(x, det, k=int(cfg["k"]))
     log(f"[{sex}] RFE masks ({time.perf_counter() - t0:.1f}s)")
     vertex_parts = np.asarray(vertex_parts)
     if vertex_parts.shape != (dataset.n_vertices,):
@@ -96,11 +96,12 @@ def train(
         "local_all": fit_facet_maps(x, q, np.ones_like(masks), ridge=float(cfg["ridge"])),  # no selection (ours)
         "rfe": fit_facet_maps(x, q, masks, ridge=float(cfg["ridge"])),
         "spring": fit_facet_maps(x, q, spring, ridge=float(cfg["ridge"])),
-        "global": fit_global(x, q, int(cfg["pca_components"]), standardize=True),  # the release's
-        "global_raw": fit_global(x, q, int(cfg["pca_components"]), standardize=False),  # ours
     }
+    log(f"[{sex}] per-facet maps ({time.perf_counter() - t0:.1f}s)")
+    # The release's global map (entries standardized) and ours (raw), sharing one centring of the deformations.
+    fits["global"], fits["global_raw"] = fit_global_pair(x, q, int(cfg["pca_components"]))
     del q
-    log(f"[{sex}] per-facet and global maps ({time.perf_counter() - t0:.1f}s)")
+    log(f"[{sex}] global maps ({time.perf_counter() - t0:.1f}s)")
     methods = build_methods(template, dataset.faces, fits)
     log(f"[{sex}] collapsed bases ({time.perf_counter() - t0:.1f}s)")
     rfe = methods["rfe"]

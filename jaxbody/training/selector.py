@@ -5,10 +5,16 @@ intercept) on the 19 standardized features; the feature with the smallest
 absolute weight is dropped and the regression refitted, until k remain. (With
 several targets per facet, such as the 9 entries of Q, a feature's weight is
 the sum of its squared coefficients over the targets, as scikit-learn's RFE
-ranks a multi-output regression.) All
-facets run at once: one vmap-ed, closed-form masked least-squares solve per
-elimination step, no loop over facets. The solves are float64 so that near
-ties are broken as an independent float64 implementation (sklearn) breaks them.
+ranks a multi-output regression.) All facets run at once, no loop over facets.
+
+Every facet regresses on the same standardized features, so the normal
+matrices differ only by which features are left: each facet keeps the inverse
+of its remaining features' Gram matrix, and dropping feature j is a rank-one
+downdate of it (:func:`downdate`, the Schur complement), O(D^2) a facet where
+a fresh solve (:func:`masked_least_squares`, kept as the reference the tests
+compare with) is O(D^3) and, batched on a CPU, many times slower. Both are
+float64, so that near ties are broken as an independent float64
+implementation (sklearn) breaks them.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from jaxtyping import Bool, Float, Int
 from jaxbody.precision import float64
 from jaxbody.training.sharding import shard_facets
 
-__all__ = ["rfe_masks", "rfe_ranking", "masked_least_squares"]
+__all__ = ["rfe_masks", "rfe_ranking", "masked_least_squares", "downdate"]
 
 
 def masked_least_squares(gram, cross, mask, ridge=0.0):
@@ -40,12 +46,19 @@ def masked_least_squares(gram, cross, mask, ridge=0.0):
     return jnp.linalg.solve(a, cross * m[:, None])
 
 
+def downdate(inverse: Float[jnp.ndarray, "D D"], j) -> Float[jnp.ndarray, "D D"]:
+    """From the inverse of a symmetric matrix, the inverse of it without row and column j (which become 0)."""
+    col = inverse[:, j]
+    keep = (jnp.arange(inverse.shape[0]) != j).astype(inverse.dtype)
+    return (inverse - jnp.outer(col, col) / inverse[j, j]) * keep[:, None] * keep[None, :]
+
+
 @jax.jit
-def _rfe_step(gram, cross, mask):
-    coef = jax.vmap(masked_least_squares, in_axes=(None, 0, 0))(gram, cross, mask)  # (F, D, T)
+def _rfe_step(inverse, cross, mask):
+    coef = jnp.einsum("fij,fjt->fit", inverse, cross)  # each facet's regression on its remaining features
     score = jnp.where(mask, jnp.square(coef).sum(-1), jnp.inf)
     drop = jnp.argmin(score, axis=1)
-    return mask & ~jax.nn.one_hot(drop, mask.shape[1], dtype=bool)
+    return jax.vmap(downdate)(inverse, drop), mask & ~jax.nn.one_hot(drop, mask.shape[1], dtype=bool)
 
 
 def rfe_ranking(features: Float[np.ndarray, "N D"], targets, k: int = 1) -> Int[np.ndarray, "F D"]:
@@ -74,11 +87,11 @@ def rfe_ranking(features: Float[np.ndarray, "N D"], targets, k: int = 1) -> Int[
         t = np.asarray(targets)
         cross = np.einsum("nft,nd->fdt", t, x.astype(t.dtype), optimize=True).astype(np.float64)
     with float64():
-        gram = jnp.asarray(x.T @ x)
-        cross, mask, f = shard_facets(cross, np.ones((y.shape[1], d), bool))
+        inverse = np.broadcast_to(np.linalg.inv(x.T @ x), (y.shape[1], d, d))
+        cross, mask, inverse, f = shard_facets(cross, np.ones((y.shape[1], d), bool), inverse)
         rank = np.ones((y.shape[1], d), np.int32)
         for step in range(d - k):
-            new = _rfe_step(gram, cross, mask)
+            inverse, new = _rfe_step(inverse, cross, mask)
             dropped = np.asarray(mask & ~new)[:f]
             rank[dropped] = d - k + 1 - step
             mask = new

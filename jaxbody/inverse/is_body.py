@@ -1,0 +1,60 @@
+"""Was it a body? The fit's verdict on a scan that it could fit only as something no person is.
+
+The fit finds the model's closest body to any point set, so an ellipsoid or a
+box gets a body too (a 2 m, 128 kg one for an icosphere scaled to 0.4 x 0.3 x
+1.7 m). Two tests refuse such a scan, each with its reason:
+
+- gaps: a body has gaps a scan of it never fills (between the legs, between
+  the arms and the trunk, around the neck). The share of scan points inside
+  the fitted body's convex hull yet more than GAP_DISTANCE from its surface is
+  at most 0.05 % on held-out bodies' scans (2 mm noise) and 1.2 % on the
+  SPRING mean female (another body model), but 3.5 to 22 % on ellipsoids,
+  cylinders and boxes: refused above MAX_GAP_SHARE. A partial scan has no
+  points there either; loose clothing (a skirt) does, and is refused too,
+  since the fit could not measure the body under it.
+- the body itself: the values it is built from, or the ones it measures,
+  lie more than REFUSE_DISTANCE std from real people (the refusal distance of
+  requests, :mod:`jaxbody.online.plausibility`): 4 to 5 on held-out bodies, 8
+  on the SPRING mean, 25 to 54 on the shapes above.
+
+The figures are from the runs written up in ``docs/reliability.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from jaxbody.inverse.scan import ScanError
+from jaxbody.online.plausibility import REFUSE_DISTANCE, distance
+
+__all__ = ["check_is_body", "gap_share", "GAP_DISTANCE", "MAX_GAP_SHARE"]
+
+GAP_DISTANCE = 0.03  # m
+MAX_GAP_SHARE = 0.025
+
+
+def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
+    """The share of points (N, 3) inside the convex hull of vertices (V, 3) and over GAP_DISTANCE from them."""
+    v = np.asarray(vertices, np.float64)
+    inside = Delaunay(v[::3]).find_simplex(points) >= 0  # every 3rd vertex spans the hull's volume well
+    far = cKDTree(v).query(points, distance_upper_bound=GAP_DISTANCE)[0] > GAP_DISTANCE
+    return float(np.mean(inside & far))
+
+
+def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> None:
+    """Refuse (ScanError) a fit whose scan is not a body: x the fitted features, measured its 19 values,
+    vertices the fitted body and points the scan, both in the model's frame (metres)."""
+    share = gap_share(points, vertices)
+    if share > MAX_GAP_SHARE:
+        raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
+                        f"gaps of the closest body (inside its outline, over {100 * GAP_DISTANCE:.0f} mm from its "
+                        "surface; a body's scan has none there): is it a person, standing, in close-fitting "
+                        "clothes?")
+    raw = np.asarray(x, np.float64) * np.asarray(model.feature_std) + np.asarray(model.feature_mean)
+    built = distance(model.imputer, raw * np.where(np.arange(len(raw)) == 0, raw**2, 1.0))[0]  # weight: cbrt
+    far = max(built, distance(model.imputer, measured)[0])
+    if far > REFUSE_DISTANCE:
+        raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
+                        f"people (refused beyond {REFUSE_DISTANCE:g}; the farthest real person is 21): is it a "
+                        "person, standing?")
