@@ -72,6 +72,22 @@ def test_imputer_refuses_impossible_requests(mini_model):
         imp.impute({"height": 1650.0, "weight": 60.0})  # a typical one: no warning
 
 
+def test_imputer_fit_names_what_is_wrong_with_a_table():
+    from jaxbody.online.imputer import Imputer
+
+    x = np.abs(np.random.default_rng(0).normal(size=(50, 19))) * 100 + 500
+    dup = x.copy()
+    dup[:, 3] = 2 * dup[:, 2]
+    with pytest.raises(ValueError, match="neck and chest are the same column up to scale"):
+        Imputer.fit(dup)
+    const = x.copy()
+    const[:, 4] = 7.0
+    with pytest.raises(ValueError, match="constant columns"):
+        Imputer.fit(const)
+    with pytest.raises(ValueError, match="shape"):
+        Imputer.fit(x[:, :18])
+
+
 def test_imputed_values_are_checked():
     from jaxbody.online.plausibility import check_imputed
 
