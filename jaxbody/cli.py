@@ -13,6 +13,7 @@ import json
 import sys
 from pathlib import Path
 
+from jaxbody.batch import add_batch_options, table_command
 from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.errors import ConvergenceError
 from jaxbody.online.imputer import MAX_DRAWS
@@ -21,6 +22,7 @@ from jaxbody.online.maps import DEFAULT_METHOD, METHODS
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
 MESH_BYTES = 2 * 2**20  # about what one written body takes (an OBJ of Anny's 13 718 vertices is 1 MB)
 BODY_BYTES = 165_000  # one body's float32 vertices in a dataset
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}  # --scan-units
 
 
 def _cmd_synth(args) -> int:
@@ -103,6 +105,8 @@ def _register_train(sub):
 def _cmd_impute(args) -> int:
     import numpy as np
 
+    if (rc := table_command(args)) is not None:
+        return rc
     from jaxbody.measurements.units import check_plausible, parse_assignments
     from jaxbody.model.file import load_model
     from jaxbody.online.plausibility import check_imputed, check_values
@@ -133,6 +137,8 @@ def _cmd_reshape(args) -> int:
     from jaxbody.measurements.units import parse_assignments
     from jaxbody.model.file import load_model
 
+    if (rc := table_command(args)) is not None:
+        return rc
     known = parse_assignments(args.values)
     _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
     model = load_model(args.model, sex=args.sex)
@@ -148,50 +154,9 @@ def _cmd_reshape(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from PIL import Image
+    from jaxbody.evaluation.demo import run_demo
 
-    from jaxbody.data.atomic import atomic_write_bytes
-    from jaxbody.data.mesh_io import write_mesh
-    from jaxbody.errors import FileFormatError
-    from jaxbody.evaluation.render import contact_sheet, render
-    from jaxbody.model.file import default_model_path, load_model
-    from jaxbody.training.pipeline import load_config, train_from_config
-
-    load_config(args.config)  # a bad config is refused before anything is trained
-    if not default_model_path("female").exists() or not default_model_path("male").exists():
-        print(f"no trained model in the cache ({default_model_path('female').parent}): training it from "
-              f"the {args.config!r} config (first run only)")
-        train_from_config(args.config)
-    else:
-        try:
-            for sex in ("female", "male"):
-                load_model(sex=sex)
-        except FileFormatError as e:  # an older format version, or a damaged file
-            print(f"the cached model cannot be used ({e}): training it again")
-            train_from_config(args.config)
-    out = Path(args.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    examples = [
-        ("female", {"height": 1600, "weight": 55}),
-        ("female", {"height": 1650, "weight": 75, "chest": 1050}),
-        ("female", {"height": 1720, "weight": 95, "natural_waist": 1000, "maximum_hip": 1250}),
-        ("male", {"height": 1750, "weight": 70}),
-        ("male", {"height": 1850, "weight": 100, "chest": 1150}),
-    ]
-    images = []
-    for i, (sex, values) in enumerate(examples):
-        body = load_model(sex=sex).reshape(values)
-        name = f"body{i}_{sex}.obj"
-        write_mesh(out / name, body.vertices, body.faces)
-        images.append(render(body.vertices, body.faces, height_px=400,
-                             extent=(-0.6, 0.6, -0.05, 2.0)))
-        print(f"{name}: " + ", ".join(f"{k}={v:g}" for k, v in values.items()))
-    import io
-
-    buf = io.BytesIO()
-    Image.fromarray(contact_sheet(images)).save(buf, format="PNG")
-    atomic_write_bytes(out / "contact_sheet.png", buf.getvalue())
-    print(f"wrote {len(examples)} bodies and {out / 'contact_sheet.png'}")
+    run_demo(args.out_dir, args.config)
     return 0
 
 
@@ -199,7 +164,10 @@ def _register_online(sub):
     for name, func, text in (("impute", _cmd_impute, "fill in the missing measurements (MICE)"),
                              ("reshape", _cmd_reshape, "build a body from measurements")):
         c = sub.add_parser(name, help=text)
-        c.add_argument("values", nargs="+", help="NAME=VALUE with units: height=170cm weight=65kg chest=36in")
+        c.add_argument("values", nargs="*", help="NAME=VALUE with units: height=170cm weight=65kg chest=36in")
+        c.add_argument("--table", default=None, help="batch on Ray: a CSV or Parquet table of people (columns: id "
+                                                     "and measurement names, mm and kg), one output per row")
+        add_batch_options(c)
         c.add_argument("--sex", choices=["female", "male"], default="female")
         c.add_argument("--model", default=None, help="model file (default: the cached default model)")
         c.add_argument("--json", action="store_true")
@@ -226,8 +194,14 @@ def _cmd_fit_scan(args) -> int:
     from jaxbody.inverse.fit import fit_scan
     from jaxbody.model.file import load_model
 
+    if Path(args.scan).is_dir() or Path(args.scan).suffix.lower() == ".txt" or any(c in args.scan for c in "*?["):
+        from jaxbody.batch import from_command_line, run_scans
+
+        return from_command_line(args, lambda model: run_scans(
+            args.scan, args.out_dir, model, sex=args.sex, method=args.method, address=args.address,
+            workers=args.workers, scale=UNITS[args.scan_units]))
     _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
-    points = read_points(args.scan) * {"m": 1.0, "cm": 0.01, "mm": 0.001}[args.scan_units]
+    points = read_points(args.scan) * UNITS[args.scan_units]
     model = load_model(args.model, sex=args.sex)
     fit = fit_scan(model, points, method=args.method, conform_surface=not args.no_conform)
     if args.output:
@@ -248,7 +222,8 @@ def _cmd_fit_scan(args) -> int:
 
 def _register_inverse(sub):
     f = sub.add_parser("fit-scan", help="measurements and a complete body from a scan or partial mesh")
-    f.add_argument("scan", help="a .ply, .obj, .stl, .off or .xyz file (any topology, points in metres)")
+    f.add_argument("scan", help="a .ply, .obj, .stl, .off or .xyz file (any topology, points in metres); a folder, "
+                                "a .txt list or a quoted glob of them runs as a batch on Ray (--out-dir)")
     f.add_argument("--sex", choices=["female", "male"], default="female")
     f.add_argument("--model", default=None)
     f.add_argument("--method", choices=list(METHODS), default="rfe")
@@ -257,6 +232,7 @@ def _register_inverse(sub):
                    help="measure the fitted model body as it is, without conforming it to the scan surface")
     f.add_argument("--json", action="store_true")
     f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl)")
+    add_batch_options(f)
     f.set_defaults(func=_cmd_fit_scan)
 
 

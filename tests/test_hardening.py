@@ -202,8 +202,8 @@ def test_scan_inputs_are_refused_cleanly(body_files, mini_model_path, capsys):
                        ("garbage.ply", "could not be read"), ("none.ply", "no scan file")):
         rc, _, err = cli(capsys, "fit-scan", d / name, *model)
         assert rc == 2 and text in err and err.count("\n") == 1, (name, err)
-    rc, _, err = cli(capsys, "fit-scan", d, *model)
-    assert rc == 2 and "is a folder" in err
+    rc, _, err = cli(capsys, "fit-scan", d, *model)  # a folder is a batch: it needs an output folder
+    assert rc == 2 and "--out-dir" in err
     rc, _, err = cli(capsys, "fit-scan", d / "mm.obj", *model)
     assert rc == 3 and "millimetres" in err
     from jaxbody.inverse.scan import ScanError, check_scan

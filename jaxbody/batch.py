@@ -1,0 +1,260 @@
+"""Batch jobs on Ray: a folder of scans fitted, a table of people reshaped or imputed, each an independent task.
+
+``jaxbody fit-scan scans/ --out-dir fits/`` (a folder, a glob in quotes, or a
+``.txt`` list of paths) and ``jaxbody reshape|impute --table people.csv
+--out-dir out/`` run here. Ray (PyPI ``ray``, the ``batch`` extra) schedules
+the tasks: a local Ray with one worker a core by default, ``--address`` for an
+existing cluster (``ray start --head`` on one node, ``ray start
+--address=HEAD:6379`` on the others; every node needs jaxbody and the model
+file at the same path). Every output is written atomically and named after
+its input (the scan's file stem, the table row's ``id`` or ``row-<n>``), so a
+rerun skips what is already there; a scan or row that fails is listed with
+its error in ``summary.json`` and the batch goes on. The summary also holds
+the measured throughput.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import json
+import sys
+import time
+from pathlib import Path
+
+from jaxbody.data.atomic import atomic_write_bytes
+from jaxbody.measurements.names import MEASUREMENT_NAMES
+
+__all__ = ["scan_inputs", "table_rows", "run_scans", "run_table", "summary_line", "from_command_line", "table_command",
+           "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK"]
+
+SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".xyz")
+ROWS_PER_TASK = 256  # people a task reshapes: Ray's per-task cost stays small beside theirs
+_MODELS: dict = {}  # per worker process: model path -> model, loaded once
+
+
+def scan_inputs(spec: str) -> list[Path]:
+    """The scans a spec names: a folder (its scan files), a ``.txt`` list of paths, or a glob pattern."""
+    path = Path(spec)
+    if path.is_dir():
+        found = sorted(p for p in path.iterdir() if p.suffix.lower() in SCAN_SUFFIXES and p.is_file())
+    elif path.suffix.lower() == ".txt" and path.is_file():
+        lines = [ln.strip() for ln in path.read_text(errors="replace").splitlines()]
+        found = [Path(ln) if Path(ln).is_absolute() else path.parent / ln for ln in lines if ln and ln[0] != "#"]
+    elif any(c in spec for c in "*?["):
+        found = sorted(Path(p) for p in glob.glob(spec, recursive=True) if Path(p).suffix.lower() in SCAN_SUFFIXES)
+    else:
+        raise ValueError(f"{spec} is not a folder, a .txt list of scans or a glob pattern")
+    if not found:
+        raise ValueError(f"{spec} names no scan files ({', '.join(SCAN_SUFFIXES)})")
+    stems = [p.stem for p in found]
+    twice = sorted({s for s in stems if stems.count(s) > 1})
+    if twice:
+        raise ValueError(f"scans share the names {twice[:5]}: their outputs would overwrite each other")
+    return found
+
+
+def table_rows(path: str | Path) -> list[tuple[str, dict]]:
+    """(id, {name: value}) of each row of a CSV (or Parquet) table of people in mm and kg; empty cells unknown."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no table at {path}")
+    if path.suffix.lower() == ".parquet":
+        try:
+            import pyarrow.parquet as pq
+        except ImportError as e:
+            raise ImportError("reading Parquet needs pyarrow (pip install pyarrow); or save the table as CSV") from e
+        records = pq.read_table(path).to_pylist()
+    else:
+        with open(path, newline="", errors="replace") as fh:
+            records = list(csv.DictReader(fh))
+    if not records:
+        raise ValueError(f"{path} has no rows")
+    unknown = sorted(set(records[0]) - set(MEASUREMENT_NAMES) - {"id"})
+    if unknown:
+        raise ValueError(f"{path}: unknown columns {unknown}; columns are 'id' and measurement names "
+                         f"({', '.join(MEASUREMENT_NAMES)}), in mm and kg")
+    rows = []
+    for i, rec in enumerate(records):
+        ident = str(rec.get("id") or f"row-{i + 1:06d}")
+        if not ident.replace("-", "").replace("_", "").replace(".", "").isalnum():
+            raise ValueError(f"{path}: row {i + 1}'s id {ident!r} cannot name a file (letters, digits, - _ .)")
+        values = {}
+        for k, v in rec.items():
+            if k == "id" or v is None or str(v).strip() == "":
+                continue
+            try:
+                values[k] = float(v)
+            except ValueError:
+                raise ValueError(f"{path}: row {i + 1}, {k} = {v!r} is not a number (mm, kg)") from None
+        rows.append((ident, values))
+    return rows
+
+
+def _model(path: str, sex: str):
+    if path not in _MODELS:
+        from jaxbody.model.file import load_model
+
+        _MODELS[path] = load_model(path, sex=sex)
+    return _MODELS[path]
+
+
+def _write_json(path: Path, value) -> None:
+    atomic_write_bytes(path, (json.dumps(value, indent=1) + "\n").encode())
+
+
+def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, scale: float) -> dict:
+    """One scan: fitted, its measurements (JSON) and completed body (OBJ) written. Errors are returned."""
+    from jaxbody.data.mesh_io import read_points, write_mesh
+    from jaxbody.inverse.fit import fit_scan
+
+    t0 = time.perf_counter()
+    try:
+        fit = fit_scan(_model(model_path, sex), read_points(scan) * scale, method=method)
+        stem = Path(scan).stem
+        write_mesh(Path(out_dir) / f"{stem}.obj", fit.vertices, fit.faces)
+        _write_json(Path(out_dir) / f"{stem}.json", {
+            "scan": scan, "measurements": fit.measurements, "uncertainty": fit.uncertainty,
+            "residual_mm": fit.residual_mm, "inlier_fraction": fit.inlier_fraction})
+        return {"input": scan, "seconds": time.perf_counter() - t0}
+    except Exception as e:  # noqa: BLE001 - one bad scan must not stop the batch: reported in the summary
+        return {"input": scan, "error": f"{type(e).__name__}: {e}"}
+
+
+def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str) -> list[dict]:
+    """A block of table rows reshaped (OBJ + JSON each) or imputed (JSON each). Errors are returned per row."""
+    from jaxbody.data.mesh_io import write_mesh
+
+    model, out, results = _model(model_path, sex), Path(out_dir), []
+    for ident, values in rows:
+        try:
+            if kind == "reshape":
+                body = model.reshape(values, method=method)
+                write_mesh(out / f"{ident}.obj", body.vertices, body.faces)
+                record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
+                          "warnings": body.warnings}
+            else:
+                record = {"id": ident, "given": values, "imputed": model.imputer.impute(values)}
+            _write_json(out / f"{ident}.json", record)
+            results.append({"input": ident})
+        except Exception as e:  # noqa: BLE001 - one bad row must not stop the batch: reported in the summary
+            results.append({"input": ident, "error": f"{type(e).__name__}: {e}"})
+    return results
+
+
+def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, address, workers, progress) -> dict:
+    """Submit ``jobs`` ((function, args) pairs) to Ray, collect results as they finish, write the summary."""
+    import ray
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+             log_to_driver=False, ignore_reinit_error=True)
+    try:
+        remote = {fn: ray.remote(num_cpus=1)(fn) for fn in {fn for fn, _ in jobs}}
+        refs = [remote[fn].remote(*args) for fn, args in jobs]
+        results = []
+        with tqdm(total=total - skipped, disable=not progress, unit="item", desc=command) as bar:
+            while refs:
+                done, refs = ray.wait(refs, num_returns=1)
+                try:
+                    got = ray.get(done[0])
+                except Exception as e:  # noqa: BLE001 - a worker that died: its items are failures
+                    got = {"input": "(a task whose worker died)", "error": f"{type(e).__name__}: {e}"}
+                got = got if isinstance(got, list) else [got]
+                results += got
+                bar.update(len(got))
+        cluster = ray.cluster_resources().get("CPU", 0)
+    finally:
+        ray.shutdown()
+    seconds = time.perf_counter() - t0
+    failed = [r for r in results if "error" in r]
+    item = [r["seconds"] for r in results if "seconds" in r]
+    summary = {"command": command, "total": total, "skipped": skipped, "succeeded": len(results) - len(failed),
+               "failed": failed, "seconds": round(seconds, 2), "cpus": cluster,
+               "median_item_seconds": round(float(sorted(item)[len(item) // 2]), 2) if item else None,
+               "per_hour": round(3600 * (len(results) - len(failed)) / seconds, 1) if seconds > 0 else None}
+    _write_json(out_dir / "summary.json", summary)
+    return summary
+
+
+def run_scans(spec: str, out_dir: str | Path, model_path: str | Path, *, sex: str, method: str = "rfe",
+              address: str | None = None, workers: int | None = None, progress: bool = True,
+              scale: float = 1.0) -> dict:
+    """Fit every scan of ``spec`` (see :func:`scan_inputs`; coordinates times ``scale`` make metres) on Ray;
+    returns the summary (also ``summary.json``)."""
+    scans, out = scan_inputs(spec), Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [s for s in scans if not ((out / f"{s.stem}.json").exists() and (out / f"{s.stem}.obj").exists())]
+    jobs = [(_fit_one, (str(s), str(out), str(model_path), sex, method, float(scale))) for s in todo]
+    return _run("fit-scan", jobs, len(scans), len(scans) - len(todo), out, address, workers, progress)
+
+
+def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path, *, kind: str, sex: str,
+              method: str = "local_all", address: str | None = None, workers: int | None = None,
+              progress: bool = True) -> dict:
+    """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary."""
+    if kind not in ("reshape", "impute"):
+        raise ValueError(f"kind must be 'reshape' or 'impute', got {kind!r}")
+    rows, out = table_rows(table), Path(out_dir)
+    idents = [i for i, _ in rows]
+    if len(set(idents)) != len(idents):
+        raise ValueError(f"{table}: ids repeat: their outputs would overwrite each other")
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [r for r in rows if not ((out / f"{r[0]}.json").exists() and (kind == "impute" or
+                                                                          (out / f"{r[0]}.obj").exists()))]
+    blocks = [todo[i:i + ROWS_PER_TASK] for i in range(0, len(todo), ROWS_PER_TASK)]
+    jobs = [(_people, (b, str(out), str(model_path), sex, kind, method)) for b in blocks]
+    return _run(kind, jobs, len(rows), len(rows) - len(todo), out, address, workers, progress)
+
+
+def summary_line(summary: dict) -> str:
+    """One line for the CLI."""
+    return (f"{summary['command']}: {summary['succeeded']} done, {summary['skipped']} already there, "
+            f"{len(summary['failed'])} failed of {summary['total']} in {summary['seconds']:.1f} s "
+            f"({summary['per_hour'] or 0:.0f} an hour on {summary['cpus']:.0f} CPUs)")
+
+
+
+# --- the command line's side (jaxbody.cli): fit-scan over many scans, reshape / impute --table -------------------
+
+def add_batch_options(parser) -> None:
+    parser.add_argument("--out-dir", default=None, help="batch: one output per input here; a rerun skips what is there")
+    parser.add_argument("--address", default=None, help="batch: an existing Ray cluster (default: a local Ray)")
+    parser.add_argument("--workers", type=int, default=None, help="batch, local Ray: worker processes (default: cores)")
+
+
+def from_command_line(args, run) -> int:
+    """A batch command: the model checked first (before Ray starts), then ``run(model_path)``; one summary line,
+    and exit 3 with the summary's path when any input failed."""
+    from jaxbody.model.file import default_model_path, load_model
+
+    if not args.out_dir:
+        raise ValueError("a batch (a folder, a .txt list or a glob of scans; a --table of people) writes one output "
+                         "per input: give --out-dir DIR")
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise ValueError(f"--workers must be from 1 to 1024, got {args.workers}")
+    load_model(args.model, sex=args.sex)
+    summary = run(str(args.model or default_model_path(args.sex)))
+    print(summary_line(summary))
+    if summary["failed"]:
+        print(f"jaxbody {args.command}: {len(summary['failed'])} failed: see {Path(args.out_dir) / 'summary.json'}",
+              file=sys.stderr)
+        return 3
+    return 0
+
+
+def table_command(args) -> int | None:
+    """``jaxbody reshape|impute``: None for one request given as values; the batch's exit code for --table."""
+    if args.table is None:
+        if not args.values:
+            raise ValueError(f"give measurements (e.g. height=170cm weight=65kg) or --table; see jaxbody "
+                             f"{args.command} -h")
+        return None
+    if args.values:
+        raise ValueError("give measurements or --table, not both")
+    from jaxbody.online.maps import DEFAULT_METHOD
+
+    return from_command_line(args, lambda model: run_table(
+        args.table, args.out_dir, model, kind=args.command, sex=args.sex,
+        method=getattr(args, "method", DEFAULT_METHOD), address=args.address, workers=args.workers))

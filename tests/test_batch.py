@@ -1,0 +1,104 @@
+"""Batch jobs on a local Ray cluster (jaxbody.batch): scans and tables of people, resumable, failures listed."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxbody.batch import scan_inputs, table_rows
+from jaxbody.cli import main
+
+
+def test_scan_inputs(tmp_path):
+    for name in ("a.ply", "b.xyz", "c.obj", "notes.md"):
+        (tmp_path / name).write_text("x")
+    assert [p.name for p in scan_inputs(str(tmp_path))] == ["a.ply", "b.xyz", "c.obj"]
+    assert [p.name for p in scan_inputs(str(tmp_path / "*.ply"))] == ["a.ply"]
+    (tmp_path / "list.txt").write_text("# scans\na.ply\n\n" + str(tmp_path / "c.obj") + "\n")
+    assert [p.name for p in scan_inputs(str(tmp_path / "list.txt"))] == ["a.ply", "c.obj"]
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "a.obj").write_text("x")
+    with pytest.raises(ValueError, match="share the names"):
+        scan_inputs(str(tmp_path / "**" / "a.*"))
+    with pytest.raises(ValueError, match="names no scan files"):
+        scan_inputs(str(tmp_path / "*.stl"))
+    with pytest.raises(ValueError, match="not a folder"):
+        scan_inputs(str(tmp_path / "a.ply"))
+
+
+def test_table_rows(tmp_path):
+    (tmp_path / "p.csv").write_text("id,height,weight,chest\nanna,1650,60,\n,1700,,950\n")
+    assert table_rows(tmp_path / "p.csv") == [("anna", {"height": 1650.0, "weight": 60.0}),
+                                               ("row-000002", {"height": 1700.0, "chest": 950.0})]
+    for text, message in (("id,hat\nx,3\n", "unknown columns"), ("height\nabc\n", "not a number"),
+                          ("id,height\n../x,1650\n", "cannot name a file"), ("height\n", "no rows")):
+        (tmp_path / "bad.csv").write_text(text)
+        with pytest.raises(ValueError, match=message):
+            table_rows(tmp_path / "bad.csv")
+    with pytest.raises(FileNotFoundError):
+        table_rows(tmp_path / "none.csv")
+
+
+def test_batch_needs_an_output_folder(tmp_path, mini_model_path, capsys):
+    (tmp_path / "a.ply").write_text("x")
+    assert main(["fit-scan", str(tmp_path), "--model", str(mini_model_path)]) == 2
+    assert "--out-dir" in capsys.readouterr().err
+    assert main(["reshape", "--model", str(mini_model_path)]) == 2
+    assert "give measurements" in capsys.readouterr().err
+    assert main(["reshape", "height=165cm", "--table", str(tmp_path / "p.csv")]) == 2
+    assert "not both" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_model_path, capsys):
+    import trimesh
+
+    scans, out = tmp_path / "scans", tmp_path / "fits"
+    scans.mkdir()
+    rng = np.random.default_rng(0)
+    for i, height in enumerate((1600.0, 1720.0)):
+        body = mini_model.reshape({"height": height, "weight": 62.0})
+        pts = trimesh.Trimesh(np.asarray(body.vertices, np.float64), np.asarray(body.faces),
+                              process=False).sample(4000, seed=i) + rng.normal(0, 0.002, (4000, 3))
+        np.savetxt(scans / f"person{i}.xyz", pts)
+    (scans / "broken.ply").write_bytes(rng.bytes(2000))
+    argv = ["fit-scan", str(scans), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "2"]
+    assert main(argv) == 3  # one scan failed, the others were fitted
+    captured = capsys.readouterr()
+    assert "1 failed" in captured.err and "2 done" in captured.out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["succeeded"] == 2 and summary["per_hour"] > 0
+    (failed,) = summary["failed"]
+    assert failed["input"].endswith("broken.ply") and "could not be read" in failed["error"]
+    for i, height in enumerate((1600.0, 1720.0)):
+        fit = json.loads((out / f"person{i}.json").read_text())
+        assert abs(fit["measurements"]["height"] - height) < 30
+        assert (out / f"person{i}.obj").stat().st_size > 0
+    before = (out / "person0.json").stat().st_mtime_ns
+    assert main(argv) == 3  # resumed: the two fitted scans are skipped, the broken one fails again
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["skipped"] == 2 and summary["succeeded"] == 0 and len(summary["failed"]) == 1
+    assert (out / "person0.json").stat().st_mtime_ns == before
+    assert not list(out.glob(".*jaxbody-tmp"))
+
+
+@pytest.mark.slow
+def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
+    table = tmp_path / "people.csv"
+    table.write_text("id,height,weight\nann,1600,55\nbea,1700,70\nbad,1650,-10\ncid,1750,\n")
+    out = tmp_path / "bodies"
+    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "1"]
+    assert main(argv) == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["succeeded"] == 3 and [f["input"] for f in summary["failed"]] == ["bad"]
+    assert "positive" in summary["failed"][0]["error"]
+    ann = json.loads((out / "ann.json").read_text())
+    want = mini_model.reshape({"height": 1600.0, "weight": 55.0})
+    assert ann["measured"]["height"] == pytest.approx(want.measured["height"], abs=1e-3)
+    assert (out / "cid.obj").exists() and not (out / "bad.obj").exists()
+    assert main(argv) == 3 and json.loads((out / "summary.json").read_text())["skipped"] == 3
+    imputed = tmp_path / "imputed"
+    assert main(["impute", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(imputed)]) == 3
+    cid = json.loads((imputed / "cid.json").read_text())
+    assert cid["imputed"]["height"] == 1750.0 and cid["imputed"]["weight"] > 0
+    capsys.readouterr()
