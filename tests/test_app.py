@@ -264,3 +264,16 @@ def test_sessions_do_not_see_each_other(remote_app):
     finally:
         for r in tabs:
             r.close()
+
+
+def test_an_impossible_locked_combination_is_answered_with_a_warning(remote_app):
+    """Locked values no person has (a body mass index of 2.5) are not re-imputed into an error: the unlocked ones
+    still follow, and the page's warning says why the body is an extrapolation."""
+    from jaxbody.app.server import _Session
+
+    s = _Session(sex="female", method="local_all", values=remote_app._stats["female"][0].copy())
+    s.values[:2] = 10.0, 2000.0  # weight (kg), height (mm)
+    s.locked[:2] = True
+    remote_app._reimpute(s)
+    assert s.values[0] == 10.0 and s.values[1] == 2000.0 and np.isfinite(s.values).all()
+    assert "body mass index" in remote_app._plausibility(s)

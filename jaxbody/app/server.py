@@ -120,7 +120,8 @@ class BodyApp:
         if s.hold:
             return
         model = self.models[s.sex]
-        s.values = model.imputer.impute(np.where(s.locked, s.values, np.nan)[None])[0]
+        # Unchecked here: a locked combination no person has is answered with the page's warning (_plausibility).
+        s.values = model.imputer.impute(np.where(s.locked, s.values, np.nan)[None], check=False)[0]
 
     def _plausibility(self, s: _Session) -> str:
         """The one joint check of :mod:`jaxbody.online.plausibility`, on the locked values, as page text."""
