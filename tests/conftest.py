@@ -91,3 +91,22 @@ def mini_model(mini_model_path):
     from jaxbody.model.file import read_model
 
     return read_model(mini_model_path)
+
+
+def rewritten_container(src, dst, edit):
+    """A copy of a jaxbody container with ``edit(header, arrays)`` applied and the checksum recomputed (a
+    well-formed lie, as a hostile or careless user could write one). Returns dst."""
+    import io
+    import json
+
+    from jaxbody.data.container import digest
+
+    with np.load(src) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in z.files if k != "header"}
+    edit(header, arrays)
+    header["sha256"] = digest(arrays, header)
+    buf = io.BytesIO()
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+    Path(dst).write_bytes(buf.getvalue())
+    return dst

@@ -6,8 +6,6 @@ one of the documented types (ValueError, its kinds FileFormatError and ScanError
 an IndexError, KeyError, AttributeError or a numpy message. Examples per test are set to matter in CI.
 """
 
-import io
-import json
 import string
 import tempfile
 from pathlib import Path
@@ -18,6 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+
+from .conftest import rewritten_container
 
 DOCUMENTED = (ValueError, TypeError, OSError)
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -191,24 +191,17 @@ header_values = st.recursive(st.none() | st.booleans() | st.integers(-3, 10**6) 
                         "format_version"]), header_values, st.booleans())
 def test_model_loader_on_well_formed_lies(mini_model_path, field, value, nested):
     """Header fields replaced by anything (the checksum recomputed): a FileFormatError, never a KeyError."""
-    from jaxbody.data.container import digest
     from jaxbody.errors import FileFormatError
     from jaxbody.model.file import read_model
 
-    with np.load(mini_model_path) as z:
-        header = json.loads(str(z["header"]))
-        arrays = {k: z[k] for k in z.files if k != "header"}
-    if nested and isinstance(header.get(field), dict) and header[field]:
-        header[field][sorted(header[field])[0]] = value
-    else:
-        header[field] = value
-    header["sha256"] = digest(arrays, header)
-    buf = io.BytesIO()
-    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+    def edit(header, arrays):
+        if nested and isinstance(header.get(field), dict) and header[field]:
+            header[field][sorted(header[field])[0]] = value
+        else:
+            header[field] = value
+
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "m.npz"
-        path.write_bytes(buf.getvalue())
         try:
-            read_model(path)
+            read_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
         except FileFormatError:
             pass

@@ -15,6 +15,8 @@ import pytest
 from jaxbody.cli import main
 from jaxbody.errors import FileFormatError, PlausibilityWarning
 
+from .conftest import rewritten_container
+
 
 def cli(capsys, *argv):
     rc = main([str(a) for a in argv])
@@ -229,21 +231,6 @@ def test_fit_scan_refuses_an_ellipsoid(mini_model_path, capsys, tmp_path):
 
 # --- 3. model and dataset files --------------------------------------------------------------------------------
 
-def _rewrite(src, dst, edit):
-    """A copy of a container with its header or arrays edited and the checksum recomputed (a well-formed lie)."""
-    from jaxbody.data.container import digest
-
-    with np.load(src) as z:
-        header = json.loads(str(z["header"]))
-        arrays = {k: z[k] for k in z.files if k != "header"}
-    edit(header, arrays)
-    header["sha256"] = digest(arrays, header)
-    buf = io.BytesIO()
-    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
-    dst.write_bytes(buf.getvalue())
-    return dst
-
-
 @pytest.mark.parametrize("name, edit, text", [
     ("density", lambda h, a: h["definition"].update(density=1.0), "density must be a body's"),
     ("sex", lambda h, a: h.update(sex="male"), "training bodies are female"),
@@ -260,7 +247,7 @@ def _rewrite(src, dst, edit):
 def test_model_file_fields_are_validated(mini_model_path, tmp_path, name, edit, text):
     from jaxbody.model.file import load_model
 
-    bad = _rewrite(mini_model_path, tmp_path / f"{name}.npz", edit)
+    bad = rewritten_container(mini_model_path, tmp_path / f"{name}.npz", edit)
     with pytest.raises(FileFormatError, match=text):
         load_model(bad)
 
@@ -295,7 +282,7 @@ def test_dataset_fields_are_validated(mini_female, tmp_path):
                              ("sex", lambda h, a: a.update(sex=a["sex"][:2]), "one entry per body"),
                              ("nan", lambda h, a: a.update(vertices=a["vertices"] * np.nan), "NaN")):
         with pytest.raises(FileFormatError, match=text):
-            load_dataset(_rewrite(path, tmp_path / f"{name}.npz", edit))
+            load_dataset(rewritten_container(path, tmp_path / f"{name}.npz", edit))
     with pytest.raises(TypeError, match="path"):
         load_dataset(123)
 
