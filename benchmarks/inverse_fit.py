@@ -1,24 +1,27 @@
-"""Inverse-mode evaluation: measurements and completion from partial, noisy, moved scans.
+"""Inverse-mode evaluation: measurements and a complete body from every kind of partial scan.
 
-On held-out bodies of the default female model: scans made from the true mesh
-(30 000 points sampled evenly over its surface, then cropped: whole, back half
-of the surface removed, arms removed, 50 % of points kept at random), Gaussian
-noise of 0, 2 or 5 mm, a random rotation about the vertical and a random translation. Reports the MAE of the recovered
-measurements and the vertex error of the completed body (in the scan's frame).
-Writes docs/inverse.md.
+For each sex, held-out bodies of the default model (never trained on) are
+scanned by `jaxbody.evaluation.scans` (whole; back half removed; one depth
+camera; two; arms removed; head and feet removed; 12.5 % of the surface as
+points and as a mesh with its faces), with 2 mm noise, a random turn about the
+vertical and a random shift, and fitted by `fit_scan`. Reports the MAE of the
+recovered measurements, the vertex error of the completed body, how often the
+truth lies within the reported 2 std, and the time per fit. Writes
+docs/inverse.md.
 
-    python benchmarks/inverse_fit.py [--bodies 3]
+    python benchmarks/inverse_fit.py [--bodies 10] [--calibration-bodies 6] [--calibrate]
 
-History (what earlier runs of this script found; the report itself holds only this run's numbers):
-- Session 2: the scans were the true mesh's vertices, which crowd on Anny's face, hands and feet; they are now
-  30 000 points sampled evenly over the surface, and the fit thins any scan evenly (voxel grid).
-- Session 3: the fit's shape space became the population's residual modes (jaxbody.training.residual) instead of
-  24 smooth Laplacian modes (whole scan, 2 mm noise: 1.60 mm instead of 5.77 mm; back half removed: 4.79 instead
-  of 14.18), and each arm turns about its shoulder (jaxbody.deformation.articulation). That arm rotation is held
-  only by its prior when the scan has no arm points: with the arms removed the error rose to 12.99 mm (vertex
-  p95 435 mm) from 7.08 mm at commit ebabfb2.
-- The coarse search passes its three best distinct placements to a short shape fit, after one of five whole
-  scans was once fitted back to front.
+--calibrate first fits the uncertainty's kappa and floors (`jaxbody.inverse.uncertainty`)
+on other held-out bodies (the ones after the evaluation's) and writes
+jaxbody/inverse/calibration.npz; the evaluation then uses it.
+
+History (what earlier runs found; the report itself holds only this run's numbers):
+- Session 2: scans were the mesh's vertices (crowded on the face, hands and feet); now an even surface sample.
+- Session 3: residual shape modes instead of 24 Laplacian modes (whole 5.77 -> 1.60 mm); arm rotation about the
+  shoulders. With arms removed that rotation was held only by its prior (12.99 mm, vertex p95 435 mm).
+- Session 8: the scan kinds of issue 16; fits 25-54 s -> ~4 s (closed-form Jacobian, normal equations, a few
+  steps a round, fixed padded shapes); a stiff arm prior where the scan has no arm points; the uncertainty a
+  posterior plus a calibrated floor (was the Gauss-Newton covariance alone: 52-94 % within 2 std).
 """
 
 from __future__ import annotations
@@ -28,158 +31,318 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from jaxbody.data.synth import synthesize
 from jaxbody.errors import ConvergenceError
 from jaxbody.evaluation.experiments import test_split
+from jaxbody.evaluation.poses import POSES, posed_bodies
+from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
 from jaxbody.inverse.scan import ScanError
+from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.model.file import load_model
-from jaxbody.training.pipeline import load_config
+from jaxbody.training.pipeline import config_dataset, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
-# (crop, noise in mm, conform to the scan surface): the one case without conforming
-# is the ablation that shows what the last step buys.
-CASES = [("whole", 0.0, True), ("whole", 2.0, True), ("whole", 2.0, False), ("whole", 5.0, True),
-         ("whole, any orientation", 2.0, True),
-         ("back half removed", 2.0, True), ("arms removed", 2.0, True), ("50 % of points", 2.0, True)]
+KAPPAS = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+TARGET = 0.95  # share within 2 std the calibration aims at
+REFUSALS: dict = {}  # (label, kind) -> the refusals' messages
 
 
-SCAN_POINTS = 30000
+def fits(model, bodies, truth, kinds, rng, label, *, shares=None, faces=None, surface=None):
+    """{kind: [record]} over the bodies; a record holds the errors, the fit's terms and its figures.
+
+    bodies (n, V, 3) are scanned; truth (n, 19) their measurements. ``faces`` and
+    ``shares`` default to the model's (another topology brings its own); with
+    ``surface`` (dense points on the scanned body) the vertex error is the distance
+    to it instead of to the vertices (no correspondence).
+    """
+    faces = np.asarray(model.faces) if faces is None else faces
+    shares = np.asarray(model.arm_shares) if shares is None else shares
+    out = {k: [] for k in kinds}
+    for kind in kinds:
+        for i, v in enumerate(bodies):
+            scan = scan_body(v, faces, kind, rng, arm_shares=shares)
+            t0 = time.perf_counter()
+            try:
+                fit = fit_scan(model, scan["points"], faces=scan["faces"])
+            except (ScanError, ConvergenceError) as e:
+                print(f"  {label} {kind}, body {i}: not fitted ({e})", flush=True)
+                REFUSALS.setdefault((label, kind), []).append(str(e))
+                out[kind].append(None)
+                continue
+            seconds = time.perf_counter() - t0
+            est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+            back = (fit.vertices - scan["translation"]) @ scan["rotation"]  # into the body's own frame
+            if surface is None:
+                d = np.linalg.norm(back - v, axis=1) * 1000
+            else:
+                d = cKDTree(surface).query(back)[0] * 1000
+            out[kind].append({"error": est - truth[i], "terms": fit.posterior_terms, "share": scan["share"],
+                              "std": np.array([fit.uncertainty[k] for k in MEASUREMENT_NAMES]),
+                              "vertex": (d.mean(), np.percentile(d, 95)), "seconds": seconds,
+                              "residual": fit.residual_mm})
+        ok = [r for r in out[kind] if r]
+        if ok:
+            print(f"  {label} {kind}: {len(ok)}/{len(bodies)} fitted, length MAE "
+                  f"{np.mean([np.abs(r['error'][1:]).mean() for r in ok]):.2f} mm, "
+                  f"{np.mean([r['seconds'] for r in ok]):.1f} s a fit", flush=True)
+    return out
 
 
-def arm_faces(faces):
-    from jaxbody.data.synth import anny_model
-    from jaxbody.training.body_parts import anny_facet_parts
+def _smallest(err, base, scale, grid):
+    """The smallest g of grid with TARGET of err within 2 sqrt(base^2 + (g scale)^2) (the last if none)."""
+    for g in grid:
+        if np.mean(err <= 2 * np.sqrt(base**2 + (g * scale) ** 2)) >= TARGET:
+            return g
+    return grid[-1]
 
-    m = anny_model()
-    parts = anny_facet_parts(faces, list(m.bone_labels), m.vertex_bone_indices.numpy(), m.vertex_bone_weights.numpy())
-    return (parts >= 4) & (parts <= 9)  # upper arms, forearms, hands
 
+def calibrate(records):
+    """(kappa, floors (19,), unseen terms (19,)) from the calibration fits (refusals carry no std).
 
-def scan_of(v, faces, name, arm, rng):
-    """Points sampled evenly over the true surface (as a scanner would), then cropped."""
-    import trimesh
-
-    pts, face = trimesh.sample.sample_surface(trimesh.Trimesh(v, faces, process=False), SCAN_POINTS,
-                                              seed=int(rng.integers(2**31)))
-    if name == "back half removed":
-        return pts[pts[:, 1] < np.median(pts[:, 1])]  # the body faces -y: keep the front half of the surface
-    if name == "arms removed":
-        return pts[~arm[face]]
-    if name == "50 % of points":
-        return pts[rng.uniform(size=len(pts)) < 0.5]
-    return pts
+    Per kappa, per measurement: the floor is the smallest that holds TARGET of the errors within 2 std
+    where the scan saw (almost) all of the measurement's path, the unseen term the smallest that does so
+    where it did not; kappa is the one whose worst scan kind is closest to TARGET.
+    """
+    fitted = {k: [r for r in rs if r] for k, rs in records.items() if any(rs)}
+    grid = np.concatenate([[0.0], np.geomspace(1e-2, 500.0, 600)])
+    best = None
+    for kappa in KAPPAS:
+        zero = np.zeros(19)
+        post = {k: np.array([measurement_std(r["terms"], kappa, zero, zero) for r in rs]) for k, rs in fitted.items()}
+        err = {k: np.array([np.abs(r["error"]) for r in rs]) for k, rs in fitted.items()}
+        unseen = {k: np.array([r["terms"][3] for r in rs]) for k, rs in fitted.items()}
+        p, e, u = (np.concatenate(list(d.values())) for d in (post, err, unseen))
+        floor, term = np.zeros(19), np.zeros(19)
+        for m in range(19):
+            seen = u[:, m] < 0.1
+            if seen.any():
+                floor[m] = _smallest(e[seen, m], p[seen, m], 1.0, grid)
+            if (~seen).any():
+                base = np.sqrt(p[~seen, m] ** 2 + floor[m] ** 2)
+                term[m] = _smallest(e[~seen, m], base, u[~seen, m], grid)
+        std = {k: np.sqrt(post[k] ** 2 + floor**2 + (term * unseen[k]) ** 2) for k in post}
+        worst = max(abs(np.mean(err[k] <= 2 * std[k]) - TARGET) for k in post)
+        if best is None or worst < best[0]:
+            best = (worst, kappa, floor, term)
+    return best[1:]
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--bodies", type=int, default=3)
+    ap.add_argument("--bodies", type=int, default=10)
+    ap.add_argument("--calibration-bodies", type=int, default=6)
+    ap.add_argument("--calibrate", action="store_true")
+    ap.add_argument("--sexes", default="female,male")
+    ap.add_argument("--pose-bodies", type=int, default=5, help="bodies fitted in each other pose")
+    ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
+    ap.add_argument("--kinds", default=";".join(KINDS), help="scan kinds, separated by ';'")
     args = ap.parse_args()
+    kinds = [k for k in KINDS if k in args.kinds.split(";")]
     cfg = load_config("default")
-    model = load_model(sex="female")
-    test = test_split(model, synthesize("female", int(cfg["data"]["n"]), int(cfg["data"]["seed_female"]),
-                                        progress=False))
-    truth = measure_batch(model.definition, test.vertices[: args.bodies])
-    faces = np.asarray(model.faces)
-    arm = arm_faces(faces)
     rng = np.random.default_rng(0)
-    lines = ["# Inverse mode: measurements from partial scans", "",
-             f"Generated by `python benchmarks/inverse_fit.py --bodies {args.bodies}`: held-out bodies of the "
-             f"default female model, each scanned as {SCAN_POINTS} points sampled evenly over its true surface, "
-             "cropped, with Gaussian noise, a random rotation about the vertical and a random translation of about "
-             "0.5 m, then fitted by `jaxbody fit-scan`'s `fit_scan`. \"back half removed\" keeps the front half "
-             "of the surface (the points in front of the median depth); \"any orientation\" turns the whole scan "
-             "by a rotation drawn uniformly from all rotations instead. Length-average MAE of the 18 recovered "
-             "lengths (mm), weight MAE (kg), and the per-vertex error of the completed body against the true one "
-             "(mm; vertex-weighted, so the finely meshed face and hands count most). \"within 2 std\" is how "
-             "often a recovered measurement lies within two of its reported standard deviations of the truth "
-             "(about 95 % if the uncertainty were calibrated).", "",
-             "| scan | noise (mm) | conformed | fitted | length MAE (mm) | weight MAE (kg) | vertex mean (mm) | "
-             "vertex p95 (mm) | residual (mm) | within 2 std (%) | time per fit (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    summary, per_measurement = {}, {}
-    for name, noise, conform_surface in CASES:
-        errs, werrs, verts, res, times, covered, failed = [], [], [], [], [], [], 0
-        for i in range(args.bodies):
-            v = test.vertices[i].astype(np.float64)
-            if name.endswith("any orientation"):  # uniform over all rotations: lying, y-up, upside down
-                from scipy.spatial.transform import Rotation
+    results, calibrated, outside = {}, {}, {}
+    for sex in args.sexes.split(","):
+        model = load_model(sex=sex)
+        test = test_split(model, config_dataset(cfg, sex, progress=False)[0])
+        n, c = args.bodies, args.calibration_bodies
+        if len(test.vertices) < n + c:
+            raise SystemExit(f"the {sex} model holds out {len(test.vertices)} bodies; {n} + {c} asked")
+        bodies = test.vertices[: n + c].astype(np.float64)
+        truth = np.asarray(measure_batch(model.definition, test.vertices[: n + c]))
+        fits(model, bodies[:1], truth[:1], ["whole"], np.random.default_rng(99), f"{sex} warm-up")
+        if args.calibrate:
+            cal = fits(model, bodies[n:], truth[n:], kinds, rng, f"{sex} calibration")
+            calibrated[sex] = calibrate(cal)
+            _write_calibration(calibrated)
+            print(f"  {sex}: kappa {calibrated[sex][0]:g}, floors {np.round(calibrated[sex][1], 1).tolist()}, "
+                  f"unseen terms {np.round(calibrated[sex][2], 1).tolist()}")
+        results[sex] = fits(model, bodies[:n], truth[:n], kinds, rng, sex)
+        for pose in POSES:  # other poses: the same bodies posed by Anny's skeleton, truth in the standard pose
+            posed = posed_bodies(test.parameters[: args.pose_bodies], pose)
+            outside[(sex, pose)] = fits(model, posed, truth[: args.pose_bodies], ["whole", "single view"], rng,
+                                        f"{sex} {pose}")
+    spring = Path(args.spring_dir) / "female_mean.obj"
+    if "female" in args.sexes.split(",") and spring.exists():
+        outside[("female", "SPRING mean female")] = _spring_fits(spring, rng)
+    _report(results, kinds, args, outside)
 
-                r = Rotation.random(random_state=int(rng.integers(2**31))).as_matrix()
-            else:
-                a = rng.uniform(0, 2 * np.pi)
-                r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-            t = rng.normal(size=3) * 0.5
-            pts = scan_of(v, faces, name, arm, rng) @ r.T + t
-            pts = pts + rng.normal(size=pts.shape) * noise / 1000
-            t0 = time.perf_counter()
-            try:
-                fit = fit_scan(model, pts, conform_surface=conform_surface)
-            except (ScanError, ConvergenceError) as e:
-                print(f"  {name}, body {i}: not fitted ({e})", flush=True)
-                failed += 1
+
+def _spring_fits(path, rng):
+    """The SPRING mean female (another body model's mesh and pose), scanned three ways; truth its own paths."""
+    from jaxbody.data.mesh_io import read_obj
+    from jaxbody.inverse.scan import surface_points
+    from jaxbody.measurements import load_definition, measure
+
+    v, f = read_obj(path)
+    v = np.asarray(v, np.float64)
+    own = np.asarray(measure(load_definition(path.parent / "body_control_points.txt", mesh=(v, f)),
+                             v.astype(np.float32)))
+    model = load_model(sex="female")
+    dense = surface_points(v, f, 400_000, np.random.default_rng(1))
+    return fits(model, v[None], own[None], ["whole", "back half removed", "single view"], rng,
+                "SPRING mean female", faces=np.asarray(f), shares=np.zeros((2, len(v))), surface=dense)
+
+
+def _write_calibration(calibrated):
+    import io
+
+    from jaxbody.data.atomic import atomic_write_bytes
+
+    arrays = {}
+    if CALIBRATION_FILE.exists():
+        with np.load(CALIBRATION_FILE) as f:
+            arrays = dict(f)
+    for sex, (kappa, floor, term) in calibrated.items():
+        arrays[f"kappa_{sex}"], arrays[f"floor_{sex}"] = np.float64(kappa), np.asarray(floor, np.float64)
+        arrays[f"unseen_{sex}"] = np.asarray(term, np.float64)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(CALIBRATION_FILE, buffer.getvalue())
+
+
+# The Anny definition is the SPRING release's control points carried onto Anny but for these
+# three (docs/definition_transfer.md): on the SPRING mesh they measure other paths.
+NOT_CARRIED = ("wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")
+
+
+def _outside_rows(outside):
+    lines = ["## Out of the population", "",
+             "The same fit on bodies the training poses and body model never showed it. *Other poses*: the first "
+             "evaluation bodies posed by Anny's skeleton (`jaxbody.evaluation.poses`: arms raised 20 degrees, "
+             "elbows bent 30 degrees, legs 8 degrees apart), scanned whole and by one camera; the truth is the "
+             "body's measurements in the standard pose (a tailor's), the vertex error is against the posed body. "
+             "The fit turns each arm about its shoulder but bends no elbow and spreads no leg. *SPRING mean "
+             "female*: the release's mean mesh (another body model, its own topology and arm pose, read from "
+             "`../shared/spring`), truth its own control-point values; lengths compared: all but "
+             + ", ".join(NOT_CARRIED) + " (not carried onto Anny, so their paths differ); vertex error: distance "
+             "to the SPRING surface.", "",
+             "| body | scan | fitted | length MAE (mm) | worst (mm) | weight (kg) | vertex mean (mm) | "
+             "vertex p95 (mm) | within 2 std (%) | time per fit (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for (sex, what), per_kind in outside.items():
+        keep = [j for j, m in enumerate(MEASUREMENT_NAMES) if j > 0 and (what != "SPRING mean female"
+                                                                        or m not in NOT_CARRIED)]
+        for kind, rs in per_kind.items():
+            ok = [r for r in rs if r]
+            if not ok:
+                lines.append(f"| {sex}, {what} | {kind} | 0/{len(rs)} | - | - | - | - | - | - | - |")
                 continue
-            times.append(time.perf_counter() - t0)
-            est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
-            errs.append(np.abs(est - truth[i])[1:].mean())
-            per_measurement.setdefault((name, noise, conform_surface), []).append(np.abs(est - truth[i]))
-            werrs.append(abs(est[0] - truth[i][0]))
-            std = np.array([fit.uncertainty[k] for k in MEASUREMENT_NAMES])
-            covered.append(np.abs(est - truth[i]) <= 2 * std)
-            d = np.linalg.norm(fit.vertices - (v @ r.T + t), axis=1) * 1000
-            verts.append((d.mean(), np.percentile(d, 95)))
-            res.append(fit.residual_mm)
-        n_ok = args.bodies - failed
-        if n_ok:
-            vm = np.mean(verts, axis=0)
-            lines.append(f"| {name} | {noise:.0f} | {'yes' if conform_surface else 'no'} | {n_ok}/{args.bodies} | "
-                         f"{np.mean(errs):.2f} | "
-                         f"{np.mean(werrs):.2f} | {vm[0]:.1f} | {vm[1]:.1f} | {np.mean(res):.2f} | "
-                         f"{100 * np.mean(covered):.0f} | {np.mean(times):.0f} |")
-            summary[(name, noise, conform_surface)] = np.mean(errs)
-        else:
-            lines.append(f"| {name} | {noise:.0f} | {'yes' if conform_surface else 'no'} | 0/{args.bodies} | "
-                         "- | - | - | - | - | - | - |")
-        print(lines[-1], flush=True)
-    w, b = summary.get(("whole", 2.0, True)), summary.get(("back half removed", 2.0, True))
-    lines += ["",
-              f"- Goal, whole scan with 2 mm noise, length-average MAE <= 5 mm: "
-              f"{'n/a' if w is None else f'{w:.2f} mm, ' + ('met' if w <= 5 else '**missed**')}.",
-              f"- Goal, back half removed, <= 10 mm: "
-              f"{'n/a' if b is None else f'{b:.2f} mm, ' + ('met' if b <= 10 else '**missed**')}.",
-              ""]
-    keep = [k for k in per_measurement if k in {("whole", 2.0, True), ("whole", 2.0, False),
-                                                 ("back half removed", 2.0, True)}]
-    lines += ["MAE per measurement (mm; weight kg) for three of the cases:", "",
-              "| measurement | " + " | ".join(f"{n}, {z:.0f} mm{'' if c else ', not conformed'}"
-                                            for n, z, c in keep) + " |",
-              "|---|" + "---|" * len(keep)]
-    for j, m in enumerate(MEASUREMENT_NAMES):
-        lines.append(f"| {m} | " + " | ".join(f"{np.mean(per_measurement[k], axis=0)[j]:.1f}" for k in keep) + " |")
-    lines += ["",
-              "How the fit works: the scan is thinned evenly over space (a voxel grid, so that densely sampled "
-              "regions do not dominate) and stood up both ways (its longest axis turned onto the vertical, head up "
-              "and head down); a coarse search over the rotation about the vertical and three depth offsets (a "
-              "partial scan's centroid is not the body's) places the mean body rigidly, all starts in one batched "
-              "solve; the three best distinct placements are fitted with shape on a few hundred points and the best "
-              "is kept (a rigid mean body cannot always tell front from back); then an ICP loop pairs "
-              "each scan point with its nearest model vertex and solves for pose, the 19 features and the model's "
-              f"{model.residual_modes.shape[0]} residual shape modes (principal components of the training bodies "
-              "beyond their measurements, `jaxbody.training.residual`) and a rotation of each arm about its "
-              "shoulder (`jaxbody.deformation.articulation`) with Optimistix's Levenberg-Marquardt, under the "
-              "training population's Gaussian prior and a prior against tilt, starting stiff (prior and robust "
-              "kernel both wide) and relaxing round by round. Last, the fitted body is conformed to the scan: each "
-              "vertex moves along its normal by a smooth offset field fitted to the point-to-triangle distances "
-              "(`jaxbody.inverse.conform`), and the measurements are taken on that surface. Where the scan has no "
-              "points the offset field is the smooth continuation of the seen part.", "",
-              "The test bodies are held out from training but drawn from the same synthetic population (Anny), "
-              "whose shape space the residual modes span almost entirely; a real scan lies partly outside it, "
-              "and there the conforming step, not the modes, has to carry the difference. These figures are "
-              "therefore a best case for real scans."]
+            length = [np.abs(r["error"][keep]).mean() for r in ok]
+            cover = 100 * np.mean([(np.abs(r["error"]) <= 2 * r["std"])[[0, *keep]] for r in ok])
+            vm = np.mean([r["vertex"] for r in ok], axis=0)
+            lines.append(f"| {sex}, {what} | {kind} | {len(ok)}/{len(rs)} | {np.mean(length):.2f} | "
+                         f"{np.max(length):.2f} | {np.mean([abs(r['error'][0]) for r in ok]):.2f} | {vm[0]:.1f} | "
+                         f"{vm[1]:.1f} | {cover:.0f} | {np.mean([r['seconds'] for r in ok]):.1f} |")
+    return lines + [""]
+
+
+def _report(results, kinds, args, outside):
+    lines = ["# Inverse mode: measurements from partial scans", "",
+             f"Generated by `python benchmarks/inverse_fit.py --bodies {args.bodies} --calibration-bodies "
+             f"{args.calibration_bodies}{' --calibrate' if args.calibrate else ''}` (one run, this 2-core CPU). "
+             "Held-out bodies of the default models (Anny's closest bodies to real people, never trained on), "
+             "scanned by `jaxbody.evaluation.scans` with 2 mm noise, a random turn about the vertical and a random "
+             "shift of about 0.5 m, and fitted by `fit_scan`. Length-average MAE of the 18 lengths (mm), weight "
+             "MAE (kg), the completed body's vertex error against the true body (mm; vertex-weighted, so the "
+             "finely meshed face and hands count most), the share of recovered measurements within their "
+             "reported 2 std of the truth (goal 90-98 %), and the time per fit (after the first, which compiles).",
+             "", "Scan kinds: *whole*; *back half removed* (the points behind the median depth); *single view* "
+             "(what one depth camera at a random height, 0.6-1.8 m, and azimuth sees, self-occlusion included: a "
+             "z-buffer, one point per 4 mm pixel); *two views* (two such cameras facing each other); *arms "
+             "removed*; *head and feet removed* (above the chin, below the ankles); *small share* (the 12.5 % "
+             "of the surface beyond a vertical plane of random azimuth: one side of the person, as points); "
+             "*small share, mesh* (the same cut of the body's own mesh, its faces kept, as a partial mesh file "
+             "holds it: the fit samples its surface evenly).", ""]
+    summary = []
+    for sex, per_kind in results.items():
+        kappa, floor, term = calibration(sex)
+        lines += [f"## {sex}", "", f"Uncertainty calibration in use: kappa {kappa:g}; floor / unseen term (mm, kg) "
+                  + ", ".join(f"{m} {f:.1f} / {u:.1f}" for m, f, u in zip(MEASUREMENT_NAMES, floor, term)) + ".", "",
+                  "| scan | surface seen (%) | fitted | length MAE (mm) | worst body (mm) | weight MAE (kg) | "
+                  "vertex mean (mm) | vertex p95 (mm) | within 2 std (%) | time per fit (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for kind in kinds:
+            rs = per_kind[kind]
+            ok = [r for r in rs if r]
+            if not ok:
+                lines.append(f"| {kind} | - | 0/{len(rs)} | - | - | - | - | - | - | - |")
+                summary.append((sex, kind, None, None, None, None, 0, len(rs)))
+                continue
+            length = [np.abs(r["error"][1:]).mean() for r in ok]
+            cover = 100 * np.mean([np.abs(r["error"]) <= 2 * r["std"] for r in ok])
+            vm = np.mean([r["vertex"] for r in ok], axis=0)
+            sec = np.mean([r["seconds"] for r in ok])
+            lines.append(f"| {kind} | {100 * np.mean([r['share'] for r in ok]):.0f} | {len(ok)}/{len(rs)} | "
+                         f"{np.mean(length):.2f} | {np.max(length):.2f} | "
+                         f"{np.mean([abs(r['error'][0]) for r in ok]):.2f} | {vm[0]:.1f} | {vm[1]:.1f} | "
+                         f"{cover:.0f} | {sec:.1f} |")
+            summary.append((sex, kind, np.mean(length), vm[1], cover, sec, len(ok), len(rs)))
+        lines += ["", "MAE per measurement (mm; weight kg):", "",
+                  "| measurement | " + " | ".join(kinds) + " |", "|---|" + "---|" * len(kinds)]
+        for j, m in enumerate(MEASUREMENT_NAMES):
+            cells = [f"{np.mean([abs(r['error'][j]) for r in per_kind[k] if r]):.1f}"
+                     if any(per_kind[k]) else "-" for k in kinds]
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += _outside_rows(outside)
+    lines += ["## Refused scans", "", "Every scan not fitted, with the first refusal's words (a refusal is a "
+              "`ScanError` or `ConvergenceError` saying why; none of these is a crash):", ""]
+    for (label, kind), messages in REFUSALS.items():
+        if "calibration" not in label and "warm-up" not in label:
+            lines.append(f"- {label}, {kind}: {len(messages)} refused: \"{messages[0]}\"")
+    lines += ["", "## Goals (the scan kinds above)", ""]
+    lines += _goals(summary)
+    lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) is too little to "
+              "place a body: in development, fits of such strips settled into wrong bodies as often as right ones, "
+              "even started from the true turn, and the surface the fitted body shared with the scan did not tell "
+              "them apart, so the fit now refuses any scan that shows less than 20 % of the fitted body "
+              "(`jaxbody.inverse.is_body.check_seen`) instead of answering with a wrong body. *Other poses*: the "
+              "model's pose freedom is one rigid turn per arm about its shoulder; Anny's skinning also moves the "
+              "shoulder's surface when it raises an arm, and the fit has no elbow or hip joint, so the measurements "
+              "whose paths cross those regions (across the back, the sleeves, the thigh, the crotch) carry the "
+              "difference. *Uncertainty*: the calibration is one floor and one unseen term per measurement, shared "
+              "by every scan kind; a kind whose errors are smaller or larger than the pooled ones lands above or "
+              "below 95 %."]
+    lines += ["", "How the fit works: `jaxbody/inverse/fit.py`'s docstring. The scan is thinned evenly (a voxel "
+              "grid), stood up both ways, placed by a batched rigid search of the mean body (`jaxbody.inverse."
+              "placement`: 12 turns, 5 horizontal offsets), the three best distinct placements fitted briefly with "
+              "shape and the best kept, then an ICP loop of Optimistix Levenberg-Marquardt solves over pose, the 19 "
+              "features, the population's residual modes and each arm's rotation about its shoulder (a stiff "
+              "prior holds an arm the scan has no points of), and the body is conformed to the scan along its "
+              "normals before it is measured. The uncertainty is a Laplace posterior over the body (unseen parts "
+              "keep the population's spread) plus per-measurement floors; kappa and floors are fitted on other "
+              "held-out bodies than these (`--calibrate`).", "",
+              "These bodies are held out but drawn from the model's own population, whose shape space the "
+              "residual modes span almost entirely; a real scan lies partly outside it (docs/inverse_spring.md "
+              "fits the SPRING mean female, another body model). The figures are a best case for real scans."]
     (ROOT / "docs" / "inverse.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+def _goals(summary):
+    out = []
+    for sex, kind, mae, p95, cover, sec, ok, n in summary:
+        goal = 2.0 if kind == "whole" else 8.0
+        if mae is None:
+            out.append(f"- {sex}, {kind}: **no body fitted** (0/{n}): goal missed.")
+            continue
+        misses = []
+        if mae > goal:
+            misses.append(f"length MAE {mae:.2f} mm over the {goal:g} mm goal by {mae - goal:.2f}")
+        if p95 > 30:
+            misses.append(f"vertex p95 {p95:.1f} mm over 30")
+        if not 90 <= cover <= 98:
+            misses.append(f"{cover:.0f} % within 2 std, outside 90-98")
+        if sec > 5:
+            misses.append(f"{sec:.1f} s a fit, over 5")
+        if ok < n:
+            misses.append(f"{n - ok} of {n} scans refused or not fitted")
+        out.append(f"- {sex}, {kind}: " + ("all goals met" if not misses else "**missed**: " + "; ".join(misses))
+                   + f" (length MAE {mae:.2f} mm, p95 {p95:.1f} mm, {cover:.0f} % within 2 std, {sec:.1f} s).")
+    return out
 
 
 if __name__ == "__main__":

@@ -105,12 +105,15 @@ def _write_json(path: Path, value) -> None:
 
 def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, scale: float) -> dict:
     """One scan: fitted, its measurements (JSON) and completed body (OBJ) written. Errors are returned."""
-    from jaxbody.data.mesh_io import read_points, write_mesh
+    from jaxbody.compilation_cache import enable
+    from jaxbody.data.mesh_io import read_scan, write_mesh
     from jaxbody.inverse.fit import fit_scan
 
+    enable()  # each Ray worker compiles the fit once, then every worker reads it from disk
     t0 = time.perf_counter()
     try:
-        fit = fit_scan(_model(model_path, sex), read_points(scan) * scale, method=method)
+        points, faces = read_scan(scan)
+        fit = fit_scan(_model(model_path, sex), points * scale, method=method, faces=faces)
         stem = Path(scan).stem
         write_mesh(Path(out_dir) / f"{stem}.obj", fit.vertices, fit.faces)
         _write_json(Path(out_dir) / f"{stem}.json", {

@@ -190,7 +190,7 @@ def _register_online(sub):
 def _cmd_fit_scan(args) -> int:
     import numpy as np
 
-    from jaxbody.data.mesh_io import read_points, write_mesh
+    from jaxbody.data.mesh_io import read_scan, write_mesh
     from jaxbody.inverse.fit import fit_scan
     from jaxbody.model.file import load_model
 
@@ -201,9 +201,10 @@ def _cmd_fit_scan(args) -> int:
             args.scan, args.out_dir, model, sex=args.sex, method=args.method, address=args.address,
             workers=args.workers, scale=UNITS[args.scan_units]))
     _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
-    points = read_points(args.scan) * UNITS[args.scan_units]
+    points, faces = read_scan(args.scan)
     model = load_model(args.model, sex=args.sex)
-    fit = fit_scan(model, points, method=args.method, conform_surface=not args.no_conform)
+    fit = fit_scan(model, points * UNITS[args.scan_units], method=args.method, conform_surface=not args.no_conform,
+                   faces=faces)
     if args.output:
         write_mesh(args.output, fit.vertices, fit.faces)
     out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
@@ -277,9 +278,11 @@ _EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, _
 
 
 def main(argv: list[str] | None = None) -> int:
+    from jaxbody.compilation_cache import enable
     from jaxbody.inverse.scan import ScanError
 
     args = build_parser().parse_args(argv)
+    enable()
     try:
         return args.func(args)
     except (ConvergenceError, ScanError) as e:

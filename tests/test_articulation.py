@@ -65,3 +65,22 @@ def test_arm_weights_errors(spring_mean):
     parts = np.where(np.arange(len(f)) % 2 == 0, 4, 5)  # arms everywhere, no torso
     with pytest.raises(ValueError, match="do not meet the torso"):
         arm_weights(f, parts, len(v))
+
+
+def test_unarticulate_undoes_a_turn_exactly_also_in_the_seam():
+    from jaxbody.deformation.articulation import articulate_about, unarticulate
+
+    rng = np.random.default_rng(0)
+    v = jnp.asarray(rng.normal(size=(400, 3)), jnp.float32)
+    shares = np.zeros((2, 400), np.float32)
+    shares[0, :150] = rng.uniform(0, 1, 150)  # blended shares, as in the shoulder seam
+    shares[1, 200:300] = 1.0
+    centres = jnp.asarray(rng.normal(size=(2, 3)), jnp.float32)
+    theta = jnp.asarray([[0.1, -0.4, 0.2], [0.0, 0.3, -0.1]], jnp.float32)
+    turned = articulate_about(v, jnp.asarray(shares), centres, theta)
+    back = unarticulate(turned, jnp.asarray(shares), centres, theta)
+    np.testing.assert_allclose(back, v, atol=2e-6)
+    # A plain turn by -theta does not undo the blended vertices (which is why it is solved).
+    naive = articulate_about(turned, jnp.asarray(shares), centres, -theta)
+    assert np.abs(np.asarray(naive) - np.asarray(v))[:150].max() > 1e-3
+    np.testing.assert_allclose(unarticulate(v, jnp.asarray(shares), centres, 0 * theta), v, atol=1e-7)

@@ -104,7 +104,7 @@ def test_fit_scan_reports_non_convergence(mini_model_path):
     from jaxbody.model.file import read_model
 
     with pytest.raises(ConvergenceError, match="fit_scan did not converge") as info:
-        fit_scan(read_model(mini_model_path), body_like_points(), rounds=3)
+        fit_scan(read_model(mini_model_path), body_like_points(), rounds=1)
     assert info.value.solve == "fit_scan" and info.value.residual > 0
 
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from jaxbody.data.atomic import atomic_write_bytes
 
-__all__ = ["read_mesh", "read_obj", "read_points", "write_mesh", "mesh_bytes", "MESH_FORMATS", "MAX_FILE_BYTES",
-           "MAX_SCAN_POINTS"]
+__all__ = ["read_mesh", "read_obj", "read_points", "read_scan", "write_mesh", "mesh_bytes", "MESH_FORMATS",
+           "MAX_FILE_BYTES", "MAX_SCAN_POINTS"]
 
 MESH_FORMATS = ("obj", "ply", "glb", "stl", "off")
 MAX_FILE_BYTES = 2 * 2**30  # a mesh or scan file jaxbody reads (a 10-million-point binary PLY is 120 MB)
@@ -142,6 +142,28 @@ def read_points(path: str | Path) -> np.ndarray:
         raise ValueError(f"{path} has {len(points)} points, more than {MAX_SCAN_POINTS}: downsample it first "
                          "(for example a voxel grid of 5 mm)")
     return points
+
+
+def read_scan(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """A scan file's points (N, 3) and, for a mesh with triangles, its faces (F, 3); else None.
+
+    A partial mesh is better fitted by its surface than by its vertices (which
+    crowd where the mesh is fine): ``fit_scan(..., faces=faces)`` samples it.
+    Raises ValueError as :func:`read_points` does.
+    """
+    import trimesh
+
+    points = read_points(path)
+    if Path(path).suffix.lower() == ".xyz":
+        return points, None
+    loaded = _trimesh_load(Path(path), "scan")
+    if isinstance(loaded, trimesh.Scene):
+        loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
+    faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    vertices = np.asarray(getattr(loaded, "vertices", points), np.float64).reshape(-1, 3)
+    if len(faces) == 0:
+        return points, None
+    return vertices, faces
 
 
 def read_obj_points(path: Path) -> np.ndarray:

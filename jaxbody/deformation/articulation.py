@@ -22,7 +22,8 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import laplacian
 
-__all__ = ["arm_weights", "articulate", "articulate_about", "rotation_matrix", "ARM_PARTS", "TORSO_PART"]
+__all__ = ["arm_weights", "articulate", "articulate_about", "unarticulate", "rotation_matrix", "ARM_PARTS",
+           "TORSO_PART"]
 
 # Facet part indices (jaxbody.training.body_parts: 4 + 2 k + side): upper arm, forearm, hand per side.
 ARM_PARTS = ((4, 6, 8), (5, 7, 9))
@@ -97,3 +98,21 @@ def articulate_about(
         turned = (vertices - centres[s]) @ rotation_matrix(theta[s]).T + centres[s]
         out = out + shares[s][:, None] * (turned - vertices)
     return out
+
+
+def unarticulate(
+    vertices: Float[Array, "V 3"], shares: Float[Array, "2 V"], centres: Float[Array, "2 3"],
+    theta: Float[Array, "2 3"],
+) -> Float[Array, "V 3"]:
+    """The inverse of :func:`articulate_about`: the body with its arms turned back to the training pose.
+
+    Turning maps v to v + sum_s a_s (R_s - I)(v - c_s), an affine map per vertex,
+    so each vertex is solved back exactly (also in the blended shoulder seam,
+    where a plain turn by -theta would not undo it): M v = v' + sum_s a_s
+    (R_s - I) c_s with M = I + sum_s a_s (R_s - I).
+    """
+    eye = jnp.eye(3)
+    turns = [rotation_matrix(theta[s]) - eye for s in range(2)]
+    m = eye + sum(shares[s][:, None, None] * turns[s] for s in range(2))
+    rhs = vertices + sum(shares[s][:, None] * (turns[s] @ centres[s]) for s in range(2))
+    return jnp.linalg.solve(m, rhs[..., None])[..., 0]

@@ -40,8 +40,13 @@ __all__ = ["conform", "MAX_RESIDUAL"]
 
 MAX_OFFSET = 0.01  # metres: farther points are other parts of the body, or outliers
 SMOOTHNESS = 4.0  # lam, in units of one scan point's weight
-ROUNDS = 2
+ROUNDS = 1
+PAD = 4096
 MAX_RESIDUAL = 1e-6  # the true relative residual each float64 CG solve must reach
+
+
+def _pad(a, size):
+    return np.concatenate([a, np.zeros((size - len(a), *a.shape[1:]), a.dtype)])
 
 
 def _incident_faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -116,14 +121,17 @@ def conform(
     active: np.ndarray | None = None,
     smoothness: float | None = None,
     maxiter: int = 5000,
+    pad_to: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Move the body (metres) onto the scan points (metres, same frame) along its normals.
 
     ``active`` (V,) bool marks the vertices whose faces the scan points may lie
     on (default: the mesh's largest connected part, so that parts inside the
     body, such as a model's eyes, never pair); the others only follow the
-    smooth field. Returns the moved vertices and the (N,) bool mask of the scan
-    points that were used (within MAX_OFFSET of the body's surface).
+    smooth field. ``pad_to``: the solve is padded with zero-weight points to
+    at least this many (one compilation for scans of about that size).
+    Returns the moved vertices and the (N,) bool mask of the scan points that
+    were used (within MAX_OFFSET of the body's surface).
 
     Raises:
         ConvergenceError: a CG solve (float64, at most maxiter iterations) did
@@ -148,9 +156,11 @@ def conform(
             used = np.abs(offset) < MAX_OFFSET
             corners = faces[face]  # (N, 3)
             coef = bary * np.einsum("nk,nck->nc", fn, n[corners])
-            s, residual = _solve_points(edges, jnp.asarray(corners), jnp.asarray(coef), jnp.asarray(offset),
-                                        jnp.asarray(used, jnp.float64), jnp.float64(smoothness), jnp.int32(maxiter),
-                                        len(v))
+            # Padded with zero-weight points to a multiple of PAD: one compilation for most scans.
+            size = -(-max(len(points), pad_to) // PAD) * PAD
+            s, residual = _solve_points(edges, jnp.asarray(_pad(corners, size)), jnp.asarray(_pad(coef, size)),
+                                        jnp.asarray(_pad(offset, size)), jnp.asarray(_pad(used, size), jnp.float64),
+                                        jnp.float64(smoothness), jnp.int32(maxiter), len(v))
             if not float(residual) <= MAX_RESIDUAL:
                 raise ConvergenceError("conform", float(residual), MAX_RESIDUAL, f"float64 CG, {maxiter} iterations")
             v = v + np.asarray(s)[:, None] * n

@@ -18,6 +18,10 @@ box gets a body too (a 2 m, 128 kg one for an icosphere scaled to 0.4 x 0.3 x
   on the SPRING mean, 25 to 54 on the shapes above.
 
 The figures are from the runs written up in ``docs/reliability.md``.
+
+Separately, :func:`check_seen` refuses a scan that shows too little of the
+fitted body (below MIN_SEEN of its surface) to place it: a strip of one
+side is fitted as a wrong body as often as a right one (``docs/inverse.md``).
 """
 
 from __future__ import annotations
@@ -28,10 +32,34 @@ from scipy.spatial import Delaunay, cKDTree
 from jaxbody.inverse.scan import ScanError
 from jaxbody.online.plausibility import REFUSE_DISTANCE, distance
 
-__all__ = ["check_is_body", "gap_share", "GAP_DISTANCE", "MAX_GAP_SHARE"]
+__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "GAP_DISTANCE", "MAX_GAP_SHARE", "MIN_SEEN"]
 
 GAP_DISTANCE = 0.03  # m
 MAX_GAP_SHARE = 0.025
+SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
+# A strip of one side holding 12.5 % of the surface is fitted into wrong minima even from the
+# true turn (docs/inverse.md); a single depth view sees 35-50 %. Below this the fit refuses.
+MIN_SEEN = 0.2
+
+
+def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
+    """The share of the body's surface area (vertices (V, 3), faces (F, 3)) within SEEN_DISTANCE of the points."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    weight = np.bincount(f.ravel(), weights=np.repeat(area / 3, 3), minlength=len(v))
+    near = cKDTree(np.asarray(points, np.float64)).query(v, distance_upper_bound=SEEN_DISTANCE)[0] < SEEN_DISTANCE
+    return float(weight[near].sum() / weight.sum())
+
+
+def check_seen(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
+    """Refuse (ScanError) a scan that shows too little of the fitted body to place it; returns the share seen."""
+    share = seen_share(vertices, faces, points)
+    if share < MIN_SEEN:
+        raise ScanError(f"the scan shows only {100 * share:.0f} % of the body's surface, too little to place "
+                        f"and measure it reliably (at least {100 * MIN_SEEN:.0f} %): scan more of the person, for "
+                        "example one whole side from the front or the back")
+    return share
 
 
 def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
@@ -48,7 +76,7 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
     share = gap_share(points, vertices)
     if share > MAX_GAP_SHARE:
         raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
-                        f"gaps of the closest body (inside its outline, over {100 * GAP_DISTANCE:.0f} mm from its "
+                        f"gaps of the closest body (inside its outline, over {1000 * GAP_DISTANCE:.0f} mm from its "
                         "surface; a body's scan has none there): is it a person, standing, in close-fitting "
                         "clothes?")
     raw = np.asarray(x, np.float64) * np.asarray(model.feature_std) + np.asarray(model.feature_mean)

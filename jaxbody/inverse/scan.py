@@ -13,7 +13,7 @@ import numpy as np
 
 from jaxbody.data.mesh_io import MAX_SCAN_POINTS
 
-__all__ = ["ScanError", "check_scan", "even_subsample", "upright_rotations", "UPRIGHT_ANGLE"]
+__all__ = ["ScanError", "check_scan", "even_subsample", "surface_points", "upright_rotations", "UPRIGHT_ANGLE"]
 
 UPRIGHT_ANGLE = 30.0  # degrees: a scan whose longest axis is this close to z keeps its own vertical
 
@@ -67,7 +67,9 @@ def even_subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.n
     lo, hi = 1e-4, float(np.max(p.max(0) - p.min(0)))
     for _ in range(30):
         h = np.sqrt(lo * hi)
-        _, first = np.unique(np.floor((p - p.min(0)) / h).astype(np.int64), axis=0, return_index=True)
+        cell = np.floor((p - p.min(0)) / h).astype(np.int64)
+        span = cell.max(0) + 1
+        _, first = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2], return_index=True)
         if len(first) > n:
             lo = h
         else:
@@ -75,6 +77,30 @@ def even_subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.n
         if abs(len(first) - n) <= 0.05 * n:
             break
     return p[np.sort(first)]
+
+
+def surface_points(vertices: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator,
+                   *, return_faces: bool = False):
+    """(n, 3) points uniform over a mesh's area (and, with return_faces, the (n,) face of each).
+
+    Raises ScanError for faces that do not index the vertices or span no area.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces)
+    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
+        raise ScanError(f"scan faces must be an (F, 3) integer array, got {f.dtype} {f.shape}")
+    if len(f) == 0 or f.min() < 0 or f.max() >= len(v):
+        raise ScanError(f"scan faces must index its {len(v)} vertices (0 to {len(v) - 1}); got "
+                        f"{'no faces' if len(f) == 0 else f'indices {f.min()} to {f.max()}'}")
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    if not area.sum() > 0:
+        raise ScanError("the scan's faces span no area: pass the points alone")
+    face = rng.choice(len(f), size=n, p=area / area.sum())
+    r1, r2 = rng.uniform(size=(2, n, 1))
+    s = np.sqrt(r1)
+    pts = (1 - s) * a[face] + s * (1 - r2) * b[face] + s * r2 * c[face]
+    return (pts, face) if return_faces else pts
 
 
 def upright_rotations(points: np.ndarray) -> list[np.ndarray]:

@@ -1,14 +1,36 @@
-"""How sure the inverse fit is of each measurement: the Gauss-Newton covariance, propagated.
+"""How sure the inverse fit is of each measurement: a posterior over the body, and the model's own mismatch.
 
-The covariance of the fitted features and residual modes is sigma^2 (J^T J +
-prior)^-1 at the fit (J the Jacobian of the point-to-plane residuals, sigma^2
-their variance, the prior the fit's own), pushed through the Jacobian of the
-19 measurements. It counts the scan's noise given the pairing, not the
-model's own mismatch: read it as a lower bound.
+Two variances are added per measurement:
+
+1. The scan's: the Laplace posterior of the fitted features and residual
+   modes theta = (x, z),
+
+       cov = (J^T J / (kappa sigma^2) + P)^-1,
+
+   J the Jacobian of the point-to-plane residuals at the fit, sigma^2 their
+   variance, P the population prior's precision in population units (x^T C^-1
+   x + ||z||^2). kappa > 1 because neighbouring residuals are not independent
+   (a shape error moves a whole patch of them together). Where the scan has no
+   points J has no rows, so there the posterior is the population's own
+   spread: a part the scan does not show is as uncertain as people vary. The
+   covariance is pushed through the Jacobian of the 19 measurements.
+2. The model's own mismatch: a floor (what the fit gets wrong even where the
+   body is seen: the shape space, the conforming, the measurement paths on a
+   noisy surface) plus, per measurement, a term in the share of its path the
+   scan does not show (``unseen``, :func:`unseen_shares`): there the fitted
+   body is the population's guess, not the person.
+
+kappa, the floors and the unseen terms are fitted on held-out bodies (other
+than those the evaluation uses) by ``benchmarks/inverse_fit.py --calibrate``,
+which writes ``jaxbody/inverse/calibration.npz`` (per sex); without an entry
+for the sex they are 1, 0 and 0, and the figure is a lower bound.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,26 +38,91 @@ import numpy as np
 from jaxbody.inverse.body import body
 from jaxbody.measurements.measure import measure
 
-__all__ = ["measurement_uncertainty"]
+__all__ = ["posterior_terms", "measurement_std", "unseen_shares", "calibration", "CALIBRATION_FILE"]
+
+PAD = 64
+SEEN_DISTANCE = 0.015  # m: a path point with a scan point this close is seen
+CALIBRATION_FILE = Path(__file__).with_name("calibration.npz")
 
 
-def measurement_uncertainty(model, method, x, z, arms, whitening, q, idx, normals, plane, prior_weight):
-    """One std per measurement from the Gauss-Newton covariance of (x, z) at the fit (arms held as fitted)."""
-    idx, normals, q = jnp.asarray(idx), jnp.asarray(normals, jnp.float32), jnp.asarray(q, jnp.float32)
-    theta = jnp.concatenate([jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32)])
+def calibration(sex: str) -> tuple[float, np.ndarray, np.ndarray]:
+    """(kappa, floors (19,), unseen terms (19,), mm / kg) shipped for the sex; (1, zeros, zeros) without."""
+    if CALIBRATION_FILE.exists():
+        with np.load(CALIBRATION_FILE) as f:
+            if f"kappa_{sex}" in f:
+                return (float(f[f"kappa_{sex}"]), np.asarray(f[f"floor_{sex}"], np.float64),
+                        np.asarray(f[f"unseen_{sex}"], np.float64))
+    return 1.0, np.zeros(19), np.zeros(19)
+
+
+def measurement_std(terms: tuple, kappa: float, floor: np.ndarray, unseen_term: np.ndarray) -> np.ndarray:
+    """(19,) one std per measurement from :func:`posterior_terms`' terms and a calibration."""
+    data, prior, dm, unseen = terms
+    cov = np.linalg.inv(data / kappa + prior)
+    return np.sqrt(np.maximum(np.einsum("mi,ij,mj->m", dm, cov, dm), 0.0) + np.asarray(floor) ** 2
+                   + (np.asarray(unseen_term) * unseen) ** 2)
+
+
+def unseen_shares(definition, vertices: np.ndarray, points: np.ndarray, body_seen: float) -> np.ndarray:
+    """(19,) the share of each measurement's path points (on the fitted body, metres) with no scan point near.
+
+    The weight (a volume) and any measurement without path points take the
+    body's unseen surface share, 1 - body_seen.
+    """
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(vertices, np.float64)
+    pv, pw = np.asarray(definition.point_vertices), np.asarray(definition.point_weights)
+    where = np.einsum("pk,pkj->pj", pw, v[pv])
+    far = cKDTree(np.asarray(points, np.float64)).query(where, distance_upper_bound=SEEN_DISTANCE)[0] >= SEEN_DISTANCE
+    which = np.asarray(definition.point_measurement)
+    counts = np.bincount(which, minlength=19)
+    share = np.bincount(which, weights=far.astype(np.float64), minlength=19) / np.maximum(counts, 1)
+    share[counts == 0] = 1.0 - body_seen
+    share[0] = 1.0 - body_seen
+    return share
+
+
+def posterior_terms(model, method, x, z, arms, whitening, q, idx, normals, plane, unseen, pad_to=0):
+    """(J^T J / sigma^2, P, dm, unseen): the uncertainty's ingredients at the fit (arms held as fitted).
+
+    q (n, 3) the inlier scan points in the model frame, idx their paired
+    vertices, normals there, plane their point-to-plane distances (metres);
+    ``pad_to``: padded with zero-weight points to at least this many (one
+    compilation per size); unseen (19,) from :func:`unseen_shares`.
+    """
+    size = -(-max(len(idx), pad_to) // PAD) * PAD
+    live = np.zeros(size, np.float32)
+    live[: len(idx)] = 1.0
+    j, dm = _jacobians(model, method, jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32),
+                       jnp.asarray(arms, jnp.float32), jnp.asarray(_pad(q, size), jnp.float32),
+                       jnp.asarray(_pad(idx, size)), jnp.asarray(_pad(normals, size), jnp.float32), jnp.asarray(live))
+    j, dm = np.asarray(j, np.float64), np.asarray(dm, np.float64)
     d = len(x)
+    dof = max(len(plane) - j.shape[1], 1)
+    sigma2 = max(float(np.sum(np.asarray(plane, np.float64) ** 2) / dof), 1e-12)
+    prior = np.eye(j.shape[1])
+    prior[:d, :d] = whitening.T @ whitening
+    return j.T @ j / sigma2, prior, dm, np.asarray(unseen, np.float64)
+
+
+def _pad(a, size):
+    a = np.asarray(a)
+    return np.concatenate([a, np.zeros((size - len(a), *a.shape[1:]), a.dtype)])
+
+
+@eqx.filter_jit
+def _jacobians(model, method, x, z, arms, q, idx, normals, live):
+    """The point-to-plane residuals' and the 19 measurements' Jacobians in theta = (x, z)."""
+    theta = jnp.concatenate([x, z])
+    d = x.shape[0]
 
     def body_of(th):
-        return body(model, method, th[:d], th[d:], jnp.asarray(arms, jnp.float32))
+        return body(model, method, th[:d], th[d:], arms)
 
     def resid(th):
-        return jnp.sum((q - body_of(th)[idx]) * normals, axis=1)
+        return live * jnp.sum((q - body_of(th)[idx]) * normals, axis=1)
 
-    j = np.asarray(jax.jacfwd(resid)(theta), np.float64)
-    dof = max(len(plane) - len(theta), 1)
-    sigma2 = float(np.sum(np.asarray(plane, np.float64) ** 2) / dof)
-    prior = np.eye(len(theta))
-    prior[:d, :d] = whitening.T @ whitening  # the fit's own prior: x^T C^-1 x + ||z||^2
-    cov = sigma2 * np.linalg.inv(j.T @ j + prior_weight**2 * prior)
-    dm = np.asarray(jax.jacfwd(lambda th: measure(model.definition, body_of(th)))(theta), np.float64)
-    return np.sqrt(np.maximum(np.diag(dm @ cov @ dm.T), 0.0))
+    # The measurements are taken with the arms turned back to the training pose (see fit_scan).
+    standing = lambda th: measure(model.definition, body(model, method, th[:d], th[d:]))  # noqa: E731
+    return jax.jacfwd(resid)(theta), jax.jacfwd(standing)(theta)

@@ -1,0 +1,34 @@
+"""JAX's persistent compilation cache for jaxbody's processes: the command line and batch workers.
+
+A fit compiles its solves once per process (about 15 s on a 2-core CPU,
+three times a fit's own time); a batch worker or a second ``jaxbody
+fit-scan`` then reads them from disk instead. The cache lives beside the
+models (``~/.cache/jaxbody/jax``, or under the JAXBODY_CACHE variable);
+JAXBODY_COMPILATION_CACHE=0 turns it off. A library user keeps JAX's own
+setting: only the entry points call :func:`enable`.
+"""
+
+from __future__ import annotations
+
+import os
+
+__all__ = ["enable"]
+
+MIN_COMPILE_SECONDS = 0.5  # smaller compilations are not worth a file
+
+
+def enable() -> None:
+    """Point JAX's persistent compilation cache at jaxbody's cache folder (once per process)."""
+    import jax
+
+    from jaxbody.model.file import cache_dir
+
+    if os.environ.get("JAXBODY_COMPILATION_CACHE", "1") == "0" or jax.config.jax_compilation_cache_dir:
+        return
+    folder = cache_dir() / "jax"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home: compile every time, as without the cache
+        return
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)

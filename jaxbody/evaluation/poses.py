@@ -1,0 +1,60 @@
+"""Bodies in other poses than the training A-pose, posed by Anny's own skeleton, for the inverse mode's evaluation.
+
+The models are trained on Anny bodies in its rest pose; a person in a scanner
+holds their arms higher or lower, bends an elbow, stands with the feet apart.
+Each pose of :data:`POSES` turns bones of Anny's skeleton (a delta rotation
+about a world axis at the bone's head: 0 x, 1 y, 2 z, degrees) and skins the
+body with Anny's weights. The fit can turn each arm rigidly about its
+shoulder (:mod:`jaxbody.deformation.articulation`), so a raised arm is in its
+reach; a bent elbow or spread legs are not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["POSES", "posed_bodies"]
+
+# Left side first; the left arm and leg lie at +x. Signs chosen on a rendered body: a negative
+# turn about y raises the left arm outward, a negative turn about x bends the elbow forward.
+POSES: dict[str, dict[str, tuple[int, float]]] = {
+    "arms raised 20 deg": {"upperarm01.L": (1, -20.0), "upperarm01.R": (1, 20.0)},
+    "elbows bent 30 deg": {"lowerarm01.L": (0, -30.0), "lowerarm01.R": (0, -30.0)},
+    "legs apart 8 deg": {"upperleg01.L": (1, -8.0), "upperleg01.R": (1, 8.0)},
+}
+
+
+def _turn(axis: int, degrees: float, n: int):
+    import torch
+
+    a = np.radians(degrees)
+    x, y, z = np.eye(3)[axis]
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    t = np.eye(4)
+    t[:3, :3] = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k)
+    return torch.as_tensor(np.repeat(t[None], n, axis=0))
+
+
+def posed_bodies(parameters: np.ndarray, pose: str) -> np.ndarray:
+    """(n, V, 3) float64 metres: the Anny bodies of ``parameters`` (n, P), phenotype then local changes
+    (a dataset's ``parameters``), in ``pose``, standing on the floor as the datasets' bodies do."""
+    import torch
+
+    from jaxbody.data.mesh_graph import place_on_floor
+    from jaxbody.data.synth import LOCAL_CHANGES, PHENOTYPES, anny_model
+
+    if pose not in POSES:
+        raise ValueError(f"unknown pose {pose!r}; choose one of {', '.join(POSES)}")
+    p = np.asarray(parameters, np.float64)
+    if p.ndim != 2 or p.shape[1] != len(PHENOTYPES) + len(LOCAL_CHANGES):
+        raise ValueError(f"parameters must be (n, {len(PHENOTYPES) + len(LOCAL_CHANGES)}), got {p.shape}")
+    model = anny_model()
+    with torch.no_grad():
+        out = model(
+            pose_parameters={bone: _turn(axis, deg, len(p)).to(model.dtype)
+                             for bone, (axis, deg) in POSES[pose].items()},
+            phenotype_kwargs={k: torch.as_tensor(p[:, i], dtype=model.dtype) for i, k in enumerate(PHENOTYPES)},
+            local_changes_kwargs={k: torch.as_tensor(p[:, len(PHENOTYPES) + i], dtype=model.dtype)
+                                  for i, k in enumerate(LOCAL_CHANGES)},
+        )
+    return np.asarray(place_on_floor(out["vertices"].cpu().numpy()), np.float64)

@@ -1,0 +1,143 @@
+"""The inverse fit's residual, with its Jacobian in closed form.
+
+For fixed pairs (scan point p_i with body vertex j_i, normal n_i, robust
+weight u_i) the residual of y = (w, t, x, z, theta) is
+
+    d_i = R(w) p_i + t - a_i(s, theta),   s = (x, z)
+    r   = [u_i n_i . d_i ;  0.1 u_i d_i ;  priors]
+
+with a_i the articulated body (:mod:`jaxbody.deformation.articulation`) at
+vertex j_i. The body is affine in s and, given theta, so is the articulation,
+so the Jacobian in s is the paired rows of the body's map turned by each arm's
+rotation: one small einsum. Forward-mode differentiation through the body
+would push all ~95 tangents through the (83, P, 3) map instead, about ten
+times the cost of the whole Levenberg-Marquardt step it serves; a
+``jax.custom_jvp`` hands Optimistix the closed form. :func:`arm_pose_priors`
+sets each arm's rotation prior from what the scan shows of it.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from jaxbody.deformation.articulation import rotation_matrix
+
+__all__ = ["make_residuals", "arm_pose_priors", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR", "POINT_WEIGHT"]
+
+TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
+POSE_PRIOR = 0.02  # weight of each arm's rotation (radians) about its shoulder, where the scan shows the arm
+POINT_WEIGHT = 0.1  # of the point-to-point term beside the point-to-plane one (keeps sliding in check)
+ARM_NEAR = 0.1  # metres: a scan point paired with an arm vertex this close is the arm's
+ARM_SEEN = 0.3  # of the points an arm's area would get, below which its pose is not fitted
+UNSEEN_POSE_PRIOR = 2.0  # an arm's rotation prior where the scan does not show it: held at the training pose
+
+_d_rotation = jax.jacfwd(rotation_matrix)  # (3, 3, 3): d R_ij / d w_k
+
+
+def _basis(rows) -> tuple[Float[Array, "P 3 S"], Float[Array, "P 3"]]:
+    linear, offset, modes = rows
+    return jnp.concatenate([linear, modes], axis=0).transpose(1, 2, 0), offset
+
+
+def _value_and_jacobian(y, data):
+    w, t, x, z, theta = y
+    rows, shares, ring_rows, ring_weights, points, normals, weights, whitening, prior, pose_prior = data
+    basis, offset = _basis(rows)  # (P, 3, S)
+    ring_basis, ring_offset = _basis(ring_rows)
+    s = jnp.concatenate([x, z])
+    b = basis @ s + offset
+    centre_basis = jnp.einsum("kr,rjs->kjs", ring_weights, ring_basis)  # (2, 3, S)
+    centres = centre_basis @ s + ring_weights @ ring_offset  # (2, 3)
+    a, jac_s, jac_theta = b, basis, []
+    for k in range(2):
+        rot, d_rot = rotation_matrix(theta[k]), _d_rotation(theta[k])
+        u = b - centres[k]
+        h = shares[k][:, None]
+        a = a + h * (u @ rot.T + centres[k] - b)
+        turned = jnp.einsum("ij,pjs->pis", rot - jnp.eye(3), basis - centre_basis[k])
+        jac_s = jac_s + h[:, :, None] * turned
+        jac_theta.append(h[:, :, None] * jnp.einsum("ijm,pj->pim", d_rot, u))
+    rw, d_rw = rotation_matrix(w), _d_rotation(w)
+    d = points @ rw.T + t - a
+    n_points = points.shape[0]
+    jac_d = jnp.concatenate([jnp.einsum("ijm,pj->pim", d_rw, points), jnp.broadcast_to(jnp.eye(3), (n_points, 3, 3)),
+                             -jac_s, -jnp.concatenate(jac_theta, axis=2)], axis=2)  # (P, 3, 6 + S + 6)
+    plane = jnp.sum(d * normals, axis=1)
+    jac_plane = jnp.einsum("pi,pim->pm", normals, jac_d)
+    u_plane, u_point = weights[:n_points], weights[n_points:].reshape(n_points, 3)
+    n_s, n_x = s.shape[0], x.shape[0]
+    n_y = 6 + n_s + 6
+    prior_rows = jnp.zeros((n_s + 2 + 6, n_y))
+    prior_rows = prior_rows.at[:n_x, 6:6 + n_x].set(prior * whitening)
+    prior_rows = prior_rows.at[n_x:n_s, 6 + n_x:6 + n_s].set(prior * jnp.eye(n_s - n_x))
+    prior_rows = prior_rows.at[n_s:n_s + 2, :2].set(TILT_PRIOR * jnp.eye(2))
+    prior_rows = prior_rows.at[n_s + 2:, 6 + n_s:].set(jnp.diag(jnp.repeat(pose_prior, 3)))
+    value = jnp.concatenate([u_plane * plane, POINT_WEIGHT * (u_point * d).ravel(),
+                             prior * (whitening @ x), prior * z, TILT_PRIOR * w[:2],
+                             jnp.repeat(pose_prior, 3) * theta.ravel()])
+    jac = jnp.concatenate([u_plane[:, None] * jac_plane,
+                           POINT_WEIGHT * (u_point[:, :, None] * jac_d).reshape(3 * n_points, n_y), prior_rows])
+    return value, jac
+
+
+def _flat(y):
+    w, t, x, z, theta = y
+    return jnp.concatenate([w, t, x, z, theta.ravel()])
+
+
+@jax.custom_jvp
+def _residuals(y, data):
+    return _value_and_jacobian(y, data)[0]
+
+
+@_residuals.defjvp
+def _residuals_jvp(primals, tangents):
+    y, data = primals
+    dy, _ = tangents  # the pairing data are constants of each solve
+    value, jac = _value_and_jacobian(y, data)
+    return value, jac @ _flat(dy)
+
+
+def make_residuals(paired, points, normals, weights, whitening, prior, pose_prior):
+    """The residual function r(y, args) of one ICP round's pairing, for ``optimistix.least_squares``.
+
+    paired: :func:`jaxbody.inverse.body.paired`'s (rows, shares, ring rows, ring
+    weights); points (P, 3) metres in the model frame before the rigid motion;
+    normals (P, 3) of the paired vertices; weights (4P,) robust weights of the
+    plane then point rows; whitening (19, 19); prior the shape prior's weight;
+    pose_prior (2,) each arm's rotation prior weight.
+    """
+    rows, shares, ring_rows, ring_weights = paired
+    data = (rows, shares, ring_rows, ring_weights, points, normals, weights, whitening, prior, pose_prior)
+    data = jax.lax.stop_gradient(data)
+    return lambda y, _: _residuals(y, data)
+
+
+def arm_pose_priors(model, idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """(2,) each arm's rotation prior weight: POSE_PRIOR where the scan shows the arm, stiff where it does not.
+
+    idx (P,) the vertex each (evenly thinned) scan point is paired with, dist (P,)
+    its distance (metres).
+
+    An arm the scan has (almost) no points of cannot be posed from it, and a weak prior
+    lets it swing wherever the other terms push it; the fit then keeps it at the
+    population's pose instead. Seen: the scan points paired with the arm (within
+    ARM_NEAR, so an arm held at another angle than the body's still counts) are at
+    least ARM_SEEN of what the arm's share of the surface would get (the scan is
+    thinned evenly, so points go by area).
+    """
+    shares = np.asarray(model.arm_shares)
+    v = np.asarray(model.template, np.float64)
+    f = np.asarray(model.faces)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    vertex_area = np.bincount(f.ravel(), weights=np.repeat(area / 3, 3), minlength=len(v))
+    out = []
+    for k in range(2):
+        on_arm = shares[k] > 0.9
+        expected = len(idx) * vertex_area[on_arm].sum() / vertex_area.sum()
+        paired = np.sum(on_arm[idx] & (dist < ARM_NEAR))
+        out.append(POSE_PRIOR if paired >= ARM_SEEN * expected else UNSEEN_POSE_PRIOR)
+    return np.asarray(out)

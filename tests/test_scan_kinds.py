@@ -1,0 +1,273 @@
+"""Scan kinds (jaxbody.evaluation.scans), the fit's closed-form Jacobian, placement, arm prior and uncertainty."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from jaxbody.evaluation.scans import ANKLE, CHIN, KINDS, SMALL_SHARE, depth_view, scan_body
+from jaxbody.inverse.scan import ScanError, surface_points
+from jaxbody.inverse.uncertainty import calibration, measurement_std
+from jaxbody.measurements import MEASUREMENT_NAMES
+from tests.conftest import icosphere
+
+
+@pytest.fixture(scope="module")
+def body(mini_model):
+    from jaxbody.evaluation.experiments import test_split
+    from tests.conftest import quick_dataset
+
+    v = test_split(mini_model, quick_dataset("female")).vertices[0].astype(np.float64)
+    return mini_model, v
+
+
+def _unmoved(scan):
+    return (scan["points"] - scan["translation"]) @ scan["rotation"]  # R^T (p - t), row-wise
+
+
+def test_every_kind_crops_what_it_says(body):
+    model, v = body
+    faces, shares = np.asarray(model.faces), np.asarray(model.arm_shares)
+    rng = np.random.default_rng(0)
+    tree = cKDTree(v)
+    height = np.ptp(v[:, 2])
+    for kind in KINDS:
+        scan = scan_body(v, faces, kind, rng, arm_shares=shares, n=8000, noise_mm=0.0)
+        p = _unmoved(scan)
+        assert np.allclose(scan["rotation"] @ scan["rotation"].T, np.eye(3))
+        # Every point lies on the body (within a triangle's size of a vertex): the motion undoes exactly.
+        assert tree.query(p)[0].max() < 0.05, kind
+        if kind == "whole":
+            assert scan["share"] == 1.0 and len(p) == 8000
+        if kind == "back half removed":
+            middle = np.median(surface_points(v, faces, 20000, np.random.default_rng(1))[:, 1])
+            assert abs(scan["share"] - 0.5) < 0.01 and p[:, 1].max() < middle + 0.005  # the front (-y) half
+        if kind == "arms removed":
+            arm = v[shares.max(0) > 0.999]
+            assert cKDTree(p).query(arm)[0].min() > 0.005
+        if kind == "head and feet removed":
+            z = p[:, 2] - v[:, 2].min()
+            assert z.max() <= CHIN * height + 1e-9 and z.min() >= ANKLE * height - 1e-9
+        if kind in ("small share", "small share, mesh"):
+            assert abs(scan["share"] - SMALL_SHARE) < 0.03, (kind, scan["share"])
+        if kind == "small share, mesh":
+            assert scan["faces"].max() < len(p) and scan["faces"].min() >= 0
+        else:
+            assert scan["faces"] is None
+        if kind in ("single view", "two views"):
+            assert 0.15 < scan["share"] < (0.7 if kind == "single view" else 0.98)
+    with pytest.raises(ValueError, match="unknown scan kind 'laser'.*whole"):
+        scan_body(v, faces, "laser", rng, arm_shares=shares)
+
+
+def test_depth_view_sees_the_near_half_of_a_sphere():
+    v, f = icosphere(subdivisions=4, radius=0.3)
+    v = v + [0.0, 0.0, 1.0]
+    seen = depth_view(v, f, np.array([2.5, 0.0, 1.0]), np.random.default_rng(0), density=100_000)
+    assert seen[:, 0].min() > -0.02  # nothing behind the sphere's silhouette
+    # A sphere seen from 2.5 m: the visible cap reaches within ~7 degrees of the silhouette.
+    assert seen[:, 0].max() > 0.29 and np.abs(seen[:, 1]).max() > 0.28
+    # One point per pixel: the near cap is sampled at about the pixel pitch, not the sample's density.
+    assert len(seen) < 0.5 * 100_000
+
+
+def test_surface_points_are_uniform_and_checked():
+    v, f = icosphere(subdivisions=3, radius=1.0)
+    v = v - [0.0, 0.0, 1.0]  # centred at the origin
+    p = surface_points(v, f, 20000, np.random.default_rng(1))
+    assert np.allclose(np.linalg.norm(p, axis=1), 1.0, atol=0.02)
+    assert np.abs(p.mean(0)).max() < 0.03  # no side favoured
+    with pytest.raises(ScanError, match="index its"):
+        surface_points(v, f + len(v), 10, np.random.default_rng(0))
+    with pytest.raises(ScanError, match="integer"):
+        surface_points(v, f.astype(float), 10, np.random.default_rng(0))
+    with pytest.raises(ScanError, match="no area"):
+        surface_points(np.zeros((3, 3)), np.array([[0, 1, 2]]), 10, np.random.default_rng(0))
+
+
+def _plain_residuals(paired, points, normals, weights, whitening, prior, pose_prior):
+    """The residual written directly (no closed form): what Optimistix would differentiate by itself."""
+    from jaxbody.deformation.articulation import articulate_about, rotation_matrix
+    from jaxbody.inverse.body import rows_body
+    from jaxbody.inverse.residual import POINT_WEIGHT, TILT_PRIOR
+
+    rows, shares, ring_rows, ring_weights = paired
+
+    def residuals(y):
+        w, t, x, z, theta = y
+        centres = ring_weights @ rows_body(ring_rows, x, z)
+        d = points @ rotation_matrix(w).T + t - articulate_about(rows_body(rows, x, z), shares, centres, theta)
+        r = weights * jnp.concatenate([jnp.sum(d * normals, axis=1), POINT_WEIGHT * d.ravel()])
+        return jnp.concatenate([r, prior * (whitening @ x), prior * z, TILT_PRIOR * w[:2],
+                                jnp.repeat(pose_prior, 3) * theta.ravel()])
+
+    return residuals
+
+
+def test_closed_form_jacobian_matches_autodiff(mini_model):
+    from jaxbody.inverse.body import paired, population_whitening, shoulder_rows
+    from jaxbody.inverse.residual import make_residuals
+
+    model = mini_model
+    rng = np.random.default_rng(3)
+    arm = np.flatnonzero(np.asarray(model.arm_shares).max(0) > 0.3)
+    idx = np.concatenate([rng.choice(model.n_vertices, 150), rng.choice(arm, 50)])  # arm vertices included
+    pair = paired(model, "rfe", idx, shoulder_rows(model, "rfe"))
+    points = jnp.asarray(rng.normal(size=(200, 3)) * 0.3, jnp.float32)
+    normals = rng.normal(size=(200, 3))
+    normals = jnp.asarray(normals / np.linalg.norm(normals, axis=1, keepdims=True), jnp.float32)
+    weights = jnp.asarray(rng.uniform(0.2, 1.0, 800), jnp.float32)
+    whitening = jnp.asarray(population_whitening(model), jnp.float32)
+    args = (pair, points, normals, weights, whitening, jnp.float32(0.03), jnp.asarray([0.02, 2.0], jnp.float32))
+    k = model.residual_modes.shape[0]
+    y = (jnp.asarray(rng.normal(size=3) * 0.3, jnp.float32), jnp.asarray(rng.normal(size=3), jnp.float32),
+         jnp.asarray(rng.normal(size=19), jnp.float32), jnp.asarray(rng.normal(size=k), jnp.float32),
+         jnp.asarray(rng.normal(size=(2, 3)) * 0.4, jnp.float32))
+    fast, plain = make_residuals(*args), _plain_residuals(*args)
+    np.testing.assert_allclose(fast(y, None), plain(y), atol=1e-5)
+    flat = lambda jac: np.concatenate([np.asarray(j).reshape(len(np.asarray(j)), -1) for j in jac], axis=1)  # noqa: E731
+    got, want = flat(jax.jacfwd(lambda y: fast(y, None))(y)), flat(jax.jacfwd(plain)(y))
+    np.testing.assert_allclose(got, want, atol=2e-5 * np.abs(want).max())
+
+
+def test_distinct_keeps_quarter_turns_apart():
+    from jaxbody.inverse.placement import distinct
+
+    def yaw(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+
+    starts = [(c, None, None, np.eye(3), yaw(a)) for c, a in [(1.0, 0.0), (1.1, 0.3), (1.2, np.pi), (1.3, 4.6),
+                                                                 (0.9, 3.0)]]
+    chosen = distinct(starts, 3)
+    # 1.1 is 17 degrees from 1.0, 1.2 is 8 from 0.9; 1.3 is 92 and 96 away from those two
+    assert [s[0] for s in chosen] == [0.9, 1.0, 1.3]
+
+
+def test_rigid_search_finds_a_known_turn(mini_model):
+    from jaxbody.inverse.body import body
+    from jaxbody.inverse.placement import rigid_starts
+
+    mean_v = np.asarray(body(mini_model, "rfe", jnp.zeros(19)), np.float64)
+    rng = np.random.default_rng(0)
+    pts = surface_points(mean_v, np.asarray(mini_model.faces), 300, rng)
+    a = 2.0  # the scan is the mean body turned by a about z and moved
+    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+    scan = pts @ r.T + [0.4, -0.2, 0.3]
+    best = min(rigid_starts(mean_v, np.asarray(mini_model.faces), scan, [np.eye(3)], 12, 320), key=lambda s: s[0])
+    np.testing.assert_allclose(best[4] @ r, np.eye(3), atol=0.05)  # the scan -> model rotation undoes r
+    assert best[0] < 1e-5
+
+
+def test_arm_prior_stiffens_where_the_scan_has_no_arm(body):
+    from jaxbody.inverse.fit import _pair
+    from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, arm_pose_priors
+
+    model, v = body
+    params = (jnp.zeros(3), jnp.zeros(3), jnp.asarray((np.zeros(19)), jnp.float32),
+              jnp.zeros(model.residual_modes.shape[0]), jnp.zeros((2, 3)))
+    arm = np.asarray(model.arm_shares)
+    whole = surface_points(v, np.asarray(model.faces), 3000, np.random.default_rng(0))
+
+    def priors(points):
+        idx, _, dist, _ = _pair(model, "rfe", params, points)
+        return arm_pose_priors(model, idx, dist)
+
+    np.testing.assert_allclose(priors(whole), [POSE_PRIOR, POSE_PRIOR])
+    no_left = whole[cKDTree(v[arm[0] > 0.5]).query(whole)[0] > 0.03]  # the left arm cut away
+    np.testing.assert_allclose(priors(no_left), [UNSEEN_POSE_PRIOR, POSE_PRIOR])
+
+
+def test_measurement_std_is_the_gaussian_posterior():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(40, 6))
+    data, prior, dm = a.T @ a, np.diag(rng.uniform(0.5, 2.0, 6)), rng.normal(size=(19, 6))
+    floor, term, unseen = rng.uniform(0, 2, 19), rng.uniform(0, 20, 19), rng.uniform(0, 1, 19)
+    zero = np.zeros(19)
+    for kappa in (1.0, 10.0):
+        want = np.sqrt(np.diag(dm @ np.linalg.inv(data / kappa + prior) @ dm.T) + floor**2 + (term * unseen) ** 2)
+        np.testing.assert_allclose(measurement_std((data, prior, dm, unseen), kappa, floor, term), want, rtol=1e-10)
+    # No data: the prior's spread (a part the scan does not show); more data, less uncertainty.
+    none = measurement_std((0 * data, prior, dm, unseen), 1.0, zero, zero)
+    np.testing.assert_allclose(none, np.sqrt(np.diag(dm @ np.linalg.inv(prior) @ dm.T)))
+    more = measurement_std((4 * data, prior, dm, unseen), 1.0, zero, zero)
+    assert np.all(more < measurement_std((data, prior, dm, unseen), 1.0, zero, zero))
+    kappa, floor, term = calibration("no such sex")
+    assert kappa == 1.0 and not floor.any() and not term.any()
+    for sex in ("female", "male"):  # shipped, from benchmarks/inverse_fit.py --calibrate
+        kappa, floor, term = calibration(sex)
+        assert kappa > 0 and floor.shape == term.shape == (19,) and np.all(floor >= 0) and np.all(term >= 0)
+        assert floor.any() and term.any()
+
+
+def test_unseen_shares_of_a_path(mini_model):
+    from jaxbody.inverse.uncertainty import unseen_shares
+
+    v = np.asarray(mini_model.template, np.float64)
+    d = mini_model.definition
+    where = np.einsum("pk,pkj->pj", np.asarray(d.point_weights), v[np.asarray(d.point_vertices)])
+    which = np.asarray(d.point_measurement)
+    chest = list(MEASUREMENT_NAMES).index("chest")
+    np.testing.assert_allclose(unseen_shares(d, v, where, 1.0)[1:], 0.0)  # every path point has a scan point
+    front = where[(which != chest) | (where[:, 1] < np.median(where[which == chest, 1]))]  # half the chest loop
+    shares = unseen_shares(d, v, front, 0.7)
+    assert 0.4 < shares[chest] < 0.6 and shares[0] == pytest.approx(0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["back half removed", "single view", "arms removed", "head and feet removed",
+                                  "small share, mesh"])
+def test_fit_each_scan_kind(body, kind):
+    from jaxbody.inverse.fit import fit_scan
+    from jaxbody.measurements.measure import measure
+
+    model, v = body
+    truth = np.asarray(measure(model.definition, jnp.asarray(v, jnp.float32)))
+    scan = scan_body(v, np.asarray(model.faces), kind, np.random.default_rng(1),
+                     arm_shares=np.asarray(model.arm_shares))
+    if kind == "small share, mesh":
+        # 12.5 % of one side does not pin the body down (docs/inverse.md): refused with the reason,
+        # through the mesh path (its faces sampled), never answered with a wrong body.
+        with pytest.raises(ScanError, match="shows only|not a body"):
+            fit_scan(model, scan["points"], faces=scan["faces"])
+        return
+    fit = fit_scan(model, scan["points"])
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    std = np.array([fit.uncertainty[k] for k in MEASUREMENT_NAMES])
+    assert np.abs(est - truth)[1:].mean() < 10.0, kind
+    moved = v @ scan["rotation"].T + scan["translation"]
+    assert np.percentile(np.linalg.norm(fit.vertices - moved, axis=1), 95) < 0.03
+    assert np.all(std > 0) and np.isfinite(std).all()
+
+
+def test_read_scan_keeps_a_meshs_faces(tmp_path):
+    import trimesh
+
+    from jaxbody.data.mesh_io import read_scan
+
+    v, f = icosphere(subdivisions=2, radius=0.5)
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "m.ply")
+    trimesh.PointCloud(v).export(tmp_path / "c.ply")
+    np.savetxt(tmp_path / "c.xyz", v)
+    points, faces = read_scan(tmp_path / "m.ply")
+    assert faces is not None and faces.shape == f.shape and faces.max() < len(points)
+    np.testing.assert_allclose(np.sort(np.linalg.norm(points[faces].mean(1), axis=1)),
+                               np.sort(np.linalg.norm(v[f].mean(1), axis=1)), atol=1e-6)
+    for cloud in ("c.ply", "c.xyz"):
+        points, faces = read_scan(tmp_path / cloud)
+        assert faces is None and points.shape == v.shape
+    with pytest.raises(ValueError, match="no points|could not be read"):
+        (tmp_path / "bad.ply").write_bytes(b"ply\nformat garbage\n")
+        read_scan(tmp_path / "bad.ply")
+
+
+def test_seen_share_of_half_a_sphere():
+    from jaxbody.inverse.is_body import MIN_SEEN, check_seen, seen_share
+
+    v, f = icosphere(subdivisions=4, radius=0.5)
+    pts = surface_points(v, f, 40000, np.random.default_rng(0))
+    assert seen_share(v, f, pts) > 0.99
+    assert abs(seen_share(v, f, pts[pts[:, 0] > 0]) - 0.5) < 0.03
+    assert check_seen(v, f, pts[pts[:, 0] > 0]) > MIN_SEEN
+    with pytest.raises(ScanError, match="shows only 1[0-9] % of the body's surface"):
+        check_seen(v, f, pts[pts[:, 0] > 0.35])
