@@ -13,8 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 from jaxtyping import Float, Int
 
-__all__ = ["edges", "largest_part", "laplacian", "vertex_normals", "floor_shift", "place_on_floor",
-           "closed_surface"]
+__all__ = ["edges", "largest_part", "laplacian", "vertex_normals", "face_areas", "vertex_areas", "floor_shift",
+           "place_on_floor", "closed_surface"]
 
 
 def _mesh(faces: np.ndarray, n_vertices: int):
@@ -62,6 +62,19 @@ def vertex_normals(vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F
     fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     n = np.stack([np.bincount(f.ravel(), weights=np.repeat(fn[:, k], 3), minlength=len(v)) for k in range(3)], 1)
     return n / (np.linalg.norm(n, axis=1, keepdims=True) + 1e-12)
+
+
+def face_areas(vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"]) -> Float[np.ndarray, " F"]:
+    """(F,) triangle areas (square metres for vertices in metres), float64 numpy."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+
+
+def vertex_areas(vertices: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"]) -> Float[np.ndarray, " V"]:
+    """(V,) each vertex's share of the surface: a third of the area of every face around it."""
+    f = np.asarray(faces, np.int64)
+    return np.bincount(f.ravel(), weights=np.repeat(face_areas(vertices, f) / 3, 3), minlength=len(vertices))
 
 
 def floor_shift(lo, hi):

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxbody.data.mesh_graph import face_areas
 from jaxbody.inverse.scan import surface_points
 
 __all__ = ["KINDS", "scan_body", "sample_surface", "depth_view", "SMALL_SHARE"]
@@ -134,7 +135,8 @@ def scan_body(v: np.ndarray, f: np.ndarray, kind: str, rng: np.random.Generator,
         remap = np.full(len(v), -1)
         remap[used] = np.arange(len(used))
         pts, faces = v[used], remap[f[keep]]
-        share = float(_areas(v, f)[keep].sum() / _areas(v, f).sum())
+        area = face_areas(v, f)
+        share = float(area[keep].sum() / area.sum())
     else:
         pts, face = sample_surface(v, f, n, rng)
         keep = _cut(pts, v, kind, arm_face, face, direction)
@@ -144,10 +146,6 @@ def scan_body(v: np.ndarray, f: np.ndarray, kind: str, rng: np.random.Generator,
     t = rng.normal(size=3) * 0.5
     pts = pts @ rot.T + t + rng.normal(size=pts.shape) * noise_mm / 1000
     return {"points": pts, "faces": faces, "rotation": rot, "translation": t, "share": share}
-
-
-def _areas(v, f):
-    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
 
 
 def _covered(dense: np.ndarray, pts: np.ndarray, radius: float = 0.01) -> float:

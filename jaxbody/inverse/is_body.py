@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.inverse.scan import ScanError
 from jaxbody.online.plausibility import REFUSE_DISTANCE, distance
 
@@ -45,9 +46,7 @@ MIN_SEEN = 0.2
 def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
     """The share of the body's surface area (vertices (V, 3), faces (F, 3)) within SEEN_DISTANCE of the points."""
     v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    weight = np.bincount(f.ravel(), weights=np.repeat(area / 3, 3), minlength=len(v))
+    weight = vertex_areas(v, faces)
     near = cKDTree(np.asarray(points, np.float64)).query(v, distance_upper_bound=SEEN_DISTANCE)[0] < SEEN_DISTANCE
     return float(weight[near].sum() / weight.sum())
 

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.deformation.articulation import rotation_matrix
 
 __all__ = ["make_residuals", "arm_pose_priors", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR", "POINT_WEIGHT"]
@@ -130,10 +131,7 @@ def arm_pose_priors(model, idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
     thinned evenly, so points go by area).
     """
     shares = np.asarray(model.arm_shares)
-    v = np.asarray(model.template, np.float64)
-    f = np.asarray(model.faces)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    vertex_area = np.bincount(f.ravel(), weights=np.repeat(area / 3, 3), minlength=len(v))
+    vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
     out = []
     for k in range(2):
         on_arm = shares[k] > 0.9
