@@ -1,14 +1,17 @@
-"""Are the calibrated bodies realistic? Self-intersections and local changes of the default population.
+"""Are the calibrated bodies realistic? Self-intersections, creases and local changes of the default population.
 
     python benchmarks/body_checks.py [--per-group 20]
 
 For each sex, from the calibrated population (Anny's closest body to each real
-person, `jaxbody/measurements/real_people.npz`): the heaviest bodies, the bodies
+person, `jaxbody/measurements/real_people.npz`): the heaviest bodies, those
+whose weight slider goes furthest past Anny's end (extrapolated), the bodies
 whose local changes go furthest (sum of |change|), and a seeded random draw,
 beside the same number drawn from the synthetic distribution (config source
 `anny`). Each body is tested for parts sunk into other parts with the
 generalized winding number (`jaxbody.data.intersection`, every 8th vertex,
-2 mm outside it along its normal). Writes docs/body_checks.md.
+2 mm outside it along its normal) and for creases (`jaxbody.data.creases`).
+Writes docs/body_checks.md and docs/heavy_bodies.png (the furthest
+extrapolated bodies of each sex, front and side, to look at).
 """
 
 from __future__ import annotations
@@ -24,8 +27,12 @@ STRIDE = 8
 
 
 def main():
+    from jaxbody.data.atomic import atomic_write_bytes
+    from jaxbody.data.creases import CREASE_LIMIT, crease_scores
     from jaxbody.data.intersection import sunk_vertices
-    from jaxbody.data.synth import anny_model, mean_body, synthesize, synthesize_parameters
+    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize, synthesize_parameters
+    from jaxbody.evaluation.figures import png
+    from jaxbody.evaluation.render import contact_sheet, render
     from jaxbody.measurements import load_definition
     from jaxbody.measurements.real_people import real_parameters
     from jaxbody.training.body_parts import PART_NAMES, anny_vertex_parts
@@ -43,15 +50,23 @@ def main():
              "sinks into another: the test takes the winding number of the closed body surface 2 mm outside every "
              f"{STRIDE}th vertex, along its normal (1: inside another part; `jaxbody.data.intersection`). Local "
              "changes are kept within Anny's range [-1, 1] by the fit (clipped), so none is blown up beyond what "
-             "Anny allows.", "",
+             "Anny allows. The weight slider may go past Anny's heaviest target (Anny extrapolates it linearly), "
+             "as far as the body stays smooth: the crease score (`jaxbody.data.creases`) counts, per 10 000 edges, "
+             "those folded over 30 degrees sharper than on Anny's mean body of the sex, and the calibration keeps "
+             f"every extrapolated body at or below {CREASE_LIMIT:.0f} (on women crease lines show from about 80; "
+             "Anny's own in-range bodies are in the rows below). `heavy_bodies.png` shows the furthest "
+             "extrapolated bodies.", "",
              "| sex | bodies | with a sunk vertex | sunk vertices per such body (median / max) | where (share of "
-             "sunk vertices) |", "|---|---|---|---|---|"]
+             "sunk vertices) | crease score (median / max) |", "|---|---|---|---|---|---|"]
+    anny_f = anny_faces()
+    pictures = []
     t0 = time.perf_counter()
     for sex in ("female", "male"):
         pheno, local, fitted = real_parameters(sex)
         rng = np.random.default_rng(0)
         groups = {
             "heaviest": np.argsort(-fitted[:, 0])[:k],
+            "weight slider furthest past Anny's end": np.argsort(-pheno[:, 3])[:k],
             "furthest local changes": np.argsort(-np.abs(local).sum(1))[:k],
             "random": rng.choice(len(pheno), k, replace=False),
         }
@@ -59,6 +74,10 @@ def main():
                 for g, r in groups.items()}
         sets["synthetic distribution, random"] = synthesize(sex, k, seed=77, progress=False).vertices
         sets["Anny's own average body (all sliders 0.5, no local change)"] = mean_body(sex)[None]
+        reference = mean_body(sex)
+        furthest = sets["calibrated, weight slider furthest past Anny's end"][:4]
+        pictures.append(contact_sheet([render(v, anny_f, height_px=360, azimuth_deg=a) for v in furthest
+                                       for a in (0, 90)]))
         for label, bodies in sets.items():
             sunk = np.stack([sunk_vertices(v, faces, stride=STRIDE) for v in bodies])
             counts = sunk.sum(1)
@@ -67,13 +86,32 @@ def main():
                 ((n, (sunk & (kind == n)).sum() / max(sunk.sum(), 1)) for n in set(kind)), key=lambda t: -t[1])
                 if share >= 0.05) or "-"
             med = f"{np.median(counts[hit]):.0f} / {counts.max()}" if hit.any() else "-"
-            lines.append(f"| {sex} | {label}: {len(bodies)} | {hit.sum()} | {med} | {where} |")
+            crease = crease_scores(bodies, anny_f, reference)
+            lines.append(f"| {sex} | {label}: {len(bodies)} | {hit.sum()} | {med} | {where} | "
+                         f"{np.median(crease):.1f} / {crease.max():.1f} |")
             print(lines[-1])
     lines += ["", f"Tested vertices per body: {len(np.unique(faces)[::STRIDE])} of {len(np.unique(faces))}; run time "
               f"{time.perf_counter() - t0:.0f} s. Read the rows against Anny's own average body: what it shows is "
               "in Anny's template itself (folds of the ears, lips and toes), not made by the calibration; a body "
               "the calibration deformed into itself shows more, or in other places (thighs pressed into each other, "
-              "an arm into the torso)."]
+              "an arm into the torso).", "",
+              "The heaviest bodies show a few more sunk vertices than Anny's average body, on the inner thighs and "
+              "the upper arms: a heavy body in A-pose presses its thighs together and its arms against the torso, "
+              "where a real body's soft tissue gives and a mesh passes into itself. Anny's skinning has no contact "
+              "model, so this is where its bodies are least real. Every extrapolated body stays within the crease "
+              "limit; the men's in-range bodies score higher than the women's (Anny's own male local changes fold the "
+              "skin more), which the limit does not touch.",
+              "",
+              "`heavy_bodies.png`: the four calibrated women, then the four men, whose weight slider goes furthest "
+              "past Anny's end, front and side.", ""]
+    for sex in ("female", "male"):
+        pheno = real_parameters(sex)[0]
+        lines.append(f"- {sex}: weight slider above Anny's end (1) for {(pheno[:, 3] > 1).mean():.1%} of the "
+                     f"calibrated bodies, at most {pheno[:, 3].max():.2f}.")
+    width = max(p.shape[1] for p in pictures)
+    sheet = np.concatenate([np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255)
+                            for p in pictures])  # women above, men below
+    atomic_write_bytes(ROOT / "docs" / "heavy_bodies.png", png(sheet))
     (ROOT / "docs" / "body_checks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

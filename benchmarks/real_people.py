@@ -42,8 +42,11 @@ INPUTS = {
 }
 GOAL_C = {"female": 8.3, "male": 8.8}  # the paper's own RFE length averages (mm)
 GOAL_B = 13.0
+B_COLUMNS = (2, 5, "5 exact", 19)
+EXACT_LABELS = {"local_all exact": "local, all 19, exact (ours)", "rfe exact": "RFE-local, exact (ours)"}
 SUBSETS = 3  # random subsets tried per person for the acceptance check
 RIDGES = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)
+K_SWEEP = (5, 9, 13, 17)
 VALIDATION_FRACTION = 0.2
 
 
@@ -53,6 +56,7 @@ def main():
     from jaxbody.measurements import LENGTH_NAMES, MEASUREMENT_NAMES, measure_batch
     from jaxbody.measurements.real_people import real_parameters, real_statistics
     from jaxbody.measurements.units import check_plausible
+    from jaxbody.online.exact import exact_vertices
     from jaxbody.online.imputer import Imputer
     from jaxbody.online.maps import DEFAULT_METHOD
     from jaxbody.online.reshape import reshape
@@ -97,22 +101,37 @@ def main():
         body = reshape(model, {k: people[:, idx[k]] for k in MEASUREMENT_NAMES}, method, impute=False)
         return np.abs(_table(body.measured) - people).mean(0)
 
-    # The ridge of the per-facet maps, chosen on a validation split of the training people only.
+    def protocol_c_exact(model, people, method):
+        # Exact mode, its best body kept where a full 19 cannot be met (throw=False): what the mesh measures.
+        return np.abs(np.asarray(exact_vertices(model, people, method, throw=False).measured) - people).mean(0)
+
+    def validation_scores(method, **overrides):
+        """Per sex, ``method``'s Table 2 length average on validation people (20 % of the training people,
+        never the held-out ones), the model trained on the other training people with ``overrides``."""
+        score = []
+        for sex in sexes:
+            tr, _ = split(len(tables[sex]), TEST_FRACTION, SEED)
+            fit_rows, val_rows = (tr[i] for i in split(len(tr), VALIDATION_FRACTION, SEED + 1))
+            m = train(real_population(sex, rows=fit_rows, progress=False), definition, parts,
+                      config={**DEFAULTS, **train_cfg, "test_fraction": 0.0, **overrides}, log=lambda *_: None)
+            score.append(protocol_c(m, tables[sex][val_rows], method)[lengths].mean())
+        return score
+
+    # The ridge of the per-facet maps, chosen on the validation people.
     selection = {}
     if args.ridge is None:
         for r in RIDGES:
-            score = []
-            for sex in sexes:
-                tr, _ = split(len(tables[sex]), TEST_FRACTION, SEED)
-                fit_rows, val_rows = (tr[i] for i in split(len(tr), VALIDATION_FRACTION, SEED + 1))
-                m = train(real_population(sex, rows=fit_rows, progress=False), definition, parts,
-                          config={**DEFAULTS, **train_cfg, "test_fraction": 0.0, "ridge": r}, log=lambda *_: None)
-                score.append(protocol_c(m, tables[sex][val_rows], DEFAULT_METHOD)[lengths].mean())
-            selection[r] = score
-            print("ridge", r, "validation length averages", np.round(score, 2))
+            selection[r] = validation_scores(DEFAULT_METHOD, ridge=r)
+            print("ridge", r, "validation length averages", np.round(selection[r], 2))
         ridge = min(selection, key=lambda r: np.mean(selection[r]))
     else:
         ridge = args.ridge
+    # How many measurements RFE keeps per facet, on the same validation people: reported, not chosen
+    # (more kept is more accurate and less local: docs/selector.md; the default keeps the config's k).
+    k_sweep = {}
+    for k in K_SWEEP:
+        k_sweep[k] = validation_scores("rfe", ridge=ridge, k=k)
+        print("k", k, "RFE-local validation length averages", np.round(k_sweep[k], 2))
     for sex in sexes:
         t0 = time.perf_counter()
         table = tables[sex]
@@ -166,21 +185,31 @@ def main():
                             for label, imp in imputers.items()}
         # (b) end to end with the real-statistics Imputer of the training rows
         model_real = _with_imputer(model, imputers["real statistics of the training rows only"])
-        b_rows = {}
+        b_rows, b_floor = {}, {}
         for k_in in (2, 5, 19):
             names = MEASUREMENT_NAMES if k_in == 19 else INPUTS[k_in]
             body = reshape(model_real, {k: real_test[:, idx[k]] for k in names}, impute=k_in != 19)
             b_rows[k_in] = np.abs(_table(body.measured) - real_test).mean(0)
+            if k_in != 19:  # a body that met the given and the imputed values exactly would still read this
+                q = np.full_like(real_test, np.nan)
+                q[:, [idx[k] for k in names]] = real_test[:, [idx[k] for k in names]]
+                filled = imputers["real statistics of the training rows only"].impute(q, check=False)
+                b_floor[k_in] = float(np.abs(filled - real_test)[:, lengths].mean())
+                met = exact_vertices(model_real, filled, DEFAULT_METHOD, meet=~np.isnan(q), throw=False)
+                b_rows[f"{k_in} exact"] = np.abs(np.asarray(met.measured) - real_test).mean(0)
         # (c) Table 2 protocol
         c_rows = {method: protocol_c(model_real, real_test, method) for method in ("local_all", "rfe", "spring",
                                                                                     "global")}
+        for method in ("local_all", "rfe"):
+            c_rows[f"{method} exact"] = protocol_c_exact(model_real, real_test, method)
         refit = np.abs(np.asarray(measure_batch(definition, ds.vertices)) - table[tr]).mean(0)
         summary[sex] = dict(refused=refused_all, bad_fill=bad_fill, queries=len(queries), n=len(table), a=a_rows,
-                            b=b_rows, c=c_rows, mean_z=mean_z, ratio=ratio, corr=corr_mad, local=local_all,
+                            b=b_rows, b_floor=b_floor, c=c_rows, mean_z=mean_z, ratio=ratio, corr=corr_mad,
+                            local=local_all,
                             refit=refit, seconds=time.perf_counter() - t0, n_test=len(te),
                             bias=(fitted_all - table).mean(0),
                             heavy=(fitted_all - table)[table[:, 0] >= np.percentile(table[:, 0], 80), 0].mean(),
-                            weight_bound=(pheno_all[:, 3] >= 0.999).mean())
+                            weight_past=(pheno_all[:, 3] > 1).mean(), weight_largest=pheno_all[:, 3].max())
         print(sex, "done", round(time.perf_counter() - t0), "s")
 
     if selection:
@@ -194,6 +223,13 @@ def main():
                 + (" (the same)." if ridge == train_cfg["ridge"] else ": **they differ**, set the config's."), ""]
     else:
         out += [f"Per-facet maps' ridge: {ridge:g} (given, not selected).", ""]
+    out += ["## How many measurements RFE keeps", "",
+            "RFE-local's Table 2 length average (mm) on the same validation people, per k (measurements kept per "
+            f"facet; the default config keeps {train_cfg['k']}, the paper's RFE a subset as here). Not chosen on "
+            "accuracy: the more a facet keeps, the closer RFE-local comes to no selection (`local_all`) and the "
+            "less local an edit stays (docs/selector.md).", "", "| k | " + " | ".join(sexes) + " |",
+            "|---|" + "---|" * len(sexes)]
+    out += [f"| {k} | " + " | ".join(f"{v:.2f}" for v in sc) + " |" for k, sc in k_sweep.items()] + [""]
     _write(out, summary, paper, paper_cols, idx, lengths, Path(args.out))
 
 
@@ -247,8 +283,14 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
             "the fit); " + ", ".join(
                 f"{sex}: {100 * (np.abs(s['local']) >= 0.999).mean():.1f} % of the local-change values sit at a "
                 f"bound, {100 * (np.abs(s['local']) >= 0.999).any(1).mean():.0f} % of the bodies have one"
-                for sex, s in summary.items()) + ". Self-intersections: `docs/body_checks.md` "
-            "(`python benchmarks/body_checks.py`).", "",
+                for sex, s in summary.items()) + ". Anny's weight slider is allowed past its heaviest target "
+            "(Anny extrapolates the blend linearly; without it 35 % of the women sat at the slider's end and the "
+            "heaviest fifth were fitted about 21 kg light), as far as the body stays smooth: every extrapolated "
+            "body has a crease score (`jaxbody.data.creases`) at most the limit, "
+            + ", ".join(f"{sex}: {100 * s['weight_past']:.0f} % of the bodies past the end, slider at most "
+                        f"{s['weight_largest']:.2f}" for sex, s in summary.items())
+            + ". Self-intersections and creases: `docs/body_checks.md` (`python benchmarks/body_checks.py`), "
+            "pictures of the furthest extrapolated bodies in `docs/heavy_bodies.png`.", "",
             "How closely each training body measures its person (MAE, the fit's misfit): "
             + "; ".join(f"{sex}: length average {s['refit'][lengths].mean():.1f} mm, weight {s['refit'][0]:.2f} kg"
                         for sex, s in summary.items()) + ".", "",
@@ -270,22 +312,35 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
     out += ["", "## (b) End to end on held-out people", "",
             "Inputs -> Imputer (real statistics of the training rows) -> body (default method) -> the body's "
             "own measurements, MAE against the person's real values.", "",
-            "| measurement | " + " | ".join(f"{k} in, women | {k} in, men" for k in (2, 5, 19)) + " |",
-            "|---|" + "---|" * 6]
+            "| measurement | " + " | ".join(f"{k} in, women | {k} in, men" for k in B_COLUMNS) + " |",
+            "|---|" + "---|" * (2 * len(B_COLUMNS))]
     for j, k in enumerate(names):
-        out.append(f"| {k} | " + " | ".join(f"{f['b'][n][j]:.1f} | {m['b'][n][j]:.1f}" for n in (2, 5, 19)) + " |")
+        out.append(f"| {k} | " + " | ".join(f"{f['b'][n][j]:.1f} | {m['b'][n][j]:.1f}" for n in B_COLUMNS) + " |")
     out.append("| length average | " + " | ".join(
-        f"{f['b'][n][lengths].mean():.1f} | {m['b'][n][lengths].mean():.1f}" for n in (2, 5, 19)) + " |")
-    b5 = max(s["b"][5][lengths].mean() for s in summary.values())
-    out += ["", f"With 5 inputs the worse sex's length average is {b5:.1f} mm against the {GOAL_B:.0f} mm goal "
-            f"({'met' if b5 <= GOAL_B else f'missed by {b5 - GOAL_B:.1f} mm'})."]
+        f"{f['b'][n][lengths].mean():.1f} | {m['b'][n][lengths].mean():.1f}" for n in B_COLUMNS) + " |")
+    out += ["", "\"exact\": the same body moved by exact mode (`reshape(exact=True)`) until it measures the given "
+            "values; the imputed ones follow the body."]
+    for key, how in ((5, ""), ("5 exact", " with exact mode")):
+        b5 = max(s["b"][key][lengths].mean() for s in summary.values())
+        out += ["", f"With 5 inputs{how} the worse sex's length average is {b5:.1f} mm against the {GOAL_B:.0f} mm "
+                f"goal ({'met' if b5 <= GOAL_B else f'missed by {b5 - GOAL_B:.1f} mm'})."]
+    out += ["",
+            "What the Imputer alone leaves: a body that met the given values and the imputed ones exactly would "
+            "read, as the same length average, "
+            + "; ".join(f"{n} inputs {f['b_floor'][n]:.1f} mm women, {m['b_floor'][n]:.1f} mm men" for n in (2, 5))
+            + ". Below that floor no body can go without better imputation: the imputed lengths are the real "
+            "tables' own linear regressions on the given values, as good as the Imputer fitted on the real rows "
+            "directly ((a))."]
     out += ["", "## (c) The paper's Table 2 protocol on real people", "",
             "Each held-out person's 19 real measurements -> body (no imputation) -> re-measured, MAE per "
             "measurement, beside the paper's Table 2 (`../shared/paper/table2.csv`: its own CAESAR people on "
-            "SPRING meshes, evaluated on its training bodies). Ours: held-out people, bodies on Anny.", ""]
+            "SPRING meshes, evaluated on its training bodies). Ours: held-out people, bodies on Anny. \"exact\": "
+            "the method's body moved by exact mode (`reshape(exact=True)`, our addition, not the paper's) until "
+            "its own measurements are the request's, its nearest body kept where a full 19 cannot be met.", ""]
+    labels = {**METHOD_LABELS, **EXACT_LABELS}
     for sex, s in summary.items():
         out += [f"### {sex}", "", "| measurement | " + " | ".join(
-            METHOD_LABELS.get(mm, mm) for mm in s["c"]) + " | paper global | paper SPRING | paper RFE |",
+            labels.get(mm, mm) for mm in s["c"]) + " | paper global | paper SPRING | paper RFE |",
                 "|---|" + "---|" * (len(s["c"]) + 3)]
         for j, k in enumerate(names):
             p = [paper[k][paper_cols[(mm, sex)]] for mm in ("global", "spring", "rfe")] if k in paper else [np.nan] * 3
@@ -294,25 +349,33 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
         pl = [np.mean([paper[names[j]][paper_cols[(mm, sex)]] for j in lengths]) for mm in ("global", "spring", "rfe")]
         out += ["| length average | " + " | ".join(f"{s['c'][mm][lengths].mean():.1f}" for mm in s["c"]) + " | "
                 + " | ".join(f"{v:.1f}" for v in pl) + " |", ""]
-        rfe_avg, rfe_w = s["c"]["rfe"][lengths].mean(), s["c"]["rfe"][0]
-        ok = rfe_avg <= GOAL_C[sex] and rfe_w <= 0.9
-        out += [f"RFE-local: length average {rfe_avg:.2f} mm (goal {GOAL_C[sex]} mm), weight {rfe_w:.2f} kg (goal "
-                f"0.9 kg): {'met' if ok else 'missed'}. Held-out people: {s['n_test']}; run time "
-                f"{s['seconds']:.0f} s.", ""]
+        for key, label in (("rfe", "RFE-local (the paper's maps)"), ("rfe exact", "RFE-local with exact mode")):
+            rfe_avg, rfe_w = s["c"][key][lengths].mean(), s["c"][key][0]
+            ok = rfe_avg <= GOAL_C[sex] and rfe_w <= 0.9
+            out += [f"{label}: length average {rfe_avg:.2f} mm (goal {GOAL_C[sex]} mm), weight {rfe_w:.2f} kg "
+                    f"(goal 0.9 kg): {'met' if ok else 'missed'}."]
+        out += ["", f"Held-out people: {s['n_test']}; run time {s['seconds']:.0f} s.", ""]
     out += ["## What limits it", "",
             "The model can only be as close to a real person as Anny's closest body is: its maps are fitted on "
             "the calibrated bodies, which miss their people by the fit's misfit above. Where the fit falls short, "
             "per sex (from the shipped fit, all people):", ""]
     for sex, s in summary.items():
         worst = np.argsort(-np.abs(s["bias"][1:]))[:4] + 1
-        out.append(f"- {sex}: the weight slider sits at Anny's maximum for {100 * s['weight_bound']:.0f} % of the "
-                   f"people, and the heaviest fifth are fitted {s['heavy']:+.1f} kg off on average (Anny's heaviest "
-                   "bodies are lighter than the heaviest real people); the largest mean biases of the fit are "
+        out.append(f"- {sex}: the weight slider goes past Anny's heaviest target (extrapolated, as far as the body "
+                   f"stays smooth: docs/body_checks.md) for {100 * s['weight_past']:.0f} % of the people, at most "
+                   f"{s['weight_largest']:.2f}; the heaviest fifth are fitted {s['heavy']:+.1f} kg off on average; "
+                   "the largest mean biases of the fit are "
                    + ", ".join(f"{names[j]} {s['bias'][j]:+.1f} mm" for j in worst)
                    + " (what Anny's shape space cannot take together with the rest).")
     out += ["", "A held-out person's measurement vector is then off the population the maps were fitted on; the "
             "ridge of the per-facet maps (chosen above on validation people) keeps the linear maps from amplifying "
-            "those directions."]
+            "those directions, and exact mode moves the body the rest of the way where the model's body space "
+            "reaches.", "",
+            "The men's largest biases are the paths through the crotch and down the lower back (the rise, neck to "
+            "gluteal hip, crotch-knee-floor). The definitions were carried by a "
+            "registration to the release's mean female mesh, the only mean mesh we have, so on Anny's men those "
+            "control points sit where a woman's would; a registration to a male mean mesh (or a male CAESAR "
+            "scan) is the next step, and none is in `../shared`."]
     path.write_text("\n".join(out) + "\n")
     print("\n".join(out))
 

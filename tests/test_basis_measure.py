@@ -34,7 +34,8 @@ def test_batch_body_builds_its_vertices_lazily_and_alike(mini_model):
     for i in range(3):
         one = mini_model.reshape({k: float(v[i]) for k, v in given.items()})
         np.testing.assert_allclose(batch.vertices[i], one.vertices, atol=1e-6)
-        assert batch.measured["chest"][i] == pytest.approx(one.measured["chest"], abs=1e-3)
+        # float32 sums in another order (a batch's padding and chunks): equal to 0.01 mm, as the mesh below.
+        assert batch.measured["chest"][i] == pytest.approx(one.measured["chest"], abs=0.01)
     # The measured values are the mesh's own.
     np.testing.assert_allclose(np.stack([batch.measured[k] for k in MEASUREMENT_NAMES], 1),
                                measure_batch(mini_model.definition, batch.vertices), atol=0.01)

@@ -91,16 +91,60 @@ def test_every_real_person_is_accepted_with_all_or_some_measurements(spring_dir)
 
 
 def test_the_calibrated_population_stays_near_the_real_statistics():
-    """Figures of the shipped fit (docs/real_people.md has them all): a regression guard, not the goals."""
+    """Figures of the shipped fit (docs/real_people.md has them all): a regression guard on the issue's targets."""
+    from jaxbody.data.synth import WEIGHT_LIMIT
+
     for sex in ("female", "male"):
         st = real_statistics(sex)
         pheno, local, fitted = real_parameters(sex)
         assert len(pheno) == len(local) == len(fitted) == st.n
-        assert (pheno >= 0).all() and (pheno <= 1).all() and (np.abs(local) <= 1).all()
+        weight = pheno[:, 3]
+        others = np.delete(pheno, 3, axis=1)
+        assert (others >= 0).all() and (others <= 1).all() and (np.abs(local) <= 1).all()
+        assert (weight >= 0).all() and (weight <= WEIGHT_LIMIT).all()
         z = (fitted.mean(0) - st.mean) / st.std
-        assert np.abs(z).mean() < 0.25  # the shipped fit: 0.20 women, 0.14 men
+        assert np.abs(z).mean() < 0.2  # the shipped fit: 0.08 women, 0.14 men
+        ratio = fitted.std(0) / st.std
+        assert ratio.min() > 0.65 and ratio.max() < 1.15  # the shipped fit: women 0.79-1.00, men 0.67-0.99
         corr = np.abs(np.corrcoef(fitted, rowvar=False) - st.corr)[np.triu_indices(19, 1)].mean()
-        assert corr < 0.12  # the shipped fit: 0.109 women, 0.038 men (the issue's goal is 0.05)
+        assert corr < 0.05  # the issue's goal; the shipped fit: 0.029 women, 0.035 men
+    # Anny's weight slider alone tops out near 71 kg at average height: the heaviest women need more.
+    pheno = real_parameters("female")[0]
+    assert (pheno[:, 3] > 1).mean() > 0.2
+
+
+@pytest.mark.slow
+def test_the_heaviest_calibrated_bodies_are_heavy_and_smooth():
+    from jaxbody.data.creases import CREASE_LIMIT, crease_scores
+    from jaxbody.data.synth import anny_faces, mean_body
+    from jaxbody.measurements import load_definition, measure_batch
+    from jaxbody.training.pipeline import real_population
+
+    pheno, _, fitted = real_parameters("female")
+    rows = np.argsort(-pheno[:, 3])[:3]  # the furthest extrapolated weight sliders
+    ds = real_population("female", rows=rows, progress=False)
+    assert (crease_scores(ds.vertices, anny_faces(), mean_body("female")) <= CREASE_LIMIT).all()
+    got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
+    np.testing.assert_allclose(got, fitted[rows], atol=0.5)
+
+
+@pytest.mark.slow
+def test_the_weight_slider_extrapolates_linearly_and_is_bounded():
+    from jaxbody.data.synth import FEMALE, LOCAL_CHANGES, WEIGHT_LIMIT, age_slider, synthesize_parameters
+
+    pheno = np.array([[FEMALE, float(age_slider(40.0)), 0.5, w, 0.5, 0.5] for w in (0.5, 1.0, 1.5)])
+    local = np.zeros((3, len(LOCAL_CHANGES)))
+    v = synthesize_parameters("female", pheno, local, progress=False).vertices.astype(np.float64)
+    # Past its heaviest target Anny continues the last segment's blend: 1.0 -> 1.5 repeats 0.5 -> 1.0
+    # (up to each body's own floor placement, a translation).
+    d_out, d_in = v[2] - v[1], v[1] - v[0]
+    np.testing.assert_allclose(d_out - d_out.mean(0), d_in - d_in.mean(0), atol=2e-5)
+    assert np.abs(d_in).max() > 0.01
+    with pytest.raises(ValueError, match="weight slider"):
+        synthesize_parameters("female", np.array([[FEMALE, 0.7, 0.5, WEIGHT_LIMIT + 0.1, 0.5, 0.5]]),
+                              local[:1], progress=False)
+    with pytest.raises(ValueError, match="weight slider"):
+        synthesize_parameters("female", np.array([[FEMALE, 0.7, 1.2, 0.5, 0.5, 0.5]]), local[:1], progress=False)
 
 
 @pytest.mark.slow
@@ -117,14 +161,19 @@ def test_calibrated_bodies_measure_what_was_shipped():
 @pytest.mark.slow
 def test_calibration_moves_bodies_toward_their_people():
     from jaxbody.data.calibration import calibrate
+    from jaxbody.data.creases import CREASE_LIMIT
     from jaxbody.measurements import load_definition, measure_batch
 
     definition = load_definition("anny")
-    targets = real_parameters("female")[2][:8].astype(np.float64)
+    pheno, _, shipped = real_parameters("female")
+    # Four ordinary women and the four whose bodies went furthest past the weight slider's end.
+    rows = np.concatenate([np.arange(4), np.argsort(-pheno[:, 3])[:4]])
+    targets = shipped[rows].astype(np.float64)
     pop = calibrate("female", targets, lambda v: np.asarray(measure_batch(definition, v), np.float64), design=60,
-                    rounds=2)
+                    rounds=3)
     assert pop.history[-1] < 0.7 * pop.history[0]
     assert pop.fitted.shape == (8, 19) and (np.abs(pop.local) <= 1).all()
+    assert (pop.phenotype[4:, 3] > 1).all() and (pop.crease <= CREASE_LIMIT).all()
     with pytest.raises(ValueError, match="targets"):
         calibrate("female", targets[:, :3], lambda v: v)
 

@@ -53,9 +53,13 @@ def main():
                        f"{sex}.corr": st.corr, f"{sex}.low": st.low, f"{sex}.high": st.high})
         pop = calibrate(sex, table, lambda v: np.asarray(measure_batch(definition, v), np.float64), progress=True)
         print(sex, "misfit (real std) by round:", np.round(pop.history, 3))
+        heavy = pop.phenotype[:, 3] > 1
+        print(sex, f"weight slider above 1: {heavy.mean():.1%}, largest {pop.phenotype[:, 3].max():.2f}, "
+              f"largest crease score of those {pop.crease.max():.1f}")
         arrays.update({f"{sex}.phenotype": pop.phenotype.astype(np.float32), f"{sex}.local": pop.local.astype(
             np.float32), f"{sex}.fitted": pop.fitted.astype(np.float32)})
         header[f"{sex}_misfit_by_round"] = [float(h) for h in pop.history]
+        header[f"{sex}_largest_crease_score"] = float(pop.crease.max())
     write_container(args.out, rp.FORMAT, rp.FORMAT_VERSION, header, arrays, compress=True)
     print(args.out)
 

@@ -7,7 +7,8 @@ in units of the real standard deviation, with a ridge prior that keeps each
 parameter near the design population's mean (in units of its spread):
 
     min_theta  sum_j e_j rho((m_j - f_j(theta)) / sigma_j) + PRIOR * |(theta - theta0) / s|^2,
-    sliders in [0, 1], local changes in [-LOCAL_LIMIT, LOCAL_LIMIT].
+    sliders in [0, 1] (weight in [0, WEIGHT_LIMIT]), local changes in [-LOCAL_LIMIT, LOCAL_LIMIT],
+    and every body smooth (crease score <= CREASE_LIMIT).
 
 rho is Huber's loss (quadratic up to HUBER std, then linear: a measurement
 Anny cannot reach for a person does not bend the others) and e_j the
@@ -22,6 +23,14 @@ rank-one rule from the step it took and what it did. Bounds are kept by
 clipping after each step. Each round is one batched Anny evaluation and one
 batched measurement of all the people.
 
+The weight slider may go past Anny's heaviest target (Anny extrapolates it
+linearly; without it a third of the release's women sat at the slider's end
+and the heaviest fifth were fitted about 21 kg light). Extrapolated far enough
+a body crumples, so every body above 1 is checked each round with
+:func:`jaxbody.data.creases.crease_scores` against Anny's mean body of the sex;
+a creased body cuts its slider's excess over 1 (to SHRINK of it) as that
+person's cap from then on, and a last pass cuts it until the body is smooth.
+
 Why per person, not sampled from the real distribution: the bodies then
 carry the real people's joint distribution as it is (skewed weights, the
 correlations of the table) rather than a Gaussian fitted to it, and each body
@@ -35,9 +44,12 @@ from typing import Callable, NamedTuple
 import numpy as np
 
 from jaxbody.data import synth
+from jaxbody.data.creases import CREASE_LIMIT, crease_scores
 
-__all__ = ["CalibratedPopulation", "calibrate", "PRIOR", "LOCAL_LIMIT", "ROUNDS"]
+__all__ = ["CalibratedPopulation", "calibrate", "PRIOR", "LOCAL_LIMIT", "ROUNDS", "REPAIRS", "SHRINK"]
 
+SHRINK = 0.8  # a creased body's weight-slider excess over 1 is cut to this share
+REPAIRS = 12  # cuts in the last pass (0.8^12 = 7 % of the excess left); then the slider is 1
 PRIOR = 0.005  # weight of the parameter prior, per parameter, against one std of misfit per measurement
 LOCAL_LIMIT = 1.0  # local changes stay within Anny's own range
 ROUNDS = 10
@@ -53,13 +65,17 @@ class CalibratedPopulation(NamedTuple):
         phenotype: (n, 6) sliders in synth.PHENOTYPES order.
         local: (n, L) local changes in synth.LOCAL_CHANGES order.
         fitted: (n, 19) what each fitted body measures (mm, kg).
-        history: (rounds + 1,) mean absolute misfit in real std after each round.
+        history: (rounds + 1,) mean absolute misfit in real std after each round (the last
+            after the repair pass).
+        crease: (n,) the crease score (jaxbody.data.creases) of each body whose weight slider
+            is above 1, all <= CREASE_LIMIT; 0 for the others (inside Anny's range, not checked).
     """
 
     phenotype: np.ndarray
     local: np.ndarray
     fitted: np.ndarray
     history: np.ndarray
+    crease: np.ndarray
 
 
 def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarray], np.ndarray], *,
@@ -90,14 +106,24 @@ def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarra
 
     low = np.concatenate([np.zeros(5), -LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])
     high = np.concatenate([np.ones(5), LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])
+    w = synth.PHENOTYPES.index("weight") - 1  # theta leaves the gender slider out
+    high[w] = synth.WEIGHT_LIMIT
+    high = np.tile(high, (len(targets), 1))  # per person: a creased body lowers its own weight cap
     gender = np.full((len(targets), 1), synth.FEMALE if sex == "female" else synth.MALE)
+    faces, reference = synth.anny_faces(), synth.mean_body(sex)
 
     def bodies(t):
-        return measure_bodies(synth.synthesize_parameters(sex, np.column_stack([gender, t[:, :5]]), t[:, 5:],
-                                                          progress=progress).vertices)
+        v = synth.synthesize_parameters(sex, np.column_stack([gender[:len(t)], t[:, :5]]), t[:, 5:],
+                                        progress=progress).vertices
+        # Only extrapolated bodies are checked: inside Anny's range the body is Anny's own.
+        crease = np.zeros(len(t))
+        out = t[:, w] > 1
+        if out.any():
+            crease[out] = crease_scores(v[out], faces, reference)
+        return measure_bodies(v), crease
 
     theta = np.tile(centre, (len(targets), 1))
-    fitted = bodies(theta)
+    fitted, crease = bodies(theta)
     jac = np.broadcast_to(a, (len(targets),) + a.shape).copy()  # (n, 19, p), per person from here on
     eye = PRIOR * np.eye(a.shape[1])
     history = [np.abs((targets - fitted) / sigma).mean()]
@@ -111,12 +137,22 @@ def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarra
         jt = np.swapaxes(jac * wt[:, :, None], 1, 2)
         step = np.linalg.solve(jt @ jac + eye, ((jt @ r[..., None])[..., 0] - PRIOR * z)[..., None])[..., 0]
         new_theta = np.clip(theta + step * spread, low, high)
-        new_fitted = bodies(new_theta)
+        new_fitted, new_crease = bodies(new_theta)
         # Broyden's update: each person's Jacobian learns what the step it took really did.
         dz = (new_theta - theta) / spread
         dm = (new_fitted - fitted) / sigma
         miss = dm - (jac @ dz[..., None])[..., 0]
         jac += miss[:, :, None] * dz[:, None, :] / np.maximum((dz * dz).sum(1), 1e-12)[:, None, None]
-        theta, fitted = new_theta, new_fitted
+        creased = new_crease > CREASE_LIMIT
+        high[creased, w] = 1 + SHRINK * (new_theta[creased, w] - 1)
+        theta, fitted, crease = new_theta, new_fitted, new_crease
         history.append(np.abs((targets - fitted) / sigma).mean())
-    return CalibratedPopulation(np.column_stack([gender, theta[:, :5]]), theta[:, 5:], fitted, np.array(history))
+    for k in range(REPAIRS + 1):
+        creased = np.flatnonzero(crease > CREASE_LIMIT)
+        if not len(creased):
+            break
+        theta[creased, w] = 1 + SHRINK * (theta[creased, w] - 1) if k < REPAIRS else 1.0
+        fitted[creased], crease[creased] = bodies(theta[creased])
+    history[-1] = np.abs((targets - fitted) / sigma).mean()
+    return CalibratedPopulation(np.column_stack([gender, theta[:, :5]]), theta[:, 5:], fitted, np.array(history),
+                                crease)

@@ -28,7 +28,7 @@ from jaxbody.data.mesh_graph import place_on_floor
 
 __all__ = ["PopulationDistribution", "sample_parameters", "synthesize", "synthesize_parameters", "PHENOTYPES",
            "anny_model", "anny_faces", "mean_body",
-           "age_slider", "LOCAL_CHANGES", "MAX_BODIES"]
+           "age_slider", "LOCAL_CHANGES", "MAX_BODIES", "WEIGHT_LIMIT"]
 
 # Body (not face) local changes of Anny that vary between real adults. Pairs
 # "l-..."/"r-..." are drawn as one shared value plus a small asymmetry.
@@ -62,6 +62,12 @@ GIRTH_CHANGES: tuple[str, ...] = (
     "measure-thigh-circ-incr", "measure-neck-circ-incr", "l-upperleg-fat-incr",
 )
 PHENOTYPES = ("gender", "age", "muscle", "weight", "height", "proportions")
+# Anny's heaviest target is lighter than the heaviest real people (a 1.0 weight
+# slider at average height is about 71 kg against real women up to 184 kg).
+# Anny extrapolates its phenotype blend linearly beyond the targets; the
+# calibration lets the weight slider go this far, as long as the body stays
+# smooth (jaxbody.data.creases). The synthetic distribution stays in [0, 1].
+WEIGHT_LIMIT = 3.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,7 +199,9 @@ def anny_model():
     import torch
 
     torch.set_grad_enabled(False)
-    return anny.Anny(local_changes=list(LOCAL_CHANGES))
+    # Inside [0, 1] extrapolation changes nothing (the same blend weights); beyond, it
+    # is what lets a weight slider above 1 (WEIGHT_LIMIT) make a heavier body.
+    return anny.Anny(local_changes=list(LOCAL_CHANGES), extrapolate_phenotypes=True)
 
 
 def _anny_rest_vertices(pheno: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -246,7 +254,8 @@ def synthesize_parameters(sex: str, phenotype: np.ndarray, local: np.ndarray, *,
                           batch_size: int = 100, progress: bool = True) -> BodyDataset:
     """The Anny bodies of given parameters: phenotype (n, 6) in PHENOTYPES order, local (n, L) in LOCAL_CHANGES order.
 
-    Sliders must lie in [0, 1] and local changes in [-1, 1] (Anny's ranges).
+    Sliders must lie in [0, 1] (Anny's range; the weight slider in [0, WEIGHT_LIMIT])
+    and local changes in [-1, 1].
     """
     from tqdm.auto import tqdm
 
@@ -255,9 +264,11 @@ def synthesize_parameters(sex: str, phenotype: np.ndarray, local: np.ndarray, *,
     if pheno.shape != (n, len(PHENOTYPES)) or local.shape != (n, len(LOCAL_CHANGES)) or not 1 <= n <= MAX_BODIES:
         raise ValueError(f"expected phenotype (n, {len(PHENOTYPES)}) and local changes (n, {len(LOCAL_CHANGES)}) "
                          f"for 1 <= n <= {MAX_BODIES}, got {pheno.shape} and {local.shape}")
-    if not (np.isfinite(pheno).all() and np.isfinite(local).all()) or pheno.min() < 0 or pheno.max() > 1 \
+    high = np.where(np.arange(len(PHENOTYPES)) == PHENOTYPES.index("weight"), WEIGHT_LIMIT, 1.0)
+    if not (np.isfinite(pheno).all() and np.isfinite(local).all()) or pheno.min() < 0 or (pheno > high).any() \
             or np.abs(local).max() > 1:
-        raise ValueError("phenotype sliders must lie in [0, 1] and local changes in [-1, 1]")
+        raise ValueError(f"phenotype sliders must lie in [0, 1] (the weight slider in [0, {WEIGHT_LIMIT}]) "
+                         "and local changes in [-1, 1]")
     faces = anny_faces()
     verts = np.empty((n, anny_model().template_vertices.shape[0], 3), dtype=np.float32)
     with tqdm(total=n, desc=f"anny {sex}", unit="body", disable=not progress) as bar:
