@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from jaxbody.data.creases import CREASE_LIMIT, crease_scores, edge_faces
+from jaxbody.data.creases import CREASE_LIMIT, crease_scores
+from jaxbody.data.mesh_graph import face_pairs
 
 
 def _grid(n=11):
@@ -19,7 +20,7 @@ def _grid(n=11):
 def test_interior_edges_of_a_grid():
     v, faces = _grid(11)
     # Of a 10 x 10 cell grid's 320 edges, the 40 on the border have one face.
-    pairs = edge_faces(faces)
+    pairs = face_pairs(faces, len(v))
     assert pairs.shape == (280, 2) and (pairs[:, 0] != pairs[:, 1]).all()
 
 
@@ -29,7 +30,7 @@ def test_a_fold_is_counted_and_a_smooth_bend_is_not():
     right = v[:, 0] > 0.5 + 1e-9  # fold the grid by 90 degrees along the line x = 0.5
     folded[right, 2] = folded[right, 0] - 0.5
     folded[right, 0] = 0.5
-    pairs = edge_faces(faces)
+    pairs = face_pairs(faces, len(v))
     # The fold line's edges: the 10 grid edges on x = 0.5, each between two faces on either side.
     score = crease_scores(folded, faces, v)
     assert score == pytest.approx(10 / len(pairs) * 1e4)
@@ -61,4 +62,4 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="outside"):
         crease_scores(v, faces + 100, v)
     with pytest.raises(ValueError, match=r"\(F, 3\)"):
-        edge_faces(faces[:, :2])
+        crease_scores(v, faces[:, :2], v)

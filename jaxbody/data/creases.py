@@ -19,36 +19,16 @@ run across the torso, above 100 the skin of the chest and thighs crumples
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 from jaxtyping import Float, Int
 
-__all__ = ["crease_scores", "edge_faces", "CREASE_ANGLE", "CREASE_LIMIT"]
+from jaxbody.data.mesh_graph import face_pairs
+
+__all__ = ["crease_scores", "CREASE_ANGLE", "CREASE_LIMIT"]
 
 CREASE_ANGLE = 30.0  # degrees sharper than the reference body: a fold, not a curve
 CHUNK = 32  # bodies per evaluation
 CREASE_LIMIT = 50.0  # per 10 000 interior edges: below the first visible crease lines (about 80)
-
-
-@functools.lru_cache(maxsize=4)
-def _edge_faces_cached(faces_bytes: bytes, n_faces: int) -> np.ndarray:
-    faces = np.frombuffer(faces_bytes, np.int64).reshape(n_faces, 3)
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    owner = np.tile(np.arange(n_faces), 3)
-    key = np.sort(directed, axis=1)
-    order = np.lexsort((key[:, 1], key[:, 0]))
-    key, owner = key[order], owner[order]
-    shared = (key[1:] == key[:-1]).all(axis=1)  # an interior edge appears once in each of its two faces
-    return np.stack([owner[:-1][shared], owner[1:][shared]], axis=1)
-
-
-def edge_faces(faces: Int[np.ndarray, "F 3"]) -> Int[np.ndarray, "E 2"]:
-    """(E, 2) the two faces of every interior edge (edges on a hole's boundary have one and are left out)."""
-    faces = np.ascontiguousarray(faces, np.int64)
-    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
-        raise ValueError(f"faces must be a non-empty (F, 3) integer array, got shape {faces.shape}")
-    return _edge_faces_cached(faces.tobytes(), len(faces))
 
 
 def _dihedral(vertices: np.ndarray, faces: np.ndarray, pairs: np.ndarray) -> np.ndarray:
@@ -77,9 +57,11 @@ def crease_scores(vertices: Float[np.ndarray, "*B V 3"], faces: Int[np.ndarray, 
     if vertices.shape[-2:] != reference.shape or reference.ndim != 2 or reference.shape[1] != 3:
         raise ValueError(f"vertices {vertices.shape} and reference {reference.shape} must share one (V, 3) topology")
     faces = np.asarray(faces)
-    if faces.size and (faces.min() < 0 or faces.max() >= len(reference)):
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise ValueError(f"faces must be a non-empty (F, 3) integer array, got shape {faces.shape}")
+    if faces.min() < 0 or faces.max() >= len(reference):
         raise ValueError(f"faces index vertices outside 0..{len(reference) - 1}")
-    pairs = edge_faces(faces)
+    pairs = face_pairs(faces, len(reference))
     base = _dihedral(reference, faces, pairs)
     flat = vertices.reshape((-1,) + reference.shape)
     # Chunks of bodies keep the (chunk, F, 3) temporaries small for a whole population.

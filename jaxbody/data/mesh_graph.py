@@ -13,8 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 from jaxtyping import Float, Int
 
-__all__ = ["edges", "largest_part", "laplacian", "vertex_normals", "face_areas", "vertex_areas", "floor_shift",
-           "place_on_floor", "closed_surface"]
+__all__ = ["edges", "face_pairs", "largest_part", "laplacian", "vertex_normals", "face_areas", "vertex_areas",
+           "floor_shift", "place_on_floor", "closed_surface"]
 
 
 def _mesh(faces: np.ndarray, n_vertices: int):
@@ -29,6 +29,11 @@ def _mesh(faces: np.ndarray, n_vertices: int):
 def edges(faces: Int[np.ndarray, "F 3"], n_vertices: int) -> Int[np.ndarray, "E 2"]:
     """(E, 2) the unique undirected edges, each (lower index, higher index)."""
     return np.asarray(_mesh(faces, n_vertices).edges_unique, np.int64)
+
+
+def face_pairs(faces: Int[np.ndarray, "F 3"], n_vertices: int) -> Int[np.ndarray, "E 2"]:
+    """(E, 2) the two faces of every interior edge (an edge on a hole's boundary has one and is left out)."""
+    return np.asarray(_mesh(faces, n_vertices).face_adjacency, np.int64)
 
 
 def largest_part(faces: Int[np.ndarray, "F 3"], n_vertices: int) -> Float[np.ndarray, " V"]:
