@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxbody.measurements import MEASUREMENT_NAMES
-from jaxbody.online.imputer import Imputer
+from jaxbody.model.imputer import Imputer
 
 ROOT = Path(__file__).resolve().parents[1]
 INPUT_SETS = {

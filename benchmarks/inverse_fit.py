@@ -33,12 +33,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from jaxbody.errors import ConvergenceError
+from jaxbody.errors import ConvergenceError, ScanError
 from jaxbody.evaluation.experiments import test_split
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
-from jaxbody.inverse.scan import ScanError
 from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch

@@ -56,9 +56,9 @@ def main():
     from jaxbody.measurements import LENGTH_NAMES, MEASUREMENT_NAMES, measure_batch
     from jaxbody.measurements.real_people import real_parameters, real_statistics
     from jaxbody.measurements.units import check_plausible
+    from jaxbody.model.imputer import Imputer
+    from jaxbody.model.maps import DEFAULT_METHOD
     from jaxbody.online.exact import exact_vertices
-    from jaxbody.online.imputer import Imputer
-    from jaxbody.online.maps import DEFAULT_METHOD
     from jaxbody.online.reshape import reshape
     from jaxbody.training.body_parts import anny_vertex_parts
     from jaxbody.training.pipeline import DEFAULTS, real_population, split, train
@@ -247,7 +247,7 @@ def _with_imputer(model, imputer):
 
 def _write(out, summary, paper, paper_cols, idx, lengths, path):
     from jaxbody.measurements import MEASUREMENT_NAMES
-    from jaxbody.online.maps import METHOD_LABELS
+    from jaxbody.model.maps import METHOD_LABELS
 
     names = MEASUREMENT_NAMES
     out += ["## Acceptance", "", "| | women | men |", "|---|---|---|",

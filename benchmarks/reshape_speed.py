@@ -51,9 +51,9 @@ def main():
     from jaxbody.evaluation.experiments import test_split
     from jaxbody.evaluation.report import LOCALITY_EDITS
     from jaxbody.measurements import MEASUREMENT_NAMES, measure_batch
+    from jaxbody.measurements.plausibility import check_values
     from jaxbody.model.file import default_model_path, load_model
     from jaxbody.online.maps import features_of, reshape_vertices
-    from jaxbody.online.plausibility import check_values
     from jaxbody.online.reshape import reshape_vertices_reference
     from jaxbody.training.pipeline import config_dataset, load_config
 

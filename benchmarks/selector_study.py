@@ -45,7 +45,8 @@ from jaxbody.evaluation.render import contact_sheet, render
 from jaxbody.measurements.measure import measure_batch, path_points
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.file import load_model
-from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, MethodMaps, features_of
+from jaxbody.model.maps import DEFAULT_METHOD, METHOD_LABELS, MethodMaps
+from jaxbody.online.maps import features_of
 from jaxbody.training.body_parts import anny_vertex_parts, binding_table
 from jaxbody.training.collapse import collapse
 from jaxbody.training.facet_maps import fit_facet_maps

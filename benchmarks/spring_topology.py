@@ -76,7 +76,7 @@ def main():
     from jaxbody.evaluation.report import LOCALITY_EDITS, read_paper_table2
     from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure_batch
     from jaxbody.model.file import load_model
-    from jaxbody.online.maps import METHOD_LABELS, METHODS, PAPER_METHODS
+    from jaxbody.model.maps import METHOD_LABELS, METHODS, PAPER_METHODS
     from jaxbody.training.pipeline import config_dataset, load_config, real_population, train_from_config
 
     ap = argparse.ArgumentParser()

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxbody.online.maps import METHODS
+from jaxbody.model.maps import METHODS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -64,9 +64,9 @@ def main():
             t0 = time.perf_counter()
             train_from_config("default", tmp, progress=False, n_override=args.n, log=log)
             full = time.perf_counter() - t0
-            from jaxbody.model.file import read_model
+            from jaxbody.model.file import load_model
 
-            model = read_model(Path(tmp) / "model-female.npz")
+            model = load_model(Path(tmp) / "model-female.npz")
         peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
         stage_time = sum(sum(v.values()) for v in stages.values())
         lines += [f"- Whole default training ({args.n or 'all the'} bodies per sex, both sexes, synthesis, measuring, "

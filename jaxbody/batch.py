@@ -106,7 +106,7 @@ def _write_json(path: Path, value) -> None:
 def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, scale: float) -> dict:
     """One scan: fitted, its measurements (JSON) and completed body (OBJ) written. Errors are returned."""
     from jaxbody.compilation_cache import enable
-    from jaxbody.data.mesh_io import read_scan, write_mesh
+    from jaxbody.data.mesh_io import read_scan, save_mesh
     from jaxbody.inverse.fit import fit_scan
 
     enable()  # each Ray worker compiles the fit once, then every worker reads it from disk
@@ -115,7 +115,7 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
         points, faces = read_scan(scan)
         fit = fit_scan(_model(model_path, sex), points * scale, method=method, faces=faces)
         stem = Path(scan).stem
-        write_mesh(Path(out_dir) / f"{stem}.obj", fit.vertices, fit.faces)
+        save_mesh(Path(out_dir) / f"{stem}.obj", fit.vertices, fit.faces)
         _write_json(Path(out_dir) / f"{stem}.json", {
             "scan": scan, "measurements": fit.measurements, "uncertainty": fit.uncertainty,
             "residual_mm": fit.residual_mm, "inlier_fraction": fit.inlier_fraction})
@@ -126,18 +126,21 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
 
 def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str) -> list[dict]:
     """A block of table rows reshaped (OBJ + JSON each) or imputed (JSON each). Errors are returned per row."""
-    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.data.mesh_io import save_mesh
+    from jaxbody.online.prepare import prepare
 
     model, out, results = _model(model_path, sex), Path(out_dir), []
     for ident, values in rows:
         try:
             if kind == "reshape":
                 body = model.reshape(values, method=method)
-                write_mesh(out / f"{ident}.obj", body.vertices, body.faces)
+                save_mesh(out / f"{ident}.obj", body.vertices, body.faces)
                 record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
                           "warnings": body.warnings}
             else:
-                record = {"id": ident, "given": values, "imputed": model.imputer.impute(values)}
+                request = prepare(model, values)
+                record = {"id": ident, "given": values, "warnings": list(request.warnings),
+                          "imputed": dict(zip(MEASUREMENT_NAMES, request.rows[0].tolist()))}
             _write_json(out / f"{ident}.json", record)
             results.append({"input": ident})
         except Exception as e:  # noqa: BLE001 - one bad row must not stop the batch: reported in the summary
@@ -230,7 +233,7 @@ def add_batch_options(parser) -> None:
 def from_command_line(args, run) -> int:
     """A batch command: the model checked first (before Ray starts), then ``run(model_path)``; one summary line,
     and exit 3 with the summary's path when any input failed."""
-    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.model.file import load_model, model_path
 
     if not args.out_dir:
         raise ValueError("a batch (a folder, a .txt list or a glob of scans; a --table of people) writes one output "
@@ -238,7 +241,7 @@ def from_command_line(args, run) -> int:
     if args.workers is not None and not 1 <= args.workers <= 1024:
         raise ValueError(f"--workers must be from 1 to 1024, got {args.workers}")
     load_model(args.model, sex=args.sex)
-    summary = run(str(args.model or default_model_path(args.sex)))
+    summary = run(str(args.model or model_path(args.sex)))
     print(summary_line(summary))
     if summary["failed"]:
         print(f"jaxbody {args.command}: {len(summary['failed'])} failed: see {Path(args.out_dir) / 'summary.json'}",
@@ -256,7 +259,7 @@ def table_command(args) -> int | None:
         return None
     if args.values:
         raise ValueError("give measurements or --table, not both")
-    from jaxbody.online.maps import DEFAULT_METHOD
+    from jaxbody.model.maps import DEFAULT_METHOD
 
     return from_command_line(args, lambda model: run_table(
         args.table, args.out_dir, model, kind=args.command, sex=args.sex,

@@ -15,9 +15,8 @@ from pathlib import Path
 
 from jaxbody.batch import add_batch_options, table_command
 from jaxbody.data.atomic import check_output_path as _check_output
-from jaxbody.errors import ConvergenceError
-from jaxbody.online.imputer import MAX_DRAWS
-from jaxbody.online.maps import DEFAULT_METHOD, METHODS
+from jaxbody.errors import ConvergenceError, FileFormatError, ScanError
+from jaxbody.model.methods import DEFAULT_METHOD, METHODS
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
 MESH_BYTES = 2 * 2**20  # about what one written body takes (an OBJ of Anny's 13 718 vertices is 1 MB)
@@ -39,23 +38,26 @@ def _cmd_synth(args) -> int:
 
 
 def _cmd_measure(args) -> int:
-    from jaxbody.data.mesh_io import read_mesh
-    from jaxbody.data.topology import check_body_mesh, restore_vertex_order
+    from jaxbody.data.faces import restore_vertex_order
+    from jaxbody.data.mesh_io import load_mesh
+    from jaxbody.data.topology import centred, check_body_mesh
     from jaxbody.measurements.loading import load_definition
     from jaxbody.measurements.measure import as_dict, measure
+    from jaxbody.measurements.names import unit_of
 
-    vertices, faces = read_mesh(args.mesh)
+    vertices, faces = load_mesh(args.mesh)
     definition = load_definition(args.definition, mesh=(vertices, faces))
     if len(vertices) != definition.n_vertices or Path(args.mesh).suffix.lower() == ".stl":
         vertices, faces = restore_vertex_order(vertices, faces, definition.topology)  # STL keeps no numbering
     check_body_mesh(vertices, faces, definition, source=args.mesh)
+    vertices, _ = centred(vertices, source=args.mesh)  # scanner coordinates: moved in float64, measured in float32
     values = as_dict(measure(definition, vertices, tape=args.tape))
     values = {k: round(v, 3) for k, v in values.items()}
     if args.json:
         print(json.dumps(values))
     else:
         for k, v in values.items():
-            print(f"{k:30s} {v:10.1f} {'kg' if k == 'weight' else 'mm'}")
+            print(f"{k:30s} {v:10.1f} {unit_of(k)}")
     return 0
 
 
@@ -103,27 +105,24 @@ def _register_train(sub):
 
 
 def _cmd_impute(args) -> int:
-    import numpy as np
-
     if (rc := table_command(args)) is not None:
         return rc
-    from jaxbody.measurements.units import check_plausible, parse_assignments
+    from jaxbody.measurements.names import MEASUREMENT_NAMES
+    from jaxbody.measurements.units import parse_assignments
     from jaxbody.model.file import load_model
-    from jaxbody.online.plausibility import check_imputed, check_values
+    from jaxbody.model.imputer import MAX_DRAWS
+    from jaxbody.online.prepare import prepare
 
     if args.draws is not None and not 2 <= args.draws <= MAX_DRAWS:
         raise ValueError(f"--draws must be from 2 to {MAX_DRAWS} (Rubin's rules need at least 2), got {args.draws}")
     known = parse_assignments(args.values)
     model = load_model(args.model, sex=args.sex)
-    low, high, what = model.plausible_range
-    check_plausible(known, low, high, what=what)
-    _warn(check_values(model.imputer, known))  # printed here, so the Imputer's own check is not repeated
-    est, spread = (model.imputer.impute(known, draws=args.draws, check=False) if args.draws else
-                   (model.imputer.impute(known, check=False), None))
-    check_imputed(np.array([list(est.values())]), np.array([[k in known for k in est]]))
+    request = prepare(model, known, draws=args.draws)
+    _warn(request.warnings)
+    est = dict(zip(MEASUREMENT_NAMES, request.rows[0].tolist()))
     out = {"given": known, "imputed": {k: round(v, 2) for k, v in est.items() if k not in known}}
-    if spread:
-        out["spread"] = {k: round(v, 2) for k, v in spread.items() if k not in known}
+    if request.spread is not None:
+        out["spread"] = {k: round(float(v), 2) for k, v in zip(MEASUREMENT_NAMES, request.spread[0]) if k not in known}
     print(json.dumps(out) if args.json else "\n".join(f"{k:30s} {v:9.1f}" for k, v in est.items()))
     return 0
 
@@ -133,7 +132,7 @@ def _warn(warnings) -> None:
 
 
 def _cmd_reshape(args) -> int:
-    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.data.mesh_io import save_mesh
     from jaxbody.measurements.units import parse_assignments
     from jaxbody.model.file import load_model
 
@@ -145,7 +144,7 @@ def _cmd_reshape(args) -> int:
     body = model.reshape(known, method=args.method, exact=args.exact)
     _warn(body.warnings)
     if args.output:
-        write_mesh(args.output, body.vertices, body.faces)
+        save_mesh(args.output, body.vertices, body.faces)
     if args.json:
         print(json.dumps({"given": known, "used": body.used, "measured": body.measured}))
     elif args.output:
@@ -174,7 +173,7 @@ def _register_online(sub):
         c.set_defaults(func=func)
         if name == "impute":
             c.add_argument("--draws", type=int, default=None,
-                           help=f"stochastic imputations for a spread (2 to {MAX_DRAWS})")
+                           help="stochastic imputations for a spread (at least 2; default: none, no spread)")
         else:
             c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD)
             c.add_argument("--exact", action="store_true",
@@ -190,7 +189,7 @@ def _register_online(sub):
 def _cmd_fit_scan(args) -> int:
     import numpy as np
 
-    from jaxbody.data.mesh_io import read_scan, write_mesh
+    from jaxbody.data.mesh_io import read_scan, save_mesh
     from jaxbody.inverse.fit import fit_scan
     from jaxbody.model.file import load_model
 
@@ -206,7 +205,7 @@ def _cmd_fit_scan(args) -> int:
     fit = fit_scan(model, points * UNITS[args.scan_units], method=args.method, conform_surface=not args.no_conform,
                    faces=faces)
     if args.output:
-        write_mesh(args.output, fit.vertices, fit.faces)
+        save_mesh(args.output, fit.vertices, fit.faces)
     out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
            "uncertainty": {k: round(v, 2) for k, v in fit.uncertainty.items()},
            "residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
@@ -241,15 +240,13 @@ def _cmd_app(args) -> int:
     import time
 
     from jaxbody.app.server import BodyApp
-    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.model.file import load_model
 
     if args.model:
         model = load_model(args.model)
         models = {model.sex: model}
     else:
-        models = {s: load_model(sex=s) for s in ("female", "male") if default_model_path(s).exists()}
-        if not models:
-            raise FileNotFoundError("no trained model in the cache: run `jaxbody demo` or `jaxbody train` first")
+        models = {s: load_model(sex=s) for s in ("female", "male")}  # the trained ones, else the shipped ones
     app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map,
                   allow_other_port=args.any_port, allowed_origins=tuple(args.allow_origin))
     print(f"jaxbody app: open {app.url} in a browser (Ctrl-C stops)", flush=True)
@@ -269,7 +266,7 @@ def _register_app(sub):
     a.add_argument("--any-port", action="store_true", help="if --port is busy, take the next free one")
     a.add_argument("--allow-origin", action="append", default=[], metavar="URL",
                    help="a page address other than the app's own that may connect (a reverse proxy's, e.g. "
-                        "https://bodies.example.com); repeatable")
+                        "https://bodies.example.com); the app then also answers to that address's host; repeatable")
     a.add_argument("--no-environment-map", action="store_true", help="plain lighting (fast under software WebGL)")
     a.set_defaults(func=_cmd_app)
 
@@ -279,16 +276,18 @@ _EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, _
 
 def main(argv: list[str] | None = None) -> int:
     from jaxbody.compilation_cache import enable
-    from jaxbody.inverse.scan import ScanError
 
     args = build_parser().parse_args(argv)
     enable()
+    # Only the documented failures become one line on stderr (jaxbody.errors): a solve or fit that fell short
+    # (3); bad input, a damaged or missing file, an optional extra not installed (2). Anything else is a bug and
+    # keeps its traceback.
     try:
         return args.func(args)
     except (ConvergenceError, ScanError) as e:
         print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
         return 3
-    except (ValueError, TypeError, OSError, ImportError) as e:  # OSError: missing files, permissions, full disks
+    except (FileFormatError, ValueError, OSError, ImportError) as e:  # OSError: missing files, permissions, disks
         print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
         return 2
 

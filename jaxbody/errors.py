@@ -13,7 +13,7 @@ line on stderr and a non-zero exit.
 
 from __future__ import annotations
 
-__all__ = ["ConvergenceError", "FileFormatError", "PlausibilityWarning"]
+__all__ = ["ConvergenceError", "FileFormatError", "ScanError", "PlausibilityWarning"]
 
 
 class ConvergenceError(RuntimeError):
@@ -23,12 +23,17 @@ class ConvergenceError(RuntimeError):
         solve: which solve ("vertex solve", "collapse", "conform", "imputer",
             "refine", "fit_scan").
         residual: what it reached, in the solve's own measure (named in the message).
-        tolerance: what it was asked to reach.
+        tolerance: the bound the solve's convergence test put on that residual; None when
+            the test is on something else (an optimizer's own step criterion, named in the
+            message).
     """
 
-    def __init__(self, solve: str, residual: float, tolerance: float, detail: str = ""):
-        self.solve, self.residual, self.tolerance = solve, float(residual), float(tolerance)
-        message = f"the {solve} did not converge: residual {self.residual:.3g} against a tolerance of {tolerance:.3g}"
+    def __init__(self, solve: str, residual: float, tolerance: float | None, detail: str = ""):
+        self.solve, self.residual = solve, float(residual)
+        self.tolerance = None if tolerance is None else float(tolerance)
+        message = f"the {solve} did not converge: residual {self.residual:.3g}"
+        if self.tolerance is not None:  # None: the solve's own test is not on this residual (detail says which)
+            message += f" against a tolerance of {self.tolerance:.3g}"
         super().__init__(message + (f" ({detail})" if detail else ""))
 
     def __reduce__(self):  # picklable (Ray and multiprocessing send errors across processes)
@@ -44,5 +49,12 @@ class FileFormatError(ValueError):
     """
 
 
+class ScanError(ValueError):
+    """The scan cannot be fitted: empty, degenerate, of the wrong scale, or not a body the model can fit.
+
+    (A fit that runs out of steps is a :class:`ConvergenceError`.)
+    """
+
+
 class PlausibilityWarning(UserWarning):
-    """A request far outside the population, answered anyway (:mod:`jaxbody.online.plausibility`)."""
+    """A request far outside the population, answered anyway (:mod:`jaxbody.measurements.plausibility`)."""

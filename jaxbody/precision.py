@@ -11,7 +11,7 @@ with :func:`float64`:
 - the vertex solve when asked for ``float64=True``
   (:mod:`jaxbody.deformation.vertex_solve`), which the offline collapse of the
   bases uses: float32 CG stalls near a relative residual of 1e-5;
-- the Imputer's chained equations (:mod:`jaxbody.online.imputer`): highly
+- the Imputer's chained equations (:mod:`jaxbody.model.imputer`): highly
   collinear measurements make the sweeps contract slowly;
 - conforming a fitted body to a scan (:mod:`jaxbody.inverse.conform`): its
   smoothness term is stiff next to the data term.

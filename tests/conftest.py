@@ -88,9 +88,9 @@ def mini_model_path(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def mini_model(mini_model_path):
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
-    return read_model(mini_model_path)
+    return load_model(mini_model_path)
 
 
 def rewritten_container(src, dst, edit):

@@ -30,9 +30,9 @@ def chromium_path():
 @pytest.fixture(scope="module")
 def app(mini_model_path):
     from jaxbody.app.server import BodyApp
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
-    models = {"female": read_model(mini_model_path), "male": read_model(mini_model_path.parent / "model-male.npz")}
+    models = {"female": load_model(mini_model_path), "male": load_model(mini_model_path.parent / "model-male.npz")}
     app = BodyApp(models, port=free_port(), environment_map=False)
     yield app
     app.stop()
@@ -177,9 +177,9 @@ def test_bad_addresses_are_refused_at_once(app, mini_model_path, capsys):
 @pytest.fixture(scope="module")
 def remote_app(mini_model_path):
     from jaxbody.app.server import BodyApp
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
-    app = BodyApp({"female": read_model(mini_model_path)}, port=free_port(), environment_map=False,
+    app = BodyApp({"female": load_model(mini_model_path)}, port=free_port(), environment_map=False,
                   allowed_origins=("https://proxy.example",))
     yield app
     app.stop()
@@ -198,7 +198,8 @@ def test_origin_rule():
 
     assert origin_allowed("http://127.0.0.1:8080", "127.0.0.1:8080")
     assert origin_allowed("http://LOCALHOST:8080", "localhost:8080")
-    assert origin_allowed("https://bodies.example.com", "bodies.example.com")  # the scheme's default port
+    assert origin_allowed("https://bodies.example.com", "bodies.example.com", ("https://bodies.example.com",))
+    assert not origin_allowed("http://evil.example:8080", "evil.example:8080")  # DNS rebinding
     assert origin_allowed(None, "127.0.0.1:8080")  # not a browser
     assert not origin_allowed("http://evil.example", "127.0.0.1:8080")
     assert not origin_allowed("http://127.0.0.1:9999", "127.0.0.1:8080")

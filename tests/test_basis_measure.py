@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from jaxbody.measurements import MEASUREMENT_NAMES, measure_batch
-from jaxbody.online.basis_measure import measure_basis, measure_features
-from jaxbody.online.maps import METHODS, features_of, reshape_vertices
+from jaxbody.model.maps import METHODS
+from jaxbody.online.basis_measure import measure_features
+from jaxbody.online.maps import features_of, reshape_vertices
 
 
 @pytest.mark.slow
@@ -15,7 +16,7 @@ from jaxbody.online.maps import METHODS, features_of, reshape_vertices
 def test_features_measure_like_the_mesh(mini_model, method):
     x = features_of(mini_model, jnp.asarray(np.asarray(mini_model.test_measurements)))
     x = jnp.concatenate([x, 2.5 * jax.random.normal(jax.random.PRNGKey(1), (8, 19))])  # far from the mean too
-    got = np.asarray(measure_features(measure_basis(mini_model, method), x))
+    got = np.asarray(measure_features(mini_model.measure_bases[method], x))
     want = measure_batch(mini_model.definition, np.asarray(reshape_vertices(mini_model, x, method)))
     np.testing.assert_allclose(got[:, 1:], want[:, 1:], atol=0.01)  # mm
     np.testing.assert_allclose(got[:, 0], want[:, 0], atol=0.005)  # kg

@@ -4,11 +4,11 @@ import pytest
 
 @pytest.fixture(scope="module")
 def mini_setup(mini_model_path):
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
     from tests.conftest import quick_dataset
 
-    female = read_model(mini_model_path)
-    male = read_model(mini_model_path.parent / "model-male.npz")
+    female = load_model(mini_model_path)
+    male = load_model(mini_model_path.parent / "model-male.npz")
     data = {"female": quick_dataset("female"), "male": quick_dataset("male")}
     return {"female": female, "male": male}, data
 

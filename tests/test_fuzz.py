@@ -84,7 +84,7 @@ def test_reshape_answers_or_refuses(mini_model, request_):
             assert body.used[k] == v
     imputed = _only_documented(mini_model.imputer.impute, request_)
     if imputed is not None:
-        assert all(np.isfinite(v) and v > 0 for v in imputed.values())
+        assert np.isfinite(imputed.values).all() and (imputed.values > 0).all()
 
 
 obj_lines = st.one_of(
@@ -98,12 +98,12 @@ obj_lines = st.one_of(
 @FUZZ
 @given(st.lists(obj_lines, max_size=12) | st.binary(max_size=400).map(lambda b: b.decode("latin-1").splitlines()))
 def test_obj_reader(lines):
-    from jaxbody.data.mesh_io import read_mesh, read_points
+    from jaxbody.data.mesh_io import load_mesh, read_points
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "m.obj"
         path.write_text("\n".join(lines), errors="replace")
-        out = _only_documented(read_mesh, path)
+        out = _only_documented(load_mesh, path)
         if out is not None:
             v, f = out
             assert v.shape[1] == 3 and (f.size == 0 or (f.min() >= 0 and f.max() < len(v)))
@@ -141,12 +141,12 @@ damage = st.tuples(st.lists(st.tuples(st.integers(0, 2**31), st.integers(0, 255)
 @FUZZ
 @given(st.sampled_from(["ply", "stl", "off", "ascii.ply"]), damage)
 def test_mesh_readers_on_damaged_files(good_files, kind, dmg):
-    from jaxbody.data.mesh_io import read_mesh, read_points
+    from jaxbody.data.mesh_io import load_mesh, read_points
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / f"m.{kind.split('.')[-1]}"
         path.write_bytes(_damaged(good_files[kind], *dmg))
-        _only_documented(read_mesh, path)
+        _only_documented(load_mesh, path)
         _only_documented(read_points, path)
 
 
@@ -172,12 +172,12 @@ def test_control_point_reader(spring_mean, lines):
 def test_container_loaders_on_damaged_files(good_files, kind, dmg):
     from jaxbody.data.dataset import load_dataset
     from jaxbody.measurements.definition import read_definition
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "f.npz"
         path.write_bytes(_damaged(good_files[kind], *dmg))
-        _only_documented(read_definition if kind == "definition" else read_model, path)
+        _only_documented(read_definition if kind == "definition" else load_model, path)
         _only_documented(load_dataset, path)
 
 
@@ -192,7 +192,7 @@ header_values = st.recursive(st.none() | st.booleans() | st.integers(-3, 10**6) 
 def test_model_loader_on_well_formed_lies(mini_model_path, field, value, nested):
     """Header fields replaced by anything (the checksum recomputed): a FileFormatError, never a KeyError."""
     from jaxbody.errors import FileFormatError
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
     def edit(header, arrays):
         if nested and isinstance(header.get(field), dict) and header[field]:
@@ -202,6 +202,6 @@ def test_model_loader_on_well_formed_lies(mini_model_path, field, value, nested)
 
     with tempfile.TemporaryDirectory() as d:
         try:
-            read_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
+            load_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
         except FileFormatError:
             pass

@@ -67,7 +67,7 @@ def test_imputer_refuses_impossible_requests(mini_model):
         imp.impute(np.full((3000, 19), np.nan), draws=1000)
     # A far-fetched but possible request is answered, with a warning.
     with pytest.warns(PlausibilityWarning, match="far outside the population"):
-        out = imp.impute({"height": 1650.0, "chest": 1450.0, "natural_waist": 600.0})
+        out = imp.impute({"height": 1650.0, "chest": 1450.0, "natural_waist": 600.0}).as_dict()
     assert all(v > 0 for v in out.values())
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -75,7 +75,7 @@ def test_imputer_refuses_impossible_requests(mini_model):
 
 
 def test_imputer_fit_names_what_is_wrong_with_a_table():
-    from jaxbody.online.imputer import Imputer
+    from jaxbody.model.imputer import Imputer
 
     x = np.abs(np.random.default_rng(0).normal(size=(50, 19))) * 100 + 500
     dup = x.copy()
@@ -91,7 +91,7 @@ def test_imputer_fit_names_what_is_wrong_with_a_table():
 
 
 def test_imputed_values_are_checked():
-    from jaxbody.online.plausibility import check_imputed
+    from jaxbody.measurements.plausibility import check_imputed
 
     rows = np.array([[60.0, 1650.0, -3.0] + [500.0] * 16])
     given = np.zeros((1, 19), bool)
@@ -102,7 +102,7 @@ def test_imputed_values_are_checked():
 
 
 def test_human_limits(mini_model):
-    from jaxbody.online.plausibility import HUMAN_LIMITS, check_request
+    from jaxbody.measurements.plausibility import HUMAN_LIMITS, check_request
 
     for name, (low, high) in HUMAN_LIMITS.items():
         row = np.full(19, np.nan)
@@ -128,21 +128,23 @@ def test_cli_refuses_impossible_requests(mini_model_path, capsys):
 
 @pytest.fixture(scope="module")
 def body_files(mini_model, tmp_path_factory):
-    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.data.mesh_io import save_mesh
 
     d = tmp_path_factory.mktemp("meshes")
     body = mini_model.reshape({"height": 1650.0, "weight": 60.0})
     v, f = np.asarray(body.vertices, np.float64), np.asarray(body.faces)
     perm = np.random.default_rng(0).permutation(len(v))
-    write_mesh(d / "ok.obj", v, f)
-    write_mesh(d / "ok.stl", v, f)
-    write_mesh(d / "ok.ply", v, f)
-    write_mesh(d / "mm.obj", v * 1000, f)
-    write_mesh(d / "cm.obj", v * 100, f)
-    write_mesh(d / "perm.obj", v[perm], f)
-    write_mesh(d / "zero.obj", v * 0, f)
-    write_mesh(d / "yup.obj", v[:, [0, 2, 1]], f)
-    write_mesh(d / "otherfaces.obj", v, f[:, [0, 2, 1]][::-1])
+    save_mesh(d / "ok.obj", v, f)
+    save_mesh(d / "ok.stl", v, f)
+    save_mesh(d / "ok.ply", v, f)
+    save_mesh(d / "mm.obj", v * 1000, f)
+    save_mesh(d / "cm.obj", v * 100, f)
+    save_mesh(d / "perm.obj", v[perm], f)
+    save_mesh(d / "zero.obj", v * 0, f)
+    save_mesh(d / "yup.obj", v[:, [0, 2, 1]], f)
+    # Another face list (every triangle's third corner moved to the next triangle's): not Anny's. The same
+    # triangles in another order and winding are Anny's (tests/test_topology_faces.py).
+    save_mesh(d / "otherfaces.obj", v, np.column_stack([f[:, :2], np.roll(f[:, 2], 1)]))
     (d / "huge.obj").write_text("v 1e300 0 0\n" * 3 + "v 1e999 0 0\nf 1 2 3\n")
     (d / "trunc.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\n")
     (d / "garbage.obj").write_bytes(os.urandom(3000))
@@ -171,9 +173,9 @@ def test_measure_refuses_meshes_it_cannot_measure(body_files, capsys):
 def test_a_written_body_measures_as_it_was(body_files, capsys, suffix):
     """An STL keeps no vertex numbering: it is merged and renumbered from its face order (item 2)."""
     d, body = body_files
-    from jaxbody.data.mesh_io import read_mesh
+    from jaxbody.data.mesh_io import load_mesh
 
-    v, f = read_mesh(d / f"ok.{suffix}")
+    v, f = load_mesh(d / f"ok.{suffix}")
     if suffix == "stl":
         assert len(v) == len(body.vertices)  # coincident corners merged
     rc, out, err = cli(capsys, "measure", d / f"ok.{suffix}", "--json")
@@ -184,7 +186,7 @@ def test_a_written_body_measures_as_it_was(body_files, capsys, suffix):
 
 
 def test_restore_vertex_order_refuses_a_mesh_of_another_topology():
-    from jaxbody.data.topology import restore_vertex_order, topology_faces
+    from jaxbody.data.faces import restore_vertex_order, topology_faces
 
     faces = topology_faces("anny")
     v = np.random.default_rng(0).normal(size=(int(faces.max()) + 1, 3))
@@ -208,7 +210,8 @@ def test_scan_inputs_are_refused_cleanly(body_files, mini_model_path, capsys):
     assert rc == 2 and "--out-dir" in err
     rc, _, err = cli(capsys, "fit-scan", d / "mm.obj", *model)
     assert rc == 3 and "millimetres" in err
-    from jaxbody.inverse.scan import ScanError, check_scan
+    from jaxbody.errors import ScanError
+    from jaxbody.inverse.scan import check_scan
 
     with pytest.raises(ScanError, match="more than"):
         check_scan(np.zeros((10_000_001, 3), np.float32))
@@ -219,10 +222,10 @@ def test_fit_scan_refuses_an_ellipsoid(mini_model_path, capsys, tmp_path):
     """Item 3: an icosphere scaled to 0.4 x 0.3 x 1.7 m is not a body (fitted 34 std out), and nothing is written."""
     import trimesh
 
-    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.data.mesh_io import save_mesh
 
     ico = trimesh.creation.icosphere(subdivisions=5)
-    write_mesh(tmp_path / "ellipsoid.ply", ico.vertices * [0.2, 0.15, 0.85] + [0, 0, 0.85], ico.faces)
+    save_mesh(tmp_path / "ellipsoid.ply", ico.vertices * [0.2, 0.15, 0.85] + [0, 0, 0.85], ico.faces)
     rc, out, err = cli(capsys, "fit-scan", tmp_path / "ellipsoid.ply", "--model", mini_model_path,
                        "-o", tmp_path / "fit.obj")
     assert rc == 3 and "not a body" in err and out == "", err

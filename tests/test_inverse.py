@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from jaxbody.errors import ConvergenceError
+from jaxbody.errors import ConvergenceError, ScanError
 from jaxbody.inverse.fit import fit_scan
-from jaxbody.inverse.scan import ScanError, check_scan, upright_rotations
+from jaxbody.inverse.scan import check_scan, upright_rotations
 from jaxbody.measurements import MEASUREMENT_NAMES
 
 
@@ -65,10 +65,10 @@ def test_upright_rotations():
 def scanned(mini_model_path):
     from jaxbody.evaluation.experiments import test_split
     from jaxbody.measurements.measure import measure_batch
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
     from tests.conftest import quick_dataset
 
-    model = read_model(mini_model_path)
+    model = load_model(mini_model_path)
     test = test_split(model, quick_dataset("female"))
     v = test.vertices[0].astype(np.float64)
     a = 1.1
@@ -101,10 +101,10 @@ def test_fit_scan_end_to_end(scanned):
 
 @pytest.mark.slow
 def test_fit_scan_reports_non_convergence(mini_model_path):
-    from jaxbody.model.file import read_model
+    from jaxbody.model.file import load_model
 
     with pytest.raises(ConvergenceError, match="fit_scan did not converge") as info:
-        fit_scan(read_model(mini_model_path), body_like_points(), rounds=1)
+        fit_scan(load_model(mini_model_path), body_like_points(), rounds=1)
     assert info.value.solve == "fit_scan" and info.value.residual > 0
 
 

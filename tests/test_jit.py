@@ -70,7 +70,7 @@ def test_vertex_solve_compiles_once_across_tolerances():
 
 
 def test_imputer_compiles_once_across_tolerances():
-    from jaxbody.online.imputer import Imputer
+    from jaxbody.model.imputer import Imputer
 
     rng = np.random.default_rng(0)
     imp = Imputer.fit(rng.normal(size=(200, 19)) @ rng.normal(size=(19, 19)) + 1000.0)
@@ -113,3 +113,39 @@ def test_refine_and_rebuild_compile_once(mini_model):
     m = np.asarray(mini_model.train_measurements)
     a, b = twice(lambda: rebuild(mini_model, m[:30], "rfe"), lambda: rebuild(mini_model, m[:17], "rfe"))
     assert b == []
+
+
+@pytest.mark.slow
+def test_exact_mode_compiles_once_across_batch_sizes(mini_model):
+    """Batches of 3, 5 and 7 requests share one padded shape (8): once one has compiled, the others compile
+    nothing."""
+    from jaxbody.online.exact import exact_vertices, padded_size
+
+    assert padded_size(3) == padded_size(5) == padded_size(7) == 8 and padded_size(1) == 1
+
+    rows = np.asarray(mini_model.test_measurements, np.float32)
+    meet = np.zeros((8, 19), bool)
+    meet[:, :2] = True  # height and weight given, the rest free
+    batch = np.repeat(rows[:1], 8, 0) + np.arange(8)[:, None].astype(np.float32)
+    exact_vertices(mini_model, batch[:3], meet=meet[:3], throw=False)  # compiles, unless an earlier test did
+    with compilations() as later:
+        exact_vertices(mini_model, batch[:5], meet=meet[:5], throw=False)
+        exact_vertices(mini_model, batch[:7], meet=meet[:7], throw=False)
+    assert later == [], later
+
+
+@pytest.mark.slow
+def test_fit_scan_compiles_nothing_new_for_a_scan_of_another_size(mini_model):
+    """Two scans of different point counts: the second fit reuses the first one's compiled solves."""
+    from jaxbody.inverse.fit import fit_scan
+
+    faces = np.asarray(mini_model.faces)
+    v = np.asarray(mini_model.template, np.float64)
+    rng = np.random.default_rng(0)
+    from jaxbody.inverse.scan import surface_points
+
+    a = surface_points(v, faces, 2300, rng)
+    b = surface_points(v, faces, 2100, rng) + [0.3, -0.2, 0.0]
+    _, second = twice(lambda: fit_scan(mini_model, a, rounds=6, throw=False, conform_surface=False),
+                      lambda: fit_scan(mini_model, b, rounds=6, throw=False, conform_surface=False))
+    assert second == [], second

@@ -101,3 +101,47 @@ def test_runtime_dependencies_are_what_the_package_imports():
     assert used - declared - extras == set(), "imported but not declared"
     assert declared - used == set(), "declared but never imported"
     assert "scikit-learn" not in declared and "jaxopt" not in declared
+
+
+#: The pipeline's order (docs/design.md): a module imports its own sub-package or one of lower rank, never one of
+#: higher rank, and training and online never import each other; function-level imports count too.
+RANK = {"errors": 0, "precision": 0, "memory": 0, "lazy": 0, "configs": 0, "data": 1, "measurements": 2,
+        "deformation": 3, "model": 4, "training": 5, "online": 5, "inverse": 6, "evaluation": 7, "app": 7,
+        "batch": 8, "compilation_cache": 8, "cli": 9}
+#: The one sanctioned way up: the model's convenience method ``BodyModel.reshape`` calls the public API through
+#: the package's top level (``import jaxbody``), so the model layer names nothing of the online stage.
+FACADE = {("jaxbody.model.body_model", "jaxbody")}
+
+
+def _stage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and parts[0] == "jaxbody" else None
+
+
+def test_imports_only_go_down_the_pipeline():
+    breaches = []
+    for name, path in modules().items():
+        here = _stage(name)
+        if here is None or here == "__init__" or name == "jaxbody":
+            continue
+        assert here in RANK, f"{name}: a sub-package or module with no rank in RANK (say where it sits)"
+        for base, names in imports(name, path):
+            targets = [base] + ([f"{base}.{n}" for n in names] if base == "jaxbody" else [])
+            for t in targets:
+                if t == "jaxbody":
+                    if (name, t) not in FACADE:
+                        breaches.append(f"{name} imports the top-level package (the public API, above every stage)")
+                    continue
+                there = _stage(t)
+                if there is None or there == here or there not in RANK:
+                    continue
+                if RANK[there] > RANK[here] or {here, there} == {"training", "online"}:
+                    breaches.append(f"{name} imports {t}")
+    assert breaches == [], breaches
+
+
+def test_the_rank_table_is_the_design_documents():
+    """docs/design.md states the same order."""
+    text = (ROOT / "docs" / "design.md").read_text()
+    assert "data < measurements < deformation < model < {training, online} < inverse < {evaluation, app} < batch, cli" \
+        in text

@@ -408,9 +408,9 @@ def test_collapsed_equals_reference(mini_model):
 @pytest.mark.slow
 def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
     from jaxbody.errors import FileFormatError
-    from jaxbody.model.file import FORMAT_VERSION, load_model, read_model
+    from jaxbody.model.file import FORMAT_VERSION, load_model
 
-    m = read_model(mini_model_path)
+    m = load_model(mini_model_path)
     assert m.sex == "female" and m.masks.shape == (27420, 19) and (np.asarray(m.masks).sum(1) == 9).all()
     assert m.methods["rfe"].basis.shape == (13718, 3, 20)
     assert len(m.test_ids) == 4 and m.train_measurements.shape == (36, 19)
@@ -422,25 +422,25 @@ def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
     trunc = tmp_path / "t.npz"
     trunc.write_bytes(data[: len(data) // 3])
     with pytest.raises(ValueError, match="truncated or corrupt"):
-        read_model(trunc)
+        load_model(trunc)
     with np.load(mini_model_path) as z:
         header = json.loads(str(z["header"]))
         arrays = {k: z[k] for k in z.files if k != "header"}
     arrays["template"] = arrays["template"] + 1e-3
     np.savez(tmp_path / "c.npz", header=np.array(json.dumps(header)), **arrays)
     with pytest.raises(ValueError, match="checksum"):
-        read_model(tmp_path / "c.npz")
+        load_model(tmp_path / "c.npz")
     header["format_version"] = 0
     np.savez(tmp_path / "v.npz", header=np.array(json.dumps(header)), **arrays)
     with pytest.raises(FileFormatError, match="format version 0"):
-        read_model(tmp_path / "v.npz")
+        load_model(tmp_path / "v.npz")
     arrays["template"] = arrays["template"] - 1e-3
     header["format_version"] = FORMAT_VERSION
     # An edited header (another sex, another density) fails the checksum, which covers it.
     for edit in (dict(sex="male"), dict(definition=dict(header["definition"], density=1.0))):
         np.savez(tmp_path / "h.npz", header=np.array(json.dumps(dict(header, **edit))), **arrays)
         with pytest.raises(FileFormatError, match="checksum"):
-            read_model(tmp_path / "h.npz")
+            load_model(tmp_path / "h.npz")
     # With the checksum recomputed, every field is still checked: NaN, shapes, missing arrays, header types.
     from jaxbody.data.container import digest
 
@@ -454,14 +454,14 @@ def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
     bad_basis = arrays["rfe.basis"].copy()
     bad_basis[0, 0, 0] = np.nan
     with pytest.raises(FileFormatError, match="NaN"):
-        read_model(forged("nan.npz", **{"rfe.basis": bad_basis}))
+        load_model(forged("nan.npz", **{"rfe.basis": bad_basis}))
     with pytest.raises(FileFormatError, match="missing arrays"):
-        read_model(forged("missing.npz", residual_modes=None))
+        load_model(forged("missing.npz", residual_modes=None))
     with pytest.raises(FileFormatError, match="shape"):
-        read_model(forged("shape.npz", masks=arrays["masks"][:10]))
+        load_model(forged("shape.npz", masks=arrays["masks"][:10]))
     np.savez(tmp_path / "list.npz", header=np.array(json.dumps([1, 2])), **arrays)
     with pytest.raises(FileFormatError, match="JSON object"):
-        read_model(tmp_path / "list.npz")
+        load_model(tmp_path / "list.npz")
     with pytest.raises(TypeError, match="file path"):
         load_model(123)
 

@@ -7,7 +7,7 @@ from jaxbody.errors import ConvergenceError
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.units import check_plausible as check_units
 from jaxbody.measurements.units import parse_assignments
-from jaxbody.online.imputer import Imputer
+from jaxbody.model.imputer import Imputer
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def test_imputer_equals_conditional_mean(gaussian):
     mean, cov = x.mean(0), np.cov(x.T, bias=True)
     q = x[:6] + rng.normal(size=(6, 19))
     mask = rng.uniform(size=q.shape) < 0.6
-    out = imp.impute(np.where(mask, np.nan, q), check=False)
+    out = imp.impute(np.where(mask, np.nan, q), check=False).values
     for i in range(len(q)):
         m, k = mask[i], ~mask[i]
         cond = mean[m] + cov[np.ix_(m, k)] @ np.linalg.solve(cov[np.ix_(k, k)], q[i, k] - mean[k])
@@ -35,9 +35,9 @@ def test_imputer_equals_conditional_mean(gaussian):
 
 def test_imputer_none_and_all_known(gaussian):
     x, imp, _ = gaussian
-    none = imp.impute(np.full((1, 19), np.nan), check=False)
+    none = imp.impute(np.full((1, 19), np.nan), check=False).values
     np.testing.assert_allclose(none[0], x.mean(0), rtol=1e-5)
-    full = imp.impute(x[:3], check=False)
+    full = imp.impute(x[:3], check=False).values
     np.testing.assert_array_equal(full, x[:3])
 
 
@@ -45,9 +45,13 @@ def test_imputer_dict_api_and_draws(gaussian):
     x, imp, _ = gaussian
     table = {k: x[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
     imp2 = Imputer.fit(table)
-    a = imp2.impute({"height": float(x[0, 1]), "weight": float(x[0, 0])}, check=False)
+    a = imp2.impute({"height": float(x[0, 1]), "weight": float(x[0, 0])}, check=False).as_dict()
     assert set(a) == set(MEASUREMENT_NAMES) and a["height"] == float(x[0, 1])
-    est, spread = imp2.impute({"height": float(x[0, 1])}, draws=8, seed=3, check=False)
+    drawn = imp2.impute({"height": float(x[0, 1])}, draws=8, seed=3, check=False)
+    est, spread = drawn.as_dict(), drawn.as_dict(spread=True)
+    assert est["height"] == float(x[0, 1])
+    with pytest.raises(ValueError, match="no spread"):
+        imp2.impute({"height": float(x[0, 1])}, check=False).as_dict(spread=True)
     assert spread["height"] == 0.0 and all(spread[k] > 0 for k in MEASUREMENT_NAMES if k != "height")
     with pytest.raises(ValueError, match="unknown measurement"):
         imp2.impute({"hat": 3.0}, check=False)
@@ -144,16 +148,19 @@ def test_cli_reshape_and_impute(mini_model_path, tmp_path, capsys):
 def test_imputer_batch_equals_single_and_raises(gaussian):
     x, imp, _ = gaussian
     q = np.where(np.arange(19) < 3, x[:4], np.nan)
-    batch = imp.impute(q, check=False)
+    batch = imp.impute(q, check=False).values
     for i in range(4):
-        one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])}, check=False)
+        one = imp.impute({k: float(x[i, j]) for j, k in enumerate(MEASUREMENT_NAMES[:3])}, check=False).as_dict()
         np.testing.assert_allclose([one[k] for k in MEASUREMENT_NAMES], batch[i], rtol=1e-9, atol=1e-6)
     with pytest.raises(ConvergenceError, match="imputer did not converge") as info:
         imp.impute(q, max_iter=1, tol=0.0, check=False)
     assert info.value.residual > 0.0
-    loose = imp.impute(q, max_iter=1, tol=0.0, throw=False, check=False)  # what it reached, not raised
-    assert np.isfinite(loose).all()
-    assert imp.impute(np.zeros((0, 19)), check=False).shape == (0, 19)
+    loose = imp.impute(q, max_iter=1, tol=0.0, throw=False, check=False)  # what it reached, flagged, not raised
+    assert not loose.converged and loose.residual > 0.0 and np.isfinite(loose.values).all()
+    assert imp.impute(q, check=False).converged
+    with pytest.raises(ValueError, match="for one person"):
+        loose.as_dict()
+    assert imp.impute(np.zeros((0, 19)), check=False).values.shape == (0, 19)
 
 
 @pytest.mark.slow
@@ -208,7 +215,7 @@ def test_imputer_fast_path_is_the_chained_sweeps_fixed_point():
     import jax
     import jax.numpy as jnp
 
-    from jaxbody.online import imputer as imputer_module
+    from jaxbody.model import chained_equations as imputer_module
     from jaxbody.precision import float64
 
     rng = np.random.default_rng(5)
@@ -219,9 +226,9 @@ def test_imputer_fast_path_is_the_chained_sweeps_fixed_point():
     q = x[:4] + rng.normal(size=(4, 19)) * 20
     mask = np.zeros((4, 19), bool)
     mask[:, 5:] = True
-    fast = imp.impute(np.where(mask, np.nan, q), check=False)
+    fast = imp.impute(np.where(mask, np.nan, q), check=False).values
     with float64():
-        dev = imputer_module._on_device(imp)
+        dev = imp  # its arrays are float64 device arrays already
         z = jnp.asarray(np.where(mask, 0.0, (q - np.asarray(imp.mean)) / np.asarray(imp.std)))
         missing = jnp.asarray(mask)
         start = jax.vmap(lambda a, b: imputer_module._conditional_mean(dev, a, b))(z, missing)

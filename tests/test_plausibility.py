@@ -1,12 +1,12 @@
-"""The joint plausibility check (jaxbody.online.plausibility) and Imputer.distance."""
+"""The joint plausibility check (jaxbody.measurements.plausibility) and Imputer.distance."""
 
 import numpy as np
 import pytest
 from scipy.spatial.distance import mahalanobis
 
 from jaxbody.measurements import MEASUREMENT_NAMES
-from jaxbody.online.imputer import Imputer
-from jaxbody.online.plausibility import REFUSE_DISTANCE, check_request, distance
+from jaxbody.measurements.plausibility import REFUSE_DISTANCE, check_request, distance
+from jaxbody.model.imputer import Imputer
 
 
 @pytest.fixture(scope="module")

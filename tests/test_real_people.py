@@ -8,7 +8,8 @@ import pytest
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.real_people import MARGIN_STD, real_parameters, real_statistics, statistics_of
 from jaxbody.measurements.units import check_plausible
-from jaxbody.online.imputer import Imputer, imputer_for
+from jaxbody.model.imputer import Imputer
+from jaxbody.training.pipeline import imputer_for
 
 
 def _table(n=300, seed=0):
@@ -43,8 +44,8 @@ def test_imputer_from_statistics_is_the_imputer_of_the_table():
     q = np.where(rng.random((50, 19)) < 0.6, np.nan, _table(50, seed=2))
     q[:, 0] = _table(50, seed=2)[:, 0]  # at least one given
     st = statistics_of(t)
-    a = Imputer.fit(t).impute(q, check=False)  # a made-up table, not people
-    b = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q, check=False)
+    a = Imputer.fit(t).impute(q, check=False).values  # a made-up table, not people
+    b = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q, check=False).values
     np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="expected mean"):
         Imputer.from_statistics(st.mean[:5], st.std, st.corr, st.n)
@@ -84,7 +85,7 @@ def test_every_real_person_is_accepted_with_all_or_some_measurements(spring_dir)
         check_plausible({k: t[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}, st.low, st.high)
         q = np.where(rng.random(t.shape) < rng.uniform(0.1, 0.9, (len(t), 1)), t, np.nan)
         q[:, 1] = t[:, 1]  # height, always, so that every row has something
-        filled = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q)
+        filled = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q).values
         assert np.isfinite(filled).all()
         given = ~np.isnan(q)
         np.testing.assert_allclose(filled[given], q[given])

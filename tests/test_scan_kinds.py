@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from jaxbody.errors import ScanError
 from jaxbody.evaluation.scans import ANKLE, CHIN, KINDS, SMALL_SHARE, depth_view, scan_body
-from jaxbody.inverse.scan import ScanError, surface_points
+from jaxbody.inverse.scan import surface_points
 from jaxbody.inverse.uncertainty import calibration, measurement_std
 from jaxbody.measurements import MEASUREMENT_NAMES
 from tests.conftest import icosphere
@@ -161,7 +162,7 @@ def test_rigid_search_finds_a_known_turn(mini_model):
 
 def test_arm_prior_stiffens_where_the_scan_has_no_arm(body):
     from jaxbody.inverse.fit import _pair
-    from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, arm_pose_priors
+    from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, arm_pose_priors, arm_visibility
 
     model, v = body
     params = (jnp.zeros(3), jnp.zeros(3), jnp.asarray((np.zeros(19)), jnp.float32),
@@ -171,7 +172,7 @@ def test_arm_prior_stiffens_where_the_scan_has_no_arm(body):
 
     def priors(points):
         idx, _, dist, _ = _pair(model, "rfe", params, points)
-        return arm_pose_priors(model, idx, dist)
+        return arm_pose_priors(arm_visibility(model), idx, dist)
 
     np.testing.assert_allclose(priors(whole), [POSE_PRIOR, POSE_PRIOR])
     no_left = whole[cKDTree(v[arm[0] > 0.5]).query(whole)[0] > 0.03]  # the left arm cut away

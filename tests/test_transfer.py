@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from jaxbody.data.mesh_graph import closed_surface
+from jaxbody.data.surface import closest_surface_points
 from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure
 from jaxbody.measurements.definition import MeasurementDefinition
-from jaxbody.measurements.transfer import carry_definition, closest_surface_points
+from jaxbody.measurements.transfer import carry_definition
 from tests.conftest import cylinder, icosphere
 
 DATA = Path(__file__).resolve().parent / "data"

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxbody.data.container import write_container
+from jaxbody.data.faces import FORMAT, FORMAT_VERSION
 from jaxbody.data.synth import anny_faces
-from jaxbody.data.topology import FORMAT, FORMAT_VERSION
 
 
 def main() -> None:

@@ -5,6 +5,8 @@ with prediction (MICE) and uncertainty, and the 19 sliders, each browser tab
 with its own state.
 """
 
-from jaxbody.app.server import BodyApp
+from jaxbody.lazy import exports
 
-__all__ = ["BodyApp"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "BodyApp": ".server",
+})

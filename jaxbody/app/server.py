@@ -32,11 +32,13 @@ from jaxbody.app.page import MAX_INPUT_CHARS, escape, slider_units, values_table
 from jaxbody.data.mesh_io import mesh_bytes
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
-from jaxbody.measurements.units import check_plausible, parse_assignments
-from jaxbody.online.body_model import BodyModel
+from jaxbody.measurements.plausibility import check_request
+from jaxbody.measurements.units import parse_assignments
+from jaxbody.model.body_model import BodyModel
+from jaxbody.model.maps import DEFAULT_METHOD, METHOD_LABELS
 from jaxbody.online.exact import TOLERANCE, exact_vertices
-from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, features_of, reshape_vertices
-from jaxbody.online.plausibility import check_request, check_values
+from jaxbody.online.maps import features_of, reshape_vertices
+from jaxbody.online.prepare import prepare
 
 __all__ = ["BodyApp"]
 
@@ -91,7 +93,7 @@ class BodyApp:
             mean = self._stats[model.sex][0]
             self._render_values(model, DEFAULT_METHOD, mean)
             self._render_values(model, DEFAULT_METHOD, mean, np.arange(19) == 1)
-            model.imputer.impute(np.where(np.arange(19) == 1, mean, np.nan)[None])
+            model.imputer.impute(np.where(np.arange(19) == 1, mean, np.nan)[None], check=False)
         self.server = viser.ViserServer(host=host, port=port, label="jaxbody", verbose=False)
         guard_origin(self.server, tuple(allowed_origins))
         self.server.scene.set_up_direction("+z")
@@ -121,10 +123,10 @@ class BodyApp:
             return
         model = self.models[s.sex]
         # Unchecked here: a locked combination no person has is answered with the page's warning (_plausibility).
-        s.values = model.imputer.impute(np.where(s.locked, s.values, np.nan)[None], check=False)[0]
+        s.values = model.imputer.impute(np.where(s.locked, s.values, np.nan)[None], check=False).values[0]
 
     def _plausibility(self, s: _Session) -> str:
-        """The one joint check of :mod:`jaxbody.online.plausibility`, on the locked values, as page text."""
+        """The one joint check of :mod:`jaxbody.measurements.plausibility`, on the locked values, as page text."""
         try:
             found = check_request(self.models[s.sex].imputer, np.where(s.locked, s.values, np.nan))
         except ValueError as e:
@@ -259,19 +261,15 @@ class BodyApp:
                 if len(text) > MAX_INPUT_CHARS:
                     raise ValueError(f"the input is {len(text)} characters, more than {MAX_INPUT_CHARS}")
                 known = parse_assignments(text.replace(",", " ").split())
-                low, high, what = self.models[s.sex].plausible_range
-                check_plausible(known, low, high, what=what)
-                check_values(self.models[s.sex].imputer, known)  # an impossible combination is refused here
+                request = prepare(self.models[s.sex], known)  # the one request path: ranges, joint check, MICE
             except ValueError as e:
                 message.content = f"**Could not read the input:** {escape(e)}"
                 return
             with self.lock:
-                imputer = self.models[s.sex].imputer
-                est, spread = imputer.impute(known, draws=10, check=False)
-                det = imputer.impute(known, check=False)
-                s.values = np.array([det[k] for k in MEASUREMENT_NAMES])
-                s.locked = np.array([k in known for k in MEASUREMENT_NAMES])
-                s.spread = np.array([spread[k] for k in MEASUREMENT_NAMES])
+                spread = self.models[s.sex].imputer.impute(known, draws=10, check=False).spread
+                s.values = request.rows[0]
+                s.locked = request.given[0].copy()
+                s.spread = spread[0]
                 rerender()
             message.content = f"Predicted from {', '.join(known)}; the other {19 - len(known)} imputed (MICE)."
 

@@ -8,10 +8,14 @@ checksummed container of :mod:`.container`, and :mod:`.mesh_graph` answers the
 topology questions (edges, parts, normals, floor placement) every later stage asks.
 """
 
-from jaxbody.data.dataset import BodyDataset, load_dataset
-from jaxbody.data.mesh_io import read_mesh, read_points, write_mesh
-from jaxbody.data.spring import load_spring_folder
-from jaxbody.data.synth import synthesize
+from jaxbody.lazy import exports
 
-__all__ = ["BodyDataset", "load_dataset", "read_mesh", "read_points", "write_mesh", "load_spring_folder",
-           "synthesize"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "BodyDataset": ".dataset",
+    "load_dataset": ".dataset",
+    "load_mesh": ".mesh_io",
+    "read_points": ".mesh_io",
+    "save_mesh": ".mesh_io",
+    "load_spring_folder": ".spring",
+    "synthesize": ".synth",
+})

@@ -7,11 +7,15 @@ process that was killed (its pid no longer running on this machine) is removed
 by the next write of the same target. The result gets the permissions a plain
 ``open(path, "w")`` would give (the process's umask), not the private ones of
 a temporary file. A target that is a symbolic link is written through: the
-file it points to is replaced and the link stays.
+file it points to is replaced and the link stays. A link on the way that
+cannot be followed (one that loops back to itself, or a folder link to
+nothing) is refused with what is wrong with it, not a "Symlink loop" or
+"File exists" from deep inside pathlib.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import resource
@@ -56,6 +60,32 @@ def _remove_stale(path: Path) -> None:
                 pass
 
 
+def _broken_link(path: Path) -> tuple[int, str] | None:
+    """(errno, why) for the first symbolic link on the way to ``path`` that cannot be followed, or None.
+
+    Each leading part of the path that is a link is followed with ``os.stat``:
+    ELOOP is a link that leads back to itself (``a -> b -> a``, or ``d -> d``);
+    a link to nothing is broken when it stands for a folder on the way (the
+    file at the end may point to a file not yet written: it is written through).
+    """
+    parts = path.parts
+    for i in range(1, len(parts) + 1):
+        prefix = Path(*parts[:i])
+        if not prefix.is_symlink():  # lstat: an unreadable earlier part was reported at its own turn
+            continue
+        try:
+            os.stat(prefix)
+        except OSError as e:
+            target = os.readlink(prefix)
+            if e.errno == errno.ELOOP:
+                return errno.ELOOP, (f"{prefix} is a symbolic link that loops (to {target}, which leads back to it): "
+                                     "remove the link or point it at a real file or folder")
+            if i < len(parts):
+                return errno.ENOENT, (f"{prefix} is a symbolic link to {target}, which does not exist: create that "
+                                      "folder or remove the link")
+    return None
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename. Returns the path.
 
@@ -63,6 +93,9 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
         OSError: the file cannot be written (the message names it and says why).
     """
     path = Path(path)
+    broken = _broken_link(path)
+    if broken is not None:
+        raise OSError(broken[0], f"cannot write {path}: {broken[1]}")
     if path.is_symlink():
         path = path.resolve()
     if path.is_dir():
@@ -89,12 +122,19 @@ def check_output_path(path: str | None, suffixes: tuple[str, ...], *, size_hint:
 
     size_hint: about how many bytes will be written; refused at once when the
     disk has less free space or the process's file-size limit is lower.
+
+    Raises:
+        ValueError: what is wrong with the path (a folder, a symbolic link that
+            loops or leads to nothing, no permission, no space) and how to fix it.
     """
     if path is None:
         return
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise ValueError(f"-o must end in {', '.join(suffixes)}, got {path}")
+    broken = _broken_link(p)
+    if broken is not None:
+        raise ValueError(f"cannot write {path}: {broken[1]}")
     if p.is_symlink():
         p = p.resolve()
     if p.is_dir():

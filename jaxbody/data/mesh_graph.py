@@ -14,7 +14,7 @@ import scipy.sparse as sp
 from jaxtyping import Float, Int
 
 __all__ = ["edges", "face_pairs", "largest_part", "laplacian", "vertex_normals", "face_areas", "vertex_areas",
-           "floor_shift", "place_on_floor", "closed_surface"]
+           "floor_shift", "place_on_floor", "closed_surface", "smooth_basis"]
 
 
 def _mesh(faces: np.ndarray, n_vertices: int):
@@ -137,3 +137,13 @@ def closed_surface(faces: Int[np.ndarray, "F 3"], n_vertices: int) -> Int[np.nda
     if not closed.is_winding_consistent:
         trimesh.repair.fix_winding(closed)
     return np.asarray(closed.faces, dtype=np.int32)
+
+
+def smooth_basis(faces: np.ndarray, n_vertices: int, k: int = 24) -> np.ndarray:
+    """(V, k) the k lowest-frequency eigenvectors of the mesh's graph Laplacian (orthonormal)."""
+    import scipy.sparse.linalg as spla
+
+    lap = laplacian(faces, n_vertices)
+    # Shift-invert about a small negative value: the smallest eigenpairs, fast and stable.
+    _, vecs = spla.eigsh(lap.tocsc(), k=k, sigma=-1e-3, which="LM")
+    return vecs.astype(np.float32)

@@ -9,14 +9,15 @@ a file appears whole or not at all.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from jaxbody.data.atomic import atomic_write_bytes
 
-__all__ = ["read_mesh", "read_obj", "read_points", "read_scan", "write_mesh", "mesh_bytes", "MESH_FORMATS",
-           "MAX_FILE_BYTES", "MAX_SCAN_POINTS"]
+__all__ = ["load_mesh", "read_obj", "read_points", "read_scan", "save_mesh", "mesh_bytes", "MESH_FORMATS",
+           "MAX_FILE_BYTES", "MAX_SCAN_POINTS", "read_mesh", "write_mesh"]
 
 MESH_FORMATS = ("obj", "ply", "glb", "stl", "off")
 MAX_FILE_BYTES = 2 * 2**30  # a mesh or scan file jaxbody reads (a 10-million-point binary PLY is 120 MB)
@@ -85,7 +86,7 @@ def _trimesh_load(path: Path, what: str, **kwargs):
                          f"{path.suffix.lstrip('.').upper() or 'mesh'} file?") from None
 
 
-def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and triangle faces of an OBJ, PLY, STL, OFF or GLB file, in file order.
 
     An STL stores each triangle's corners on their own, so its coincident
@@ -186,10 +187,22 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
     return data if isinstance(data, bytes) else data.encode()
 
 
-def write_mesh(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
+def save_mesh(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
     """Write a mesh (format from the suffix: .obj, .ply, .glb, .stl, .off), atomically. Returns the path."""
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if fmt not in MESH_FORMATS:
         raise ValueError(f"cannot write {path.name}: use a .obj, .ply, .glb, .stl or .off file name")
     return atomic_write_bytes(path, mesh_bytes(vertices, faces, fmt))
+
+
+def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Deprecated: :func:`load_mesh` (kept one release)."""
+    warnings.warn("read_mesh is deprecated: use load_mesh", DeprecationWarning, stacklevel=2)
+    return load_mesh(path)
+
+
+def write_mesh(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:
+    """Deprecated: :func:`save_mesh` (kept one release)."""
+    warnings.warn("write_mesh is deprecated: use save_mesh", DeprecationWarning, stacklevel=2)
+    return save_mesh(path, vertices, faces)

@@ -30,6 +30,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from jaxbody.data.container import read_container, write_container
+from jaxbody.data.surface import closest_surface_points
 from jaxbody.errors import FileFormatError
 
 __all__ = ["Correspondence", "surface_correspondence", "blend", "carry_bodies", "save_correspondence",
@@ -81,11 +82,9 @@ def surface_correspondence(
     units and frame). ``faces`` are the source triangles a point may hang from
     (the outer surface, without inner parts). With ``normals`` (the target
     surface's normal at each point), a point only hangs from a triangle facing
-    its way (:func:`jaxbody.measurements.transfer.closest_surface_points`),
+    its way (:func:`jaxbody.data.surface.closest_surface_points`),
     so a thin part's far side is not taken for its near one. One layer.
     """
-    from jaxbody.measurements.transfer import closest_surface_points
-
     points = np.asarray(points, np.float64)
     vertices = np.asarray(vertices, np.float64)
     if vertices.ndim != 2 or vertices.shape[1] != 3:

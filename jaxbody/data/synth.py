@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -197,11 +199,21 @@ def anny_model():
             "synthesizing bodies needs the anny extra: pip install 'jaxbody[anny]' torch==2.13.0"
         ) from e
     import torch
+    from anny.paths import get_anny_cache_path
 
     torch.set_grad_enabled(False)
+    cache = get_anny_cache_path()
+    first = not (cache.is_dir() and any(cache.iterdir()))
+    if first:  # minutes with no word would look like a hang: say what it is (stderr, so --json stays clean)
+        print(f"jaxbody: building Anny's body model once (about 1 to 3 minutes on 2 cores; cached in {cache}, "
+              "about 1 GB)...", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
     # Inside [0, 1] extrapolation changes nothing (the same blend weights); beyond, it
     # is what lets a weight slider above 1 (WEIGHT_LIMIT) make a heavier body.
-    return anny.Anny(local_changes=list(LOCAL_CHANGES), extrapolate_phenotypes=True)
+    model = anny.Anny(local_changes=list(LOCAL_CHANGES), extrapolate_phenotypes=True)
+    if first:
+        print(f"jaxbody: Anny's body model built in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    return model
 
 
 def _anny_rest_vertices(pheno: np.ndarray, local: np.ndarray) -> np.ndarray:

@@ -7,8 +7,14 @@ deformation gradients back into vertices; :mod:`.articulation` turns an arm
 about its shoulder, the one pose freedom the inverse fit needs.
 """
 
-from jaxbody.deformation.gradients import deformation_gradients, deformation_gradients_batch, facet_frames
-from jaxbody.deformation.vertex_solve import VertexSolver, make_solver, solve_displacements, vertices_from_deformations
+from jaxbody.lazy import exports
 
-__all__ = ["facet_frames", "deformation_gradients", "deformation_gradients_batch", "VertexSolver", "make_solver",
-           "solve_displacements", "vertices_from_deformations"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "deformation_gradients": ".gradients",
+    "deformation_gradients_batch": ".gradients",
+    "facet_frames": ".gradients",
+    "VertexSolver": ".vertex_solve",
+    "make_solver": ".vertex_solve",
+    "solve_displacements": ".vertex_solve",
+    "vertices_from_deformations": ".vertex_solve",
+})

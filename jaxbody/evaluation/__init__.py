@@ -6,9 +6,16 @@ refinement), :mod:`.figures` draws with the offscreen renderer of
 (``python benchmarks/evaluate.py``).
 """
 
-from jaxbody.evaluation.experiments import locality, rebuild, refinement_study, table2, test_split, vertex_errors
-from jaxbody.evaluation.render import contact_sheet, render
-from jaxbody.evaluation.report import run_evaluation
+from jaxbody.lazy import exports
 
-__all__ = ["table2", "locality", "refinement_study", "rebuild", "vertex_errors", "test_split", "run_evaluation",
-           "render", "contact_sheet"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "locality": ".experiments",
+    "rebuild": ".experiments",
+    "refinement_study": ".experiments",
+    "table2": ".experiments",
+    "test_split": ".experiments",
+    "vertex_errors": ".experiments",
+    "contact_sheet": ".render",
+    "render": ".render",
+    "run_evaluation": ".report",
+})

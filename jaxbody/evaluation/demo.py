@@ -1,5 +1,6 @@
-"""The main job on a fresh machine (``jaxbody demo``): the default models trained if the cache has none (or
-only unusable ones), example bodies of both sexes written as OBJ, and a contact sheet of them."""
+"""The main job on a fresh machine (``jaxbody demo``): example bodies of both sexes written as OBJ, and a contact
+sheet of them, from the default models: the trained ones in the cache, else the compact ones the package ships
+(so a fresh install answers at once); another config's models are trained first where the cache has none."""
 
 from __future__ import annotations
 
@@ -23,14 +24,18 @@ def run_demo(out_dir: str | Path = "demo_output", config: str = "default") -> Pa
     from PIL import Image
 
     from jaxbody.data.atomic import atomic_write_bytes
-    from jaxbody.data.mesh_io import write_mesh
+    from jaxbody.data.mesh_io import save_mesh
     from jaxbody.errors import FileFormatError
     from jaxbody.evaluation.render import contact_sheet, render
-    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.model.file import default_model_path, load_model, shipped_model_path
     from jaxbody.training import pipeline
 
     pipeline.load_config(config)  # a bad config is refused before anything is trained
-    if not default_model_path("female").exists() or not default_model_path("male").exists():
+    cached = default_model_path("female").exists() and default_model_path("male").exists()
+    if not cached and config == "default" and all(shipped_model_path(s).exists() for s in ("female", "male")):
+        print("using the compact default models that ship with jaxbody (`jaxbody train` builds the full ones, "
+              "with every method)")
+    elif not cached:
         print(f"no trained model in the cache ({default_model_path('female').parent}): training it from "
               f"the {config!r} config (first run only)")
         pipeline.train_from_config(config)
@@ -47,7 +52,7 @@ def run_demo(out_dir: str | Path = "demo_output", config: str = "default") -> Pa
     for i, (sex, values) in enumerate(EXAMPLES):
         body = load_model(sex=sex).reshape(values)
         name = f"body{i}_{sex}.obj"
-        write_mesh(out / name, body.vertices, body.faces)
+        save_mesh(out / name, body.vertices, body.faces)
         images.append(render(body.vertices, body.faces, height_px=400, extent=(-0.6, 0.6, -0.05, 2.0)))
         print(f"{name}: " + ", ".join(f"{k}={v:g}" for k, v in values.items()))
     buf = io.BytesIO()

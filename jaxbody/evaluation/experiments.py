@@ -15,7 +15,8 @@ from jaxbody.data.dataset import BodyDataset
 from jaxbody.data.mesh_graph import place_on_floor
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import METHODS, features_of, reshape_vertices
+from jaxbody.model.maps import METHODS
+from jaxbody.online.maps import features_of, reshape_vertices
 from jaxbody.online.refine import refine
 
 __all__ = ["rebuild", "vertex_errors", "table2", "locality", "refinement_study", "test_split", "FEW_INPUTS",
@@ -62,7 +63,8 @@ def table2(model, test: BodyDataset, train_measurements: np.ndarray | None = Non
             cases["training, all 19"] = (train_measurements, train_measurements, None)
         for name, keys in FEW_INPUTS.items():
             known = np.array([k in keys for k in MEASUREMENT_NAMES])
-            cases[f"test, {name}"] = (model.imputer.impute(np.where(known, truth, np.nan)), truth, test.vertices)
+            cases[f"test, {name}"] = (model.imputer.impute(np.where(known, truth, np.nan)).values, truth,
+                                        test.vertices)
         for case, (inputs, target, true_vertices) in cases.items():
             t0 = time.perf_counter()
             v = rebuild(model, inputs, method)
@@ -108,7 +110,7 @@ def refinement_study(model, test: BodyDataset, n: int) -> dict:
     truth = measure_batch(model.definition, test.vertices[:n])
     plain = rebuild(model, truth, "rfe")
     t0 = time.perf_counter()
-    refined = [refine(model, t, throw=False) for t in truth]
+    refined = [refine(model, t, method="rfe", throw=False) for t in truth]
     seconds = (time.perf_counter() - t0) / n
     rv = np.stack([np.asarray(r.vertices) for r in refined])
     out = {}

@@ -9,7 +9,7 @@ import numpy as np
 from jaxbody.evaluation.experiments import rebuild
 from jaxbody.evaluation.render import contact_sheet, render
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import METHODS
+from jaxbody.model.maps import METHODS
 
 __all__ = ["locality_figure", "teaser", "png"]
 
@@ -49,7 +49,7 @@ def teaser(model, names=("height", "weight", "chest", "maximum_hip"), height_px=
         i = MEASUREMENT_NAMES.index(name)
         q = np.full((1, 19), np.nan)
         q[0, i] = mean[i] + 3 * std[i]
-        values = model.imputer.impute(q)[0]
+        values = model.imputer.impute(q).values[0]
         used.append((name, float(values[i])))
         v = rebuild(model, values[None], "rfe")[0]
         images.append(render(v, faces, height_px=height_px, extent=(-0.6, 0.6, -0.05, 2.1)))

@@ -15,7 +15,7 @@ import numpy as np
 from jaxbody.evaluation.experiments import LENGTHS, locality, refinement_study, table2, test_split
 from jaxbody.evaluation.figures import locality_figure, teaser
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import DEFAULT_METHOD, METHOD_LABELS, METHODS, PAPER_METHODS
+from jaxbody.model.maps import DEFAULT_METHOD, METHOD_LABELS, METHODS, PAPER_METHODS
 
 __all__ = ["run_evaluation", "read_paper_table2", "LOCALITY_EDITS"]
 

@@ -8,8 +8,14 @@ rotations, moving the body of :mod:`.body`), conformed to the scan surface
 (:mod:`.uncertainty`).
 """
 
-from jaxbody.inverse.conform import conform
-from jaxbody.inverse.fit import ScanFit, fit_scan
-from jaxbody.inverse.scan import ScanError, check_scan, even_subsample, upright_rotations
+from jaxbody.lazy import exports
 
-__all__ = ["fit_scan", "ScanFit", "ScanError", "check_scan", "even_subsample", "upright_rotations", "conform"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "ScanError": "jaxbody.errors",
+    "conform": ".conform",
+    "ScanFit": ".fit",
+    "fit_scan": ".fit",
+    "check_scan": ".scan",
+    "even_subsample": ".scan",
+    "upright_rotations": ".scan",
+})

@@ -66,18 +66,20 @@ import optimistix as optx
 from scipy.spatial import cKDTree
 
 from jaxbody.data.mesh_graph import vertex_normals
+from jaxbody.data.topology import centred
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
 from jaxbody.deformation.articulation import unarticulate
-from jaxbody.errors import ConvergenceError
+from jaxbody.errors import ConvergenceError, ScanError
 from jaxbody.inverse.body import body, paired, population_whitening, shoulder_rows
 from jaxbody.inverse.conform import conform
-from jaxbody.inverse.is_body import check_is_body, check_seen
+from jaxbody.inverse.is_body import SCAN_CONTENTS_HINT, check_is_body, check_seen
 from jaxbody.inverse.placement import distinct, rigid_starts
-from jaxbody.inverse.residual import arm_pose_priors, make_residuals
-from jaxbody.inverse.scan import ScanError, check_scan, even_subsample, surface_points, upright_rotations
+from jaxbody.inverse.residual import arm_pose_priors, arm_visibility, make_residuals
+from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
 from jaxbody.inverse.uncertainty import calibration, measurement_std, posterior_terms, unseen_shares
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.model.body_model import BodyModel
 
 __all__ = ["fit_scan", "ScanFit"]
 
@@ -98,6 +100,7 @@ COARSE_POINTS = 600
 RIGID_POINTS = 300  # of the rigid search's many starts
 CONFORM_POINTS = 20000
 SURFACE_SAMPLES = 30000  # of a mesh scan's surface
+SETTLED = 1e-2  # the ICP loop has converged when its robust cost changes by at most this share between rounds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,8 +161,9 @@ def _huber_weights(r, delta):
     return np.sqrt(np.minimum(1.0, delta / np.maximum(r, 1e-12)))
 
 
-def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
-             seed: int = 0, conform_surface: bool = True, faces: np.ndarray | None = None) -> ScanFit:
+def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
+             seed: int = 0, conform_surface: bool = True, faces: np.ndarray | None = None,
+             throw: bool = True) -> ScanFit:
     """Fit the model to scan points; see the module docstring.
 
     Args:
@@ -181,10 +185,16 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
             body that does not fit it, a scan that shows too little of the body
             to place it (:func:`jaxbody.inverse.is_body.check_seen`), or one that
             is not a body (:func:`jaxbody.inverse.is_body.check_is_body`).
-        ConvergenceError: the ICP loop ran out of rounds before settling.
+        ConvergenceError: (with throw=True) the ICP loop ran out of rounds before its
+            robust cost settled (changed by at most SETTLED between rounds with the
+            prior at its final weight); with throw=False the fit is returned with
+            ``converged`` False instead.
     """
     check_scan(points)
-    points = np.asarray(points, np.float64)
+    try:  # scanner coordinates (1e5 m out) lose millimetres in the float32 fit: moved to the origin in float64 first
+        points, offset = centred(points, source="the scan")
+    except ValueError as e:
+        raise ScanError(str(e)) from None
     rng = np.random.default_rng(seed)
     if faces is not None:
         points = surface_points(points, faces, SURFACE_SAMPLES, rng)
@@ -208,8 +218,8 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
     best = None
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
-        params, cost, _ = _icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
-                               steps=SHORTLIST_STEPS)
+        params, cost, _, _ = _icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
+                                  steps=SHORTLIST_STEPS)
         # Chosen by the fit's own objective, prior included: a wrong placement of a partial
         # scan can fit its points nearly as well, but only as a body nobody has.
         cost += PRIOR**2 * float(jnp.sum((whitening @ params[2]) ** 2) + jnp.sum(params[3] ** 2)) / len(coarse)
@@ -219,22 +229,24 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
     sub = sub @ upright.T
 
     # Full fit: pose and shape, re-pairing each round.
-    params, _, converged = _icp(model, method, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
+    params, _, converged, change = _icp(model, method, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
     idx, n, dist, plane = _pair(model, method, params, sub)
     w, t, x, z, theta = (np.asarray(p) for p in params)
     inliers = plane < 3 * HUBER_M
     residual_mm = float(np.sqrt(np.mean(plane[inliers] ** 2)) * 1000) if inliers.any() else float("inf")
 
-    if not converged:
-        raise ConvergenceError("fit_scan", residual_mm, 15.0,
-                               f"{rounds} ICP rounds without the robust cost settling; residual in mm over the "
+    if throw and not converged:
+        raise ConvergenceError("fit_scan", change, SETTLED,
+                               f"{rounds} ICP rounds without the robust cost settling: the residual is its last "
+                               f"relative change between rounds; the fit is {residual_mm:.1f} mm from the "
                                f"{100 * inliers.mean():.0f} % of points within 3 cm. The scan may not be a body in "
-                               "the model's pose (standing, arms lowered), or it is of another sex")
+                               "the model's pose (standing, arms lowered), or it is of another sex; or "
+                               + SCAN_CONTENTS_HINT)
     if inliers.mean() < 0.5 or residual_mm > 15.0:
         raise ScanError(
             f"the fitted body does not fit the scan ({100 * inliers.mean():.0f} % of points within 3 cm, residual "
             f"{residual_mm:.1f} mm): the scan may not be a body in the model's pose (standing, arms lowered), or "
-            "it is of another sex"
+            "it is of another sex; or " + SCAN_CONTENTS_HINT
         )
     fitted = body(model, method, jnp.asarray(x), jnp.asarray(z), jnp.asarray(theta))
     rot = np.asarray(_rotation(jnp.asarray(w)), np.float64) @ upright  # scan -> model frame, all of it
@@ -253,47 +265,52 @@ def fit_scan(model, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12,
                             n[inliers], plane[inliers],
                             unseen_shares(model.definition, np.asarray(fitted), dense, seen), pad_to=_bucket(len(sub)))
     unc = measurement_std(terms, *calibration(model.sex))
-    scan_frame = (np.asarray(fitted, np.float64) - t) @ rot  # inverse rigid motion
+    scan_frame = (np.asarray(fitted, np.float64) - t) @ rot + offset  # inverse rigid motion, back to the scan
     fit = ScanFit(
         measurements={k: float(v) for k, v in zip(MEASUREMENT_NAMES, values)},
         uncertainty={k: float(v) for k, v in zip(MEASUREMENT_NAMES, unc)},
         vertices=scan_frame, faces=np.asarray(model.faces), residual_mm=residual_mm,
-        inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64),
+        inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
         converged=bool(converged), arm_rotation=np.asarray(theta, np.float64), posterior_terms=terms,
     )
     return fit
 
 
 def _icp(model, method, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
-    """ICP rounds from params: re-pair, reweight, solve. Returns (params, robust cost, converged).
+    """ICP rounds from params: re-pair, reweight, solve. Returns (params, robust cost, converged, last change).
 
     The prior and the robust kernel start wide and halve each round (to PRIOR and
     HUBER_M). Each round takes at most ``steps`` Levenberg-Marquardt steps (the
     pairing changes after it, so solving a round's problem exactly is wasted); once the
-    robust cost stops falling (relative change below 1 %) with the prior at PRIOR, a
-    last, longer solve polishes that pairing. Converged: the cost settled and that solve
-    did not fail (it may stop at its step limit: float32 rarely meets rtol exactly).
-    ``start``: the round the schedule starts at (a fit that goes on from a shorter one).
+    robust cost settles (relative change between rounds at most SETTLED) with the
+    prior at PRIOR, a last, longer solve polishes that pairing. Converged is that
+    test: the cost settled, and the last solve ended with a finite answer (successful,
+    or at its step limit: float32 rarely meets rtol exactly, and the pairing, not the
+    solve, is what the rounds converge). ``last change`` is the relative change the
+    test saw last. ``start``: the round the schedule starts at (a fit that goes on
+    from a shorter one).
     """
     size = _bucket(len(points))
     pts = jnp.asarray(_pad(points, size), jnp.float32)
     ring = shoulder_rows(model, method)
-    converged, prev = False, np.inf
+    arms = arm_visibility(model)  # host arrays, once: nothing leaves the device for them inside the loop
+    converged, prev, change = False, np.inf, np.inf
     for k in range(start, start + rounds):
         idx, n, dist, plane = _pair(model, method, params, points)
         cost = float(np.mean(np.minimum(plane, HUBER_M) ** 2))
         prior = max(PRIOR, PRIOR_START * 0.5**k)
-        settled = k >= start + 2 and prior == PRIOR and abs(prev - cost) <= 1e-2 * prev
+        change = abs(prev - cost) / prev if np.isfinite(prev) and prev > 0 else np.inf
+        settled = k >= start + 2 and prior == PRIOR and change <= SETTLED
         prev = cost
         wts = jnp.asarray(_pad(_huber_weights(plane, max(HUBER_M, HUBER_START * 0.5**k)), size), jnp.float32)
         sol = _solve(paired(model, method, _pad(idx, size), ring), params, pts, jnp.asarray(_pad(n, size), jnp.float32),
                      jnp.concatenate([wts, jnp.repeat(wts, 3)]), whitening, jnp.float32(prior),
-                     jnp.asarray(arm_pose_priors(model, idx, dist), jnp.float32),
+                     jnp.asarray(arm_pose_priors(arms, idx, dist), jnp.float32),
                      FINAL_STEPS if settled else steps)
         params = sol.value
-        if settled:  # a float32 solve may stop at its step limit short of rtol: still settled, not failed
-            converged = bool(sol.result == optx.RESULTS.successful) or bool(
-                sol.result == optx.RESULTS.nonlinear_max_steps_reached)
+        if settled:
+            ended = sol.result in (optx.RESULTS.successful, optx.RESULTS.nonlinear_max_steps_reached)
+            converged = bool(ended) and all(bool(jnp.all(jnp.isfinite(p))) for p in params)
             break
     _, _, _, plane = _pair(model, method, params, points)
-    return params, float(np.mean(np.minimum(plane, HUBER_M) ** 2)), converged
+    return params, float(np.mean(np.minimum(plane, HUBER_M) ** 2)), converged, float(change)

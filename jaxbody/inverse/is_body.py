@@ -14,7 +14,7 @@ box gets a body too (a 2 m, 128 kg one for an icosphere scaled to 0.4 x 0.3 x
   since the fit could not measure the body under it.
 - the body itself: the values it is built from, or the ones it measures,
   lie more than REFUSE_DISTANCE std from real people (the refusal distance of
-  requests, :mod:`jaxbody.online.plausibility`): 4 to 5 on held-out bodies, 8
+  requests, :mod:`jaxbody.measurements.plausibility`): 4 to 5 on held-out bodies, 8
   on the SPRING mean, 25 to 54 on the shapes above.
 
 The figures are from the runs written up in ``docs/reliability.md``.
@@ -31,9 +31,10 @@ from scipy.spatial import Delaunay, cKDTree
 
 from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.inverse.scan import ScanError
-from jaxbody.online.plausibility import REFUSE_DISTANCE, distance
+from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
-__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "GAP_DISTANCE", "MAX_GAP_SHARE", "MIN_SEEN"]
+__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "GAP_DISTANCE", "MAX_GAP_SHARE", "MIN_SEEN",
+           "SCAN_CONTENTS_HINT"]
 
 GAP_DISTANCE = 0.03  # m
 MAX_GAP_SHARE = 0.025
@@ -41,6 +42,11 @@ SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this
 # A strip of one side holding 12.5 % of the surface is fitted into wrong minima even from the
 # true turn (docs/inverse.md); a single depth view sees 35-50 %. Below this the fit refuses.
 MIN_SEEN = 0.2
+# A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
+# land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
+# so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
+SCAN_CONTENTS_HINT = ("the scan may hold other things than the body (a floor, a wall, other objects): crop them "
+                      "away, leaving only the person, and fit again")
 
 
 def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
@@ -77,11 +83,11 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
         raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
                         f"gaps of the closest body (inside its outline, over {1000 * GAP_DISTANCE:.0f} mm from its "
                         "surface; a body's scan has none there): is it a person, standing, in close-fitting "
-                        "clothes?")
+                        f"clothes? Or {SCAN_CONTENTS_HINT}")
     raw = np.asarray(x, np.float64) * np.asarray(model.feature_std) + np.asarray(model.feature_mean)
     built = distance(model.imputer, raw * np.where(np.arange(len(raw)) == 0, raw**2, 1.0))[0]  # weight: cbrt
     far = max(built, distance(model.imputer, measured)[0])
     if far > REFUSE_DISTANCE:
         raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
                         f"people (refused beyond {REFUSE_DISTANCE:g}; the farthest real person is 21): is it a "
-                        "person, standing?")
+                        f"person, standing? Or {SCAN_CONTENTS_HINT}")

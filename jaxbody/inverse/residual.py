@@ -25,8 +25,10 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.deformation.articulation import rotation_matrix
+from jaxbody.model.body_model import BodyModel
 
-__all__ = ["make_residuals", "arm_pose_priors", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR", "POINT_WEIGHT"]
+__all__ = ["make_residuals", "arm_pose_priors", "arm_visibility", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR",
+           "POINT_WEIGHT"]
 
 TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
 POSE_PRIOR = 0.02  # weight of each arm's rotation (radians) about its shoulder, where the scan shows the arm
@@ -117,11 +119,20 @@ def make_residuals(paired, points, normals, weights, whitening, prior, pose_prio
     return lambda y, _: _residuals(y, data)
 
 
-def arm_pose_priors(model, idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
+def arm_visibility(model: BodyModel) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`arm_pose_priors` needs of the model, on the host, made once a fit:
+    ``(on_arm (2, V) bool, area_share (2,))``, each arm's vertices and its share of the surface's area."""
+    shares = np.asarray(model.arm_shares)
+    vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
+    on_arm = shares > 0.9
+    return on_arm, (on_arm * vertex_area).sum(1) / vertex_area.sum()
+
+
+def arm_pose_priors(arms: tuple[np.ndarray, np.ndarray], idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """(2,) each arm's rotation prior weight: POSE_PRIOR where the scan shows the arm, stiff where it does not.
 
-    idx (P,) the vertex each (evenly thinned) scan point is paired with, dist (P,)
-    its distance (metres).
+    arms: :func:`arm_visibility` of the model; idx (P,) the vertex each (evenly
+    thinned) scan point is paired with, dist (P,) its distance (metres).
 
     An arm the scan has (almost) no points of cannot be posed from it, and a weak prior
     lets it swing wherever the other terms push it; the fit then keeps it at the
@@ -130,12 +141,6 @@ def arm_pose_priors(model, idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
     least ARM_SEEN of what the arm's share of the surface would get (the scan is
     thinned evenly, so points go by area).
     """
-    shares = np.asarray(model.arm_shares)
-    vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
-    out = []
-    for k in range(2):
-        on_arm = shares[k] > 0.9
-        expected = len(idx) * vertex_area[on_arm].sum() / vertex_area.sum()
-        paired = np.sum(on_arm[idx] & (dist < ARM_NEAR))
-        out.append(POSE_PRIOR if paired >= ARM_SEEN * expected else UNSEEN_POSE_PRIOR)
-    return np.asarray(out)
+    on_arm, area_share = arms
+    paired = (on_arm[:, idx] & (dist < ARM_NEAR)).sum(1)
+    return np.where(paired >= ARM_SEEN * len(idx) * area_share, POSE_PRIOR, UNSEEN_POSE_PRIOR)

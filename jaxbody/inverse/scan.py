@@ -12,17 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 from jaxbody.data.mesh_io import MAX_SCAN_POINTS
+from jaxbody.errors import ScanError
 
-__all__ = ["ScanError", "check_scan", "even_subsample", "surface_points", "upright_rotations", "UPRIGHT_ANGLE"]
+__all__ = ["check_scan", "even_subsample", "surface_points", "upright_rotations", "UPRIGHT_ANGLE"]
 
 UPRIGHT_ANGLE = 30.0  # degrees: a scan whose longest axis is this close to z keeps its own vertical
-
-
-class ScanError(ValueError):
-    """The scan cannot be fitted: empty, degenerate, of the wrong scale, or not a body the model can fit.
-
-    (A fit that runs out of steps is a :class:`jaxbody.errors.ConvergenceError`.)
-    """
 
 
 def check_scan(points: np.ndarray) -> None:

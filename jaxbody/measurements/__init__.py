@@ -9,10 +9,15 @@ line, and :mod:`.features` turns them into the features every model is
 affine in.
 """
 
-from jaxbody.measurements.definition import MeasurementDefinition, save_definition
-from jaxbody.measurements.loading import load_definition
-from jaxbody.measurements.measure import as_dict, measure, measure_batch
-from jaxbody.measurements.names import LENGTH_NAMES, MEASUREMENT_NAMES
+from jaxbody.lazy import exports
 
-__all__ = ["MEASUREMENT_NAMES", "LENGTH_NAMES", "MeasurementDefinition", "load_definition", "save_definition",
-           "measure", "measure_batch", "as_dict"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "MeasurementDefinition": ".definition",
+    "save_definition": ".definition",
+    "load_definition": ".loading",
+    "as_dict": ".measure",
+    "measure": ".measure",
+    "measure_batch": ".measure",
+    "LENGTH_NAMES": ".names",
+    "MEASUREMENT_NAMES": ".names",
+})

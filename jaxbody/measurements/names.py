@@ -1,12 +1,16 @@
 """The 19 measurements of Table 1 of Zeng, Fu and Chao (2017): names and order.
 
 Every (..., 19) array in jaxbody follows MEASUREMENT_NAMES. Lengths are in
-millimetres, weight in kilograms.
+millimetres, weight in kilograms. The API and the CLI take a name in any case
+and with '-' or ' ' for '_' (:func:`measurement_name`): 'Height' is height.
 """
 
 from __future__ import annotations
 
-__all__ = ["MEASUREMENT_NAMES", "LENGTH_NAMES", "N_MEASUREMENTS", "WEIGHT", "unit_of", "DISPLAY_NAMES"]
+import difflib
+
+__all__ = ["MEASUREMENT_NAMES", "LENGTH_NAMES", "N_MEASUREMENTS", "WEIGHT", "unit_of", "DISPLAY_NAMES",
+           "canonical_name", "measurement_name"]
 
 #: The 19 measurements of Table 1 of Zeng, Fu and Chao (2017), in this order
 #: everywhere in jaxbody (arrays of shape (..., 19) follow it).
@@ -62,3 +66,20 @@ WEIGHT = MEASUREMENT_NAMES.index("weight")
 def unit_of(name: str) -> str:
     """The API unit of a measurement: "kg" for weight, "mm" for the lengths."""
     return "kg" if name == "weight" else "mm"
+
+
+def canonical_name(name: str) -> str:
+    """A measurement name as jaxbody spells it, not checked: lower case, '_' for '-' and ' ' ('Belly-button waist'
+    -> 'belly_button_waist'), so that the API and the CLI take the same spellings."""
+    return name.strip().lower().replace("-", "_").replace(" ", "_")
+
+
+def measurement_name(name: str) -> str:
+    """The measurement a name means (any case, '-' or ' ' for '_'), or a ValueError suggesting the closest one."""
+    key = canonical_name(name)
+    if key in MEASUREMENT_NAMES:
+        return key
+    # Compared in jaxbody's spelling, so 'HIEGHT' is offered 'height', not whichever name shares its capitals.
+    close = difflib.get_close_matches(key, MEASUREMENT_NAMES, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise ValueError(f"unknown measurement {name!r}{hint}; known names: {', '.join(MEASUREMENT_NAMES)}")

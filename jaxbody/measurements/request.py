@@ -5,19 +5,18 @@ batch, in mm and kg. Everything else (a list of pairs, a string, a complex or
 boolean value, a nested dict, a 2-D array, an empty list) is refused here with
 a TypeError or ValueError that says what was given and what to give instead,
 so that no numpy or JAX message about broadcasting or casting reaches a user.
-Whether the numbers are a human body is :mod:`jaxbody.online.plausibility`'s
+Whether the numbers are a human body is :mod:`jaxbody.measurements.plausibility`'s
 question, asked after this one.
 """
 
 from __future__ import annotations
 
-import difflib
 import numbers
 from typing import Mapping
 
 import numpy as np
 
-from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
+from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, measurement_name
 
 __all__ = ["request_rows", "query_rows", "check_name", "MAX_BATCH"]
 
@@ -26,14 +25,43 @@ _EXAMPLE = "e.g. {'height': 1650, 'weight': 60} (mm, kg)"
 
 
 def check_name(name) -> str:
-    """A measurement name, or a ValueError that suggests the closest known one."""
+    """The measurement a name means, as the CLI reads it ('Height', 'belly-button waist': any case, '-' or ' ' for
+    '_'), or a ValueError that suggests the closest known one."""
     if not isinstance(name, str):
         raise TypeError(f"measurement names are strings, got {name!r} ({type(name).__name__})")
-    if name not in MEASUREMENT_NAMES:
-        close = difflib.get_close_matches(name, MEASUREMENT_NAMES, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"unknown measurement {name!r}{hint}; known names: {', '.join(MEASUREMENT_NAMES)}")
-    return name
+    return measurement_name(name)
+
+
+def _shown(value) -> str:
+    """A value as a message may quote it: at most 20 characters (a 400-digit integer is not worth printing)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond Python's 4300-digit printing limit
+        return f"a {type(value).__name__} too long to print"
+    return text if len(text) <= 20 else f"{text[:12]}...({len(text)} characters)"
+
+
+def _not_finite(name: str, value) -> ValueError:
+    return ValueError(f"{name} = {_shown(value)} is not a finite number (too large for a float): give a value in "
+                      "mm, or kg for weight")
+
+
+def _real_objects(name: str, array: np.ndarray) -> np.ndarray | None:
+    """An object array of real numbers (Python ints beyond int64, Fractions) as float64, or None if it holds others.
+
+    Raises:
+        ValueError: one of them overflows a float (10**400).
+    """
+    items = array.ravel()
+    if not all(isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)) for x in items):
+        return None
+    out = np.empty(len(items))
+    for i, x in enumerate(items):
+        try:
+            out[i] = float(x)
+        except OverflowError:
+            raise _not_finite(name, x) from None
+    return out.reshape(array.shape)
 
 
 def _column(name: str, value) -> tuple[np.ndarray, bool]:
@@ -41,7 +69,10 @@ def _column(name: str, value) -> tuple[np.ndarray, bool]:
     if isinstance(value, (bool, np.bool_)):
         raise TypeError(f"{name} = {value!r} is a boolean, not a measurement: give a number (mm, or kg for weight)")
     if isinstance(value, numbers.Real):
-        return np.array([float(value)]), False
+        try:
+            return np.array([float(value)]), False
+        except OverflowError:  # a Python int or Fraction beyond float64 (10**400): not a number jaxbody can use
+            raise _not_finite(name, value) from None
     if isinstance(value, (str, bytes)):
         raise TypeError(f"{name} = {value!r} is a string: the API takes numbers in mm and kg; for text with units "
                         "use jaxbody.measurements.units.parse_assignments(['height=165cm'])")
@@ -54,6 +85,9 @@ def _column(name: str, value) -> tuple[np.ndarray, bool]:
         array = np.asarray(value)
     except (ValueError, TypeError) as e:  # ragged nesting
         raise ValueError(f"{name} cannot be read as numbers ({e}): give a number or a 1-D list of numbers") from None
+    if array.dtype.kind == "O":  # numpy keeps ints beyond 64 bits as objects; they are numbers, or too large ones
+        real = _real_objects(name, array)
+        array = array if real is None else real
     if array.dtype.kind not in "iuf":
         what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes"}.get(
             array.dtype.kind, "values that are not all numbers")
@@ -72,14 +106,23 @@ def request_rows(measurements) -> tuple[np.ndarray, bool]:
 
     Raises:
         TypeError: not a mapping of names to real numbers (or 1-D arrays of them).
-        ValueError: an unknown name, a 2-D or empty array, batches of unequal
-            lengths, more than MAX_BATCH people.
+        ValueError: an unknown name, one given twice (as 'height' and 'Height'),
+            a NaN (leave the name out instead), a number too large for a float, a 2-D or empty array, batches of
+            unequal lengths, more than MAX_BATCH people.
     """
     if not isinstance(measurements, Mapping):
         hint = " (a list of pairs: wrap it in dict(...))" if isinstance(measurements, (list, tuple)) else ""
         raise TypeError(f"measurements must be a dict {{name: value}}, got {type(measurements).__name__}{hint}; "
                         + _EXAMPLE)
-    columns = {check_name(k): _column(k, v) for k, v in measurements.items()}
+    columns, spelt = {}, {}
+    for k, v in measurements.items():
+        name = check_name(k)
+        if name in columns:  # two spellings of one name: which value was meant cannot be told
+            raise ValueError(f"{name} is given twice (as {spelt[name]!r} and {k!r}): give each measurement once")
+        columns[name], spelt[name] = _column(k, v), k
+        if np.isnan(columns[name][0]).any():  # NaN marks an unknown in an (m, 19) array, never in a request
+            raise ValueError(f"{k} = nan: a value the request gives must be a number; leave {name} out to have it "
+                             "imputed")
     lengths = sorted({len(a) for a, _ in columns.values()})
     if len(lengths) > 1:
         raise ValueError(f"batched measurements must have equal lengths, got {lengths}")

@@ -1,7 +1,9 @@
 """Values with units at the command line, and plausibility checks of measurements.
 
 The Python API takes mm and kg. The CLI takes ``NAME=VALUE[UNIT]`` with units
-mm, cm, m, in (lengths) and kg, lb (weight), and converts.
+mm, cm, m, in (lengths) and kg, lb (weight), and converts. Names are read as the
+API reads them (any case, '-' for '_': :func:`jaxbody.measurements.names.measurement_name`);
+a value must be a finite number (not inf, infinity or nan, nor one that overflows).
 """
 
 from __future__ import annotations
@@ -10,13 +12,15 @@ import re
 
 import numpy as np
 
-from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.names import MEASUREMENT_NAMES, measurement_name, unit_of
 
 __all__ = ["parse_assignments", "check_plausible", "LENGTH_UNITS", "WEIGHT_UNITS"]
 
 LENGTH_UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 WEIGHT_UNITS = {"kg": 1.0, "lb": 0.45359237}
-_PAIR = re.compile(r"^([a-z_]+)=([-+0-9.eE]+|nan|inf)([a-z]*)$")
+# Matched on the lower-cased item. The value is a decimal number or a signed inf / infinity / nan, read whole so
+# that "infinitycm" is the value "infinity" and the unit "cm", not "inf" and a unit "initycm".
+_PAIR = re.compile(r"^([a-z_ -]+)=([-+]?(?:infinity|inf|nan)|[-+0-9.e]+)([a-z]*)$")
 
 
 def parse_assignments(items: list[str]) -> dict[str, float]:
@@ -26,24 +30,31 @@ def parse_assignments(items: list[str]) -> dict[str, float]:
         m = _PAIR.match(item.strip().lower())
         if not m:
             raise ValueError(f"cannot read {item!r}: write NAME=VALUE with a unit, e.g. height=170cm or weight=65kg")
-        name, value, unit = m.groups()
-        if name not in MEASUREMENT_NAMES:
-            raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
+        spelt, value, unit = m.groups()
+        name = measurement_name(spelt)
         table = WEIGHT_UNITS if name == "weight" else LENGTH_UNITS
         example = f"{name}=65kg" if name == "weight" else f"{name}=170cm"
+        if name in out:
+            raise ValueError(f"{name} is given twice")
+        number = _finite(item, value, example)  # before the unit: "infcm" is an infinite number, not a unit "infcm"
         if unit == "":
             raise ValueError(f"{item!r} has no unit: add one of {', '.join(table)} (e.g. {example})")
         if unit not in table:
             kind = "weight" if name == "weight" else "length"
             raise ValueError(f"{item!r}: {unit!r} is not a {kind} unit; use one of {', '.join(table)} (e.g. {example})")
-        if name in out:
-            raise ValueError(f"{name} is given twice")
-        try:
-            number = float(value)
-        except ValueError:
-            raise ValueError(f"{item!r}: {value!r} is not a number (e.g. {example})") from None
         out[name] = number * table[unit]
     return out
+
+
+def _finite(item: str, value: str, example: str) -> float:
+    """The number a value's text writes, or a ValueError: not a number, or not a finite one (inf, nan, 1e400)."""
+    try:
+        number = float(value)
+    except ValueError:
+        raise ValueError(f"{item!r}: {value!r} is not a number (e.g. {example})") from None
+    if not np.isfinite(number):
+        raise ValueError(f"{item!r}: {value!r} is not a finite number: give a measurement such as {example}")
+    return number
 
 
 def check_plausible(values: dict, low, high, *, what: str = "the model's plausible range") -> None:
@@ -53,9 +64,8 @@ def check_plausible(values: dict, low, high, *, what: str = "the model's plausib
     low, high: (19,) the plausible range of each measurement (mm, kg); ``what``
     says where it comes from, in the message.
     """
-    for name, vals in values.items():
-        if name not in MEASUREMENT_NAMES:
-            raise ValueError(f"unknown measurement {name!r}; known names: {', '.join(MEASUREMENT_NAMES)}")
+    for spelt, vals in values.items():
+        name = measurement_name(spelt)
         vals = np.atleast_1d(np.asarray(vals, np.float64))
         i = MEASUREMENT_NAMES.index(name)
         lo, hi = float(low[i]), float(high[i])
@@ -65,7 +75,7 @@ def check_plausible(values: dict, low, high, *, what: str = "the model's plausib
         v = float(vals[np.argmax(bad)])
         if not np.isfinite(v):
             raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
-        unit = "kg" if name == "weight" else "mm"
+        unit = unit_of(name)
         if v <= 0:
             raise ValueError(f"{name} = {v:g} {unit}: a body's measurements are positive")
         hint = ""

@@ -1,17 +1,21 @@
-"""The model file: one trained :class:`~jaxbody.online.body_model.BodyModel` per file, versioned and checksummed.
+"""The model file: one trained :class:`~jaxbody.model.body_model.BodyModel` per file, versioned and checksummed.
 
-A model file is a jaxbody container (:mod:`jaxbody.data.container`): the
-model's arrays, each method's W, Q0 and collapsed basis, the measurement
-definition's arrays, and a header with the sex, the methods, the training
-config and the definition's fields; the checksum covers header and arrays.
-Every field is checked for type, shape and finiteness on load, and each
-failure is the same :class:`jaxbody.errors.FileFormatError`.
+A model file is a jaxbody container (:mod:`jaxbody.data.container`) holding
+everything the model answers with: its arrays, each method's W, Q0, collapsed
+basis and measure basis, the measurement definition's arrays, the Imputer's
+statistics (mean, std, Gram matrix, row count) and the plausible range, and a
+header with the sex, the methods, the training config and the definition's
+fields; the checksum covers header and arrays. Loading reads no other file:
+the same model file answers the same on every installation. Every field is
+checked for type, shape and finiteness on load, and each failure is the same
+:class:`jaxbody.errors.FileFormatError`.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from importlib import resources
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -21,34 +25,63 @@ from jaxbody.data.container import read_container, write_container
 from jaxbody.errors import FileFormatError
 from jaxbody.measurements.definition import ARRAY_FIELDS, definition_from_arrays, definition_header
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
-from jaxbody.measurements.real_people import real_statistics
-from jaxbody.online.body_model import BodyModel
-from jaxbody.online.imputer import imputer_for
-from jaxbody.online.maps import METHODS, MethodMaps
+from jaxbody.model.body_model import BodyModel, assemble
+from jaxbody.model.compact import COMPACT_METHODS, compact_arrays
+from jaxbody.model.imputer import Imputer
+from jaxbody.model.maps import METHODS, MethodMaps
+from jaxbody.model.measure_basis import MEASURE_BASIS_FIELDS, measure_basis_of
 
-__all__ = ["save_model", "read_model", "load_model", "cache_dir", "default_model_path", "FORMAT_VERSION"]
+__all__ = ["save_model", "load_model", "read_model", "cache_dir", "default_model_path", "shipped_model_path",
+           "model_path", "FORMAT_VERSION",
+           "REFERENCE_MEANS"]
 
 FORMAT = "jaxbody.BodyModel"
-FORMAT_VERSION = 5  # 2: residual_modes; 3: arm shares, shoulder rings; 4: checksum covers the header; 5: local_all
+# 2: residual_modes; 3: arm shares, shoulder rings; 4: checksum covers the header; 5: local_all; 6: self-contained
+# (the Imputer's statistics, the plausible range, each method's measure basis, the smooth modes)
+FORMAT_VERSION = 6
 _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "feature_std", "train_measurements",
-           "test_measurements", "test_ids", "residual_modes", "arm_shares", "shoulder_rings")
-_METHOD_FIELDS = ("w", "q0", "basis")
+           "test_measurements", "test_ids", "residual_modes", "smooth_modes", "arm_shares", "shoulder_rings",
+           "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
+_METHOD_FIELDS = ("w", "q0", "basis") + tuple(f"measure.{f}" for f in MEASURE_BASIS_FIELDS)
 _REMEDY = "train it again with `jaxbody train`"
+#: Real people's mean measurements (mm, kg; the SPRING release's CAESAR-derived tables, MIT, (c) 2019 Yanhong
+#: Zeng, rounded): a model file's training bodies must be nearer those of its header's sex. Kept here so that
+#: loading a model reads no other file; tests/test_model_file.py checks them against the shipped statistics.
+REFERENCE_MEANS = {
+    "female": (70, 1632, 348, 992, 901, 1029, 778, 784, 355, 763, 842, 1100, 1047, 568, 353, 168, 1209, 387, 661),
+    "male": (85, 1753, 417, 1074, 997, 1035, 862, 810, 405, 841, 971, 1133, 1226, 625, 387, 187, 1276, 412, 652),
+}
 
 
-def save_model(model: BodyModel, path: str | Path) -> Path:
-    """Write the model atomically as one .npz container (header and arrays under one checksum)."""
-    arrays: dict[str, np.ndarray] = {k: np.asarray(getattr(model, k)) for k in _ARRAYS if k != "test_ids"}
+def save_model(model: BodyModel, path: str | Path, *, compact: bool = False) -> Path:
+    """Write the model atomically as one .npz container (header and arrays under one checksum).
+
+    compact: write the compact file (:mod:`jaxbody.model.compact`): the default method and RFE-local only,
+    without per-facet maps, float16 where that stays within 0.1 mm, compressed (what ships in the package).
+    """
+    arrays: dict[str, np.ndarray] = {k: np.asarray(getattr(model, k)) for k in _ARRAYS
+                                     if k != "test_ids" and not k.startswith("imputer.")}
     arrays["test_ids"] = np.asarray(model.test_ids, dtype=str)
+    for field in ("mean", "std", "gram"):
+        arrays[f"imputer.{field}"] = np.asarray(getattr(model.imputer, field), np.float64)
     for name, mm in model.methods.items():
-        for field in _METHOD_FIELDS:
+        for field in ("w", "q0", "basis"):
             arrays[f"{name}.{field}"] = np.asarray(getattr(mm, field))
+        for field in MEASURE_BASIS_FIELDS:
+            arrays[f"{name}.measure.{field}"] = np.asarray(getattr(model.measure_bases[name], field))
     for field in ARRAY_FIELDS:
         arrays[f"definition.{field}"] = np.asarray(getattr(model.definition, field))
     header = dict(sex=model.sex, methods=list(model.methods), config=json.loads(model.config_json),
                   dataset_hash=model.dataset_hash, measurement_names=list(MEASUREMENT_NAMES),
-                  definition=definition_header(model.definition))
-    write_container(path, FORMAT, FORMAT_VERSION, header, arrays)
+                  definition=definition_header(model.definition), imputer_n=int(model.imputer.n),
+                  plausible_source=model.plausible_source, compact=bool(compact))
+    if compact:
+        kept = tuple(m for m in COMPACT_METHODS if m in model.methods)
+        if not kept:
+            raise ValueError(f"a compact model keeps {COMPACT_METHODS}; this model has {tuple(model.methods)}")
+        arrays, errors = compact_arrays(arrays, kept)
+        header.update(methods=list(kept), float16_error_m={k: v for k, v in errors.items() if v})
+    write_container(path, FORMAT, FORMAT_VERSION, header, arrays, compress=bool(compact))
     return Path(path)
 
 
@@ -69,8 +102,15 @@ def _check_arrays(path, header, arrays) -> None:
             raise refuse(f"the header's {key!r} must be a JSON object")
     if not isinstance(header.get("dataset_hash"), str):
         raise refuse("the header has no dataset_hash")
-    need = (set(_ARRAYS) | {f"{m}.{f}" for m in methods for f in _METHOD_FIELDS}
-            | {f"definition.{f}" for f in ARRAY_FIELDS})
+    if not isinstance(header.get("plausible_source"), str):
+        raise refuse("the header does not say what its plausible range is")
+    if not isinstance(header.get("imputer_n"), int) or header["imputer_n"] < N_MEASUREMENTS + 2:
+        raise refuse(f"the header's imputer_n must be a whole number of rows >= {N_MEASUREMENTS + 2}")
+    compact = header.get("compact", False)
+    if not isinstance(compact, bool):
+        raise refuse("the header's 'compact' must be true or false")
+    fields = tuple(f for f in _METHOD_FIELDS if not (compact and f in ("w", "q0")))  # compact: no per-facet maps
+    need = (set(_ARRAYS) | {f"{m}.{f}" for m in methods for f in fields} | {f"definition.{f}" for f in ARRAY_FIELDS})
     missing = sorted(need - set(arrays))
     if missing:
         raise refuse(f"missing arrays {missing[:5]}")
@@ -85,13 +125,20 @@ def _check_arrays(path, header, arrays) -> None:
     n_train = len(arrays["train_measurements"])
     shapes = {"masks": (f, N_MEASUREMENTS), "spring_masks": (f, N_MEASUREMENTS), "feature_mean": (N_MEASUREMENTS,),
               "feature_std": (N_MEASUREMENTS,), "train_measurements": (n_train, N_MEASUREMENTS),
-              "arm_shares": (2, v), "shoulder_rings": (2, v)}
+              "arm_shares": (2, v), "shoulder_rings": (2, v), "plausible_low": (N_MEASUREMENTS,),
+              "plausible_high": (N_MEASUREMENTS,), "imputer.mean": (N_MEASUREMENTS,),
+              "imputer.std": (N_MEASUREMENTS,), "imputer.gram": (N_MEASUREMENTS + 1, N_MEASUREMENTS + 1)}
+    shapes["smooth_modes"] = (v, arrays["smooth_modes"].shape[1] if arrays["smooth_modes"].ndim == 2 else -1)
     k = arrays["residual_modes"].shape[0] if arrays["residual_modes"].ndim == 3 else -1
     shapes["residual_modes"] = (k, v, 3)
     shapes["test_measurements"] = (len(arrays["test_ids"]), N_MEASUREMENTS)
     for m in methods:
-        d = arrays[f"{m}.w"].shape[1] if arrays[f"{m}.w"].ndim == 3 else -1
-        shapes.update({f"{m}.w": (f, d, 9), f"{m}.q0": (f, 9), f"{m}.basis": (v, 3, d + 1)})
+        d = arrays[f"{m}.basis"].shape[2] - 1 if arrays[f"{m}.basis"].ndim == 3 else -1
+        if not compact:
+            shapes.update({f"{m}.w": (f, d, 9), f"{m}.q0": (f, 9)})
+        shapes.update({f"{m}.basis": (v, 3, d + 1),
+                       f"{m}.measure.points": (d + 1, arrays["definition.point_vertices"].shape[0], 3),
+                       f"{m}.measure.heights": (d + 1, v), f"{m}.measure.volume": (d + 1,) * 3})
     for name, shape in shapes.items():
         a = arrays[name]
         if a.shape != shape:
@@ -106,8 +153,10 @@ def _check_arrays(path, header, arrays) -> None:
     if arrays["test_ids"].dtype.kind != "U":
         raise refuse("test_ids must be strings")
     _check_sex(header["sex"], arrays["train_measurements"], refuse)
-    if not (arrays["feature_std"] > 0).all():
-        raise refuse("feature_std must be positive")
+    if not (arrays["feature_std"] > 0).all() or not (arrays["imputer.std"] > 0).all():
+        raise refuse("feature_std and imputer.std must be positive")
+    if not (arrays["plausible_low"] < arrays["plausible_high"]).all():
+        raise refuse("plausible_low must lie below plausible_high")
 
 
 def _check_sex(sex, train, refuse) -> None:
@@ -115,14 +164,13 @@ def _check_sex(sex, train, refuse) -> None:
     if len(train) == 0:
         return
     mean = np.asarray(train, np.float64).mean(0)
-    gap = {s: float(np.mean(np.abs(mean - st.mean) / st.std)) for s, st in
-           ((s, real_statistics(s)) for s in ("female", "male"))}
+    gap = {s: float(np.mean(np.abs(np.log(mean / np.asarray(ref, np.float64))))) for s, ref in REFERENCE_MEANS.items()}
     other = "male" if sex == "female" else "female"
     if gap[other] < gap[sex]:
         raise refuse(f"its header says {sex}, but its training bodies are {other} ones")
 
 
-def read_model(path: str | Path) -> BodyModel:
+def _load_file(path: str | Path) -> BodyModel:
     """Load a model file, checking its kind, format version, checksum and every field.
 
     Raises:
@@ -139,21 +187,27 @@ def read_model(path: str | Path) -> BodyModel:
         if definition.n_vertices != len(arrays["template"]):
             raise ValueError(f"the definition is for {definition.n_vertices} vertices, the template has "
                              f"{len(arrays['template'])}")
-        methods = {m: MethodMaps.of(*(arrays[f"{m}.{f}"] for f in _METHOD_FIELDS), arrays["template"])
-                   for m in header["methods"]}
-        imputer = imputer_for(header["config"], header["sex"], arrays["train_measurements"])
+        methods = {m: MethodMaps.of(arrays.get(f"{m}.w"), arrays.get(f"{m}.q0"), arrays[f"{m}.basis"],
+                                    arrays["template"]) for m in header["methods"]}
+        bases = {m: measure_basis_of(*(arrays[f"{m}.measure.{f}"] for f in MEASURE_BASIS_FIELDS), definition)
+                 for m in header["methods"]}
+        imputer = Imputer.from_gram(arrays["imputer.mean"], arrays["imputer.std"], arrays["imputer.gram"],
+                                    header["imputer_n"])
     except (KeyError, TypeError, ValueError) as e:
         raise FileFormatError(f"{path}: {e}: {_REMEDY}") from e
-    return BodyModel(
+    return assemble(
         template=jnp.asarray(arrays["template"]), faces=jnp.asarray(arrays["faces"]),
         masks=jnp.asarray(arrays["masks"]), spring_masks=jnp.asarray(arrays["spring_masks"]), methods=methods,
-        feature_mean=jnp.asarray(arrays["feature_mean"]), feature_std=jnp.asarray(arrays["feature_std"]),
-        train_measurements=jnp.asarray(arrays["train_measurements"]), imputer=imputer,
-        test_measurements=jnp.asarray(arrays["test_measurements"]),
-        residual_modes=jnp.asarray(arrays["residual_modes"]), arm_shares=jnp.asarray(arrays["arm_shares"]),
-        shoulder_rings=jnp.asarray(arrays["shoulder_rings"]), test_ids=tuple(arrays["test_ids"].tolist()),
-        definition=definition, sex=header["sex"], config_json=json.dumps(header["config"]),
-        dataset_hash=header["dataset_hash"],
+        measure_bases=bases, feature_mean=jnp.asarray(arrays["feature_mean"]),
+        feature_std=jnp.asarray(arrays["feature_std"]), train_measurements=jnp.asarray(arrays["train_measurements"]),
+        imputer=imputer, plausible_low=np.asarray(arrays["plausible_low"], np.float64),
+        plausible_high=np.asarray(arrays["plausible_high"], np.float64),
+        plausible_source=header["plausible_source"], test_measurements=jnp.asarray(arrays["test_measurements"]),
+        residual_modes=jnp.asarray(arrays["residual_modes"], jnp.float32),
+        smooth_modes=jnp.asarray(arrays["smooth_modes"], jnp.float32),
+        arm_shares=jnp.asarray(arrays["arm_shares"]), shoulder_rings=jnp.asarray(arrays["shoulder_rings"]),
+        test_ids=tuple(arrays["test_ids"].tolist()), definition=definition, sex=header["sex"],
+        config_json=json.dumps(header["config"]), dataset_hash=header["dataset_hash"],
     )
 
 
@@ -163,25 +217,52 @@ def cache_dir() -> Path:
 
 
 def default_model_path(sex: str) -> Path:
+    """Where ``jaxbody train`` writes the default model of a sex: the cache."""
     return cache_dir() / f"model-{sex}.npz"
 
 
-def load_model(path: str | Path | None = None, sex: str | None = None) -> BodyModel:
-    """Load a trained model; with no path, the default one of that sex (female if none) in the cache.
+def shipped_model_path(sex: str) -> Path:
+    """The compact default model of a sex that ships in the package (:mod:`jaxbody.model.compact`)."""
+    return Path(str(resources.files("jaxbody.model") / f"default-{sex}.npz"))
 
-    The cache is ``~/.cache/jaxbody`` (override with the JAXBODY_CACHE variable);
-    ``jaxbody train`` (or ``jaxbody demo``) fills it.
+
+def model_path(sex: str) -> Path:
+    """The default model a user gets: the trained one in the cache, else the compact one the package ships.
+
+    Raises:
+        FileNotFoundError: neither is there.
+    """
+    if sex not in ("female", "male"):
+        raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
+    for path in (default_model_path(sex), shipped_model_path(sex)):
+        if path.exists():
+            return path
+    raise FileNotFoundError(f"no default {sex} model: the cache ({default_model_path(sex)}) has none and this "
+                            "installation ships none; run `jaxbody train`")
+
+
+def load_model(path: str | Path | None = None, sex: str | None = None) -> BodyModel:
+    """Load a trained model; with no path, the default one of that sex (female if none).
+
+    The default is the full model ``jaxbody train`` writes to the cache (``~/.cache/jaxbody``, or the
+    JAXBODY_CACHE variable), else the compact default model that ships in the package
+    (:func:`shipped_model_path`: the default method and RFE-local, no per-facet maps).
     """
     if sex not in (None, "female", "male"):
         raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
     if path is not None and not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"path must be a file path (str or Path), got {type(path).__name__}")
     if path is None:
-        sex = sex or "female"
-        path = default_model_path(sex)
-        if not path.exists():
-            raise FileNotFoundError(f"no default {sex} model at {path}: run `jaxbody train` (or `jaxbody demo`) first")
-    model = read_model(path)
+        path = model_path(sex or "female")
+    model = _load_file(path)
     if sex is not None and model.sex != sex:
         raise ValueError(f"{path} is a {model.sex} model, not {sex}")
     return model
+
+
+def read_model(path: str | Path) -> BodyModel:
+    """Deprecated: :func:`load_model` (kept one release)."""
+    import warnings
+
+    warnings.warn("read_model is deprecated: use load_model", DeprecationWarning, stacklevel=2)
+    return load_model(path)

@@ -1,17 +1,24 @@
-"""The online stage: what runs per request, on a trained model.
+"""The online stage: what runs per request, on a trained model (:class:`jaxbody.model.BodyModel`).
 
-A :class:`BodyModel` (:mod:`.body_model`) holds a trained model for one sex;
-its :class:`Imputer` (:mod:`.imputer`, MICE in JAX) fills the measurements a
-user did not give; :func:`reshape` (:mod:`.reshape`) turns them into a body
-through the jit-compiled core of :mod:`.maps`; :func:`refine` (:mod:`.refine`,
-Optimistix) moves a body until its own measurements match the request.
+:func:`~jaxbody.online.prepare.prepare` checks a request and fills what is
+missing with the model's Imputer (the path every entry point takes);
+:func:`reshape` (:mod:`.reshape`) turns it into a body through the
+jit-compiled core of :mod:`.maps` (measured from its features,
+:mod:`.basis_measure`), or exactly (:mod:`.exact`); :func:`refine`
+(:mod:`.refine`, Optimistix) moves a body until its own measurements match the request.
 """
 
-from jaxbody.online.body_model import BodyModel
-from jaxbody.online.imputer import Imputer
-from jaxbody.online.maps import METHODS, MethodMaps, features_of, reshape_vertices
-from jaxbody.online.refine import RefineResult, refine
-from jaxbody.online.reshape import Body, reshape
+from jaxbody.lazy import exports
 
-__all__ = ["BodyModel", "Imputer", "METHODS", "MethodMaps", "features_of", "reshape_vertices", "Body", "reshape",
-           "refine", "RefineResult"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "features_of": ".maps",
+    "reshape_vertices": ".maps",
+    "RefineResult": ".refine",
+    "refine": ".refine",
+    "Body": ".reshape",
+    "reshape": ".reshape",
+    "prepare": ".prepare",
+    "Prepared": ".prepare",
+    "exact_vertices": ".exact",
+    "ExactResult": ".exact",
+})

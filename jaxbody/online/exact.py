@@ -36,8 +36,6 @@ failure one way, the largest miss in units of 1 mm and 0.1 kg
 
 from __future__ import annotations
 
-import weakref
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -48,9 +46,11 @@ from jaxbody.data.mesh_graph import place_on_floor
 from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.online.maps import DEFAULT_METHOD, check_method
+from jaxbody.model.body_model import BodyModel
+from jaxbody.model.exact_space import ExactSpace
+from jaxbody.model.maps import DEFAULT_METHOD, check_method
 
-__all__ = ["ExactResult", "ExactSpace", "exact_space", "exact_vertices", "incident_corners", "TOLERANCE", "UNITS"]
+__all__ = ["ExactResult", "exact_vertices", "padded_size", "TOLERANCE", "UNITS", "CHUNK"]
 
 UNITS = np.array([0.1] + [1.0] * (len(MEASUREMENT_NAMES) - 1), np.float32)  # kg, then mm: the residual's units
 TOLERANCE = 0.5  # in UNITS: 0.5 mm and 0.05 kg
@@ -61,7 +61,8 @@ SCHEDULE = (True, False, False, False)
 FALLBACK = (True, True, True, True, True, True)
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
-CHUNK = 256  # requests solved together (memory: a few meshes each)
+CHUNK = 256  # requests solved together (memory: a few meshes each); a short chunk is padded to a power of two
+MIN_BATCH = 8  # the smallest padded batch of more than one request (2 to 8 requests share one compiled shape)
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
 
 
@@ -83,27 +84,6 @@ class ExactResult(eqx.Module):
     @property
     def reached(self) -> Array:
         return self.residual <= TOLERANCE
-
-
-def _directions(model, method):
-    """(U, V, 3) the body space's directions: the method's 19 feature displacements, then the K modes."""
-    linear = model.methods[method].linear.reshape(19, -1, 3)
-    return jnp.concatenate([linear, model.residual_modes.astype(linear.dtype)])
-
-
-def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
-    """(V, D) for each vertex the flat indices (face * 3 + corner) of its face corners, padded with 3F.
-
-    A gather over this table sums per-corner terms into per-vertex ones, several
-    times faster on CPU than the scatter-add a gradient of the volume would do.
-    """
-    corner = np.asarray(faces, np.int64).ravel()
-    count = np.bincount(corner, minlength=n_vertices)
-    order = np.argsort(corner, kind="stable")
-    rank = np.arange(len(corner)) - np.repeat(np.cumsum(count) - count, count)
-    table = np.full((n_vertices, max(int(count.max()), 1)), len(corner), np.int32)
-    table[corner[order], rank] = order
-    return table
 
 
 def _volume_gradient(faces, incident, vertices):
@@ -147,59 +127,6 @@ def _jacobian(definition, vertices, directions, segment_directions, incident, wi
         rows.append({"open": d_len[i] * 1000.0, "closed": d_len[i] * 1000.0, "vertical_extent": d_height * 1000.0,
                      "volume": d_weight}[kind])
     return jnp.stack(rows)
-
-
-class ExactSpace(eqx.Module):
-    """What exact mode needs of a model and method, built once (:func:`exact_space`) and shared by every call.
-
-    base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
-    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_directions:
-    (U, P, 3) each direction's motion of each path segment; incident: (V, D) each vertex's face corners
-    (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
-    """
-
-    linear: Float[Array, "19 3V"]
-    offset: Float[Array, " 3V"]
-    linear_by_axis: Float[Array, "19 3V"]
-    offset_by_axis: Float[Array, " 3V"]
-    feature_mean: Float[Array, "19"]
-    feature_std: Float[Array, "19"]
-    directions: Float[Array, "U V 3"]
-    segment_directions: Float[Array, "U P 3"]
-    incident: Array
-    winding: Array
-    definition: object
-
-
-@eqx.filter_jit
-def _build_space(model, method, incident):
-    mm = model.methods[method]
-    directions = _directions(model, method)
-    d = model.definition
-    moved = jnp.einsum("pk,upkd->upd", d.point_weights, directions[:, d.point_vertices])
-    t, f = model.template, d.volume_faces
-    # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
-    winding = jnp.sign(jnp.sum(t[f[:, 0]] * jnp.cross(t[f[:, 1]], t[f[:, 2]])))
-    return ExactSpace(mm.linear, mm.offset, mm.linear_by_axis, mm.offset_by_axis, model.feature_mean,
-                      model.feature_std, directions, moved[:, d.point_next] - moved, incident, winding, d)
-
-
-_SPACES: dict = {}
-
-
-def exact_space(model, method: str = DEFAULT_METHOD) -> ExactSpace:
-    """The model's :class:`ExactSpace` for a method, cached per model object (its arrays never change)."""
-    check_method(model.methods, method)
-    key = (id(model), method)
-    hit = _SPACES.get(key)
-    if hit is None or hit[0]() is not model:
-        faces = np.ascontiguousarray(np.asarray(model.definition.volume_faces, np.int32))
-        incident = jnp.asarray(incident_corners(faces, model.definition.n_vertices))
-        hit = (weakref.ref(model), _build_space(model, method, incident))
-        if len(_SPACES) > 16:
-            _SPACES.clear()
-        _SPACES[key] = hit
-    return hit[1]
 
 
 def _solve_one(space: ExactSpace, target, meet, schedule):
@@ -249,14 +176,29 @@ def _solve(space, targets, meet, schedule):
     return jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)
 
 
+def padded_size(n: int) -> int:
+    """The compiled batch size that holds n requests: 1, MIN_BATCH, the power of two at or above n, or CHUNK, so
+    that any batch size reuses one of a handful of compiled shapes (a new shape compiles for seconds)."""
+    if n <= 1:
+        return 1  # one person alone: the latency that matters most
+    return CHUNK if n >= CHUNK else max(MIN_BATCH, 1 << (n - 1).bit_length())
+
+
 def _solve_in_chunks(space, targets, meet, schedule):
-    """:func:`_solve` over CHUNK requests at a time (each holds a few meshes in flight), joined."""
-    parts = [_solve(space, jnp.asarray(targets[i:i + CHUNK]), jnp.asarray(meet[i:i + CHUNK]), schedule)
-             for i in range(0, len(targets), CHUNK)]
+    """:func:`_solve` over CHUNK requests at a time (each holds a few meshes in flight), joined; the last chunk
+    padded with copies of its last request (their answers are dropped)."""
+    parts = []
+    for i in range(0, len(targets), CHUNK):
+        t, m = targets[i:i + CHUNK], meet[i:i + CHUNK]
+        size = padded_size(len(t))
+        pad = size - len(t)
+        t, m = np.concatenate([t, np.repeat(t[-1:], pad, 0)]), np.concatenate([m, np.repeat(m[-1:], pad, 0)])
+        out = _solve(space, jnp.asarray(t), jnp.asarray(m), schedule)
+        parts.append(jax.tree_util.tree_map(lambda a, n=size - pad: a[:n], out))
     return jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
 
 
-def exact_vertices(model, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
+def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
                    meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE,
                    throw: bool = True) -> ExactResult:
     """Exact-mode bodies for complete requests (19 values each, mm and kg; impute first).
@@ -286,7 +228,7 @@ def exact_vertices(model, targets: Float[np.ndarray, "*B 19"], method: str = DEF
     mask = np.ones(t.shape, bool) if meet is None else np.asarray(meet)
     if mask.dtype != bool or mask.shape != t.shape:
         raise ValueError(f"meet must be a bool mask of the targets' shape {t.shape}, got {mask.dtype} {mask.shape}")
-    space = exact_space(model, method)
+    space = model.exact_spaces[method]
     flat_t, flat_m = t.reshape(-1, 19), mask.reshape(-1, 19)
     out = _solve_in_chunks(space, flat_t, flat_m, tuple(bool(b) for b in schedule))
     short = np.nonzero(np.asarray(out.residual) > TOLERANCE)[0]

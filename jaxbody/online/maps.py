@@ -1,16 +1,8 @@
 """A trained method as a function: features in, deformations or vertices out.
 
-Every method (RFE-local, SPRING, global) is affine in the 19 standardized
-features x: per facet Q(x) = Q0 + x W, and, because the vertex solve is
-linear, the vertices too,
-
-    vertices = template + B [x; 1]       (B: (V, 3, D + 1), the collapsed basis)
-
-:class:`MethodMaps` holds one method's W, Q0 and B, and the basis laid out for
-one matrix product; :func:`reshape_vertices` is the jit-compiled core of every
-online path. The functions here take the model's fields and never the model
-type, so the model container (:mod:`jaxbody.online.body_model`) can offer them
-as methods.
+A method's maps (:class:`~jaxbody.model.maps.MethodMaps`, part of the model
+artifact) are affine in the 19 standardized features; :func:`reshape_vertices`
+is the jit-compiled core of every online path, one matrix product.
 """
 
 from __future__ import annotations
@@ -21,52 +13,9 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import floor_shift
 from jaxbody.measurements.features import standardize, transform
+from jaxbody.model.maps import DEFAULT_METHOD, MethodMaps, check_method
 
-__all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "DEFAULT_METHOD", "check_method", "features_of",
-           "reshape_vertices", "collapsed_vertices", "apply_facet_maps"]
-
-#: local_all: ours, the per-facet maps on all 19 measurements (no selection), the default (docs/selector.md
-#: says why); rfe: the paper's RFE-local; spring and global: the baselines as the release builds them;
-#: global_raw: ours, the global PCA of the unstandardized deformation entries.
-METHODS = ("local_all", "rfe", "spring", "global", "global_raw")
-PAPER_METHODS = ("rfe", "spring", "global")
-DEFAULT_METHOD = "local_all"
-METHOD_LABELS = {"local_all": "local, all 19 (ours)", "rfe": "RFE-local", "spring": "SPRING", "global": "global",
-                 "global_raw": "global, raw PCA (ours)"}
-
-
-class MethodMaps(eqx.Module):
-    """One method's per-facet affine maps and its collapsed basis.
-
-    ``linear`` and ``offset`` are the basis laid out for one matrix product,
-    vertices.ravel() = x @ linear + offset, the template folded into the offset;
-    ``*_by_axis`` are the same with the x, y, z coordinates in three contiguous
-    blocks, where the bounding box (floor placement) is a fast contiguous
-    reduction. All are derived from ``basis`` and the template, not stored.
-    """
-
-    w: Float[Array, "F D 9"]
-    q0: Float[Array, "F 9"]
-    basis: Float[Array, "V 3 D+1"]  # displacement from the template per feature, and the constant
-    linear: Float[Array, "D 3V"]
-    offset: Float[Array, " 3V"]
-    linear_by_axis: Float[Array, "D 3V"]  # coordinate-major
-    offset_by_axis: Float[Array, " 3V"]
-
-    @staticmethod
-    def of(w, q0, basis, template) -> "MethodMaps":
-        basis = jnp.asarray(basis, jnp.float32)
-        full = jnp.transpose(basis, (2, 0, 1)).at[-1].add(jnp.asarray(template, basis.dtype))  # (D + 1, V, 3)
-        flat = full.reshape(full.shape[0], -1)
-        by_axis = jnp.transpose(full, (0, 2, 1)).reshape(full.shape[0], -1)
-        return MethodMaps(jnp.asarray(w, jnp.float32), jnp.asarray(q0, jnp.float32), basis, flat[:-1], flat[-1],
-                          by_axis[:-1], by_axis[-1])
-
-
-def check_method(methods: dict, method: str) -> None:
-    """Refuse a method name the model does not have."""
-    if method not in METHODS or method not in methods:
-        raise ValueError(f"method must be one of {tuple(m for m in METHODS if m in methods)}, got {method!r}")
+__all__ = ["features_of", "reshape_vertices", "collapsed_vertices", "apply_facet_maps"]
 
 
 def features_of(model, measurements: Float[Array, "*B 19"]) -> Float[Array, "*B 19"]:

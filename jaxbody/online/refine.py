@@ -15,33 +15,23 @@ small damping terms a, b keep the solution near the model's body.
 
 from __future__ import annotations
 
-import functools
-
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float
 
-from jaxbody.data.mesh_graph import laplacian
 from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.model.body_model import BodyModel
+from jaxbody.model.maps import DEFAULT_METHOD
 from jaxbody.online.maps import features_of, reshape_vertices
 
-__all__ = ["smooth_basis", "refine", "RefineResult"]
+__all__ = ["refine", "RefineResult"]
 
 UNITS = np.array([0.1] + [1.0] * (len(MEASUREMENT_NAMES) - 1), np.float32)  # kg, then mm
-
-
-def smooth_basis(faces: np.ndarray, n_vertices: int, k: int = 24) -> np.ndarray:
-    """(V, k) the k lowest-frequency eigenvectors of the mesh's graph Laplacian (orthonormal)."""
-    import scipy.sparse.linalg as spla
-
-    lap = laplacian(faces, n_vertices)
-    # Shift-invert about a small negative value: the smallest eigenpairs, fast and stable.
-    _, vecs = spla.eigsh(lap.tocsc(), k=k, sigma=-1e-3, which="LM")
-    return vecs.astype(np.float32)
+RTOL, ATOL = 1e-6, 1e-4  # Levenberg-Marquardt's own convergence test (Optimistix's Cauchy criterion)
 
 
 class RefineResult(eqx.Module):
@@ -54,17 +44,11 @@ class RefineResult(eqx.Module):
     residual: float  # largest |measured - target| on the refined body, in UNITS (0.1 kg, 1 mm)
 
 
-@functools.lru_cache(maxsize=4)
-def _basis_for(faces_bytes: bytes, n_faces: int, n_vertices: int, k: int):
-    faces = np.frombuffer(faces_bytes, dtype=np.int32).reshape(n_faces, 3)
-    return jnp.asarray(smooth_basis(faces, n_vertices, k))
-
-
 def refine(
-    model,
+    model: BodyModel,
     target: Float[np.ndarray, "19"],
     *,
-    method: str = "rfe",
+    method: str = DEFAULT_METHOD,
     k: int = 24,
     feature_damping: float = 0.05,
     residual_damping: float = 0.5,
@@ -79,8 +63,9 @@ def refine(
         ConvergenceError: (with throw=True) Levenberg-Marquardt did not report success;
             with throw=False the result's ``converged`` says so instead.
     """
-    faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
-    basis = _basis_for(faces.tobytes(), len(faces), model.n_vertices, k)
+    if not 1 <= k <= model.smooth_modes.shape[1]:
+        raise ValueError(f"k must be from 1 to the model's {model.smooth_modes.shape[1]} smooth modes, got {k}")
+    basis = model.smooth_modes[:, :k]
     target = jnp.asarray(target, jnp.float32)
     x0 = features_of(model, target)
     # The dampings as arrays: traced, so other values reuse the compiled solve.
@@ -91,8 +76,9 @@ def refine(
     miss = float(jnp.max(jnp.abs((measure(model.definition, vertices) - target) / jnp.asarray(UNITS))))
     converged = bool(sol.result == optx.RESULTS.successful)
     if throw and not converged:
-        raise ConvergenceError("refine", miss, 1.0, f"Levenberg-Marquardt, {max_steps} steps at most; the residual "
-                                                    "is the largest miss in units of 1 mm / 0.1 kg")
+        raise ConvergenceError("refine", miss, None, f"Levenberg-Marquardt did not meet its own test (rtol {RTOL:g}, "
+                                                     f"atol {ATOL:g} on its steps) in {max_steps} steps; the residual "
+                                                     "is the largest miss in units of 1 mm / 0.1 kg")
     return RefineResult(vertices, x, c, converged, miss)
 
 
@@ -107,5 +93,5 @@ def _solve(model, basis, target, x0, method, a, b, max_steps):
         return jnp.concatenate([r, a * (x - x0), b * c.ravel() * 1000.0])
 
     y0 = (x0, jnp.zeros((basis.shape[1], 3), jnp.float32))
-    solver = optx.LevenbergMarquardt(rtol=1e-6, atol=1e-4)
+    solver = optx.LevenbergMarquardt(rtol=RTOL, atol=ATOL)
     return optx.least_squares(residuals, solver, y0, max_steps=max_steps, throw=False)

@@ -7,7 +7,7 @@ measures the result. The reference path (``solver="reference"``) goes through
 the per-facet maps and the CG vertex solve instead, as the paper does.
 
 Functions here take the model as their first argument and use its fields
-only; :class:`~jaxbody.online.body_model.BodyModel` offers :func:`reshape` as
+only; :class:`~jaxbody.model.body_model.BodyModel` offers :func:`reshape` as
 its method.
 """
 
@@ -23,25 +23,19 @@ from jaxbody.deformation.vertex_solve import make_solver, vertices_from_deformat
 from jaxbody.measurements.features import standardize, transform
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.measurements.request import request_rows
-from jaxbody.measurements.units import check_plausible
-from jaxbody.online.basis_measure import measure_basis, measure_features
+from jaxbody.model.body_model import BodyModel
+from jaxbody.model.maps import DEFAULT_METHOD, check_method
+from jaxbody.online.basis_measure import measure_features
 from jaxbody.online.exact import exact_vertices
-from jaxbody.online.maps import (
-    DEFAULT_METHOD,
-    apply_facet_maps,
-    check_method,
-    collapsed_vertices,
-    features_of,
-)
-from jaxbody.online.plausibility import check_request
+from jaxbody.online.maps import apply_facet_maps, collapsed_vertices, features_of
+from jaxbody.online.prepare import check_answer, prepare
 
 __all__ = ["Body", "reshape", "reshape_vertices_reference"]
 
 CHUNK = 1000  # bodies per block of a batch: measured together, built together
 
 
-def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = DEFAULT_METHOD,
+def reshape_vertices_reference(model: BodyModel, x: Float[np.ndarray, "19"], method: str = DEFAULT_METHOD,
                                *, float64: bool = True, solver=None) -> np.ndarray:
     """The same body through per-facet deformations and a CG solve (the reference path), (V, 3) float32 numpy.
 
@@ -52,6 +46,9 @@ def reshape_vertices_reference(model, x: Float[np.ndarray, "19"], method: str = 
     """
     check_method(model.methods, method)
     mm = model.methods[method]
+    if mm.w is None:
+        raise ValueError("this is a compact model (no per-facet maps): the reference solver needs the full one, "
+                         "which `jaxbody train` builds; use solver='collapsed'")
     q = apply_facet_maps(mm.w, mm.q0, jnp.asarray(x, jnp.float32))
     if solver is None:
         solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
@@ -65,7 +62,7 @@ class Body:
     vertices: (V, 3) or (B, V, 3) float32 metres; faces: (F, 3);
     used: the 19 values the body was built from, after imputation (mm, kg);
     measured: the 19 values measured on the output mesh;
-    warnings: what the joint plausibility check (:mod:`jaxbody.online.plausibility`) had to say.
+    warnings: what the joint plausibility check (:mod:`jaxbody.measurements.plausibility`) had to say.
 
     A batch's measured values are computed with the batch; its vertices (165 kB
     a body) are built on first access of ``vertices`` and kept, or streamed in
@@ -116,13 +113,16 @@ def _padded(fn, first, model, rows):
     return np.asarray(fn(first, model.feature_mean, model.feature_std, padded))[:len(rows)]
 
 
-def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
+def reshape(model: BodyModel, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
             solver: str = "collapsed", exact: bool = False) -> Body:
     """Build a body from measurements (mm, kg).
 
     measurements: {name: value} for one person, or {name: array} of equal length
     for many (a batch). Missing measurements are imputed (impute=True) or must all
-    be given (impute=False).
+    be given (impute=False). The request is checked and filled by
+    :func:`jaxbody.online.prepare.prepare` (the path every entry point takes),
+    and the body it makes is judged on its own measurements
+    (:func:`~jaxbody.online.prepare.check_answer`).
     exact: move the method's body within the model's body space until its own
     measurements equal the given ones to 0.5 mm and 0.05 kg, moving as little
     as it can in the population's shape space (:mod:`jaxbody.online.exact`;
@@ -130,6 +130,7 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
     imputed ones, so ``measured`` equals ``used``.
 
     Raises:
+        ValueError: a request (or the body it makes) no person could have; see prepare.
         ConvergenceError: (exact=True) a request the body space cannot reach; the
             message says what was asked and what the nearest body measures.
     """
@@ -138,26 +139,9 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
         raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
     if exact and solver != "collapsed":
         raise ValueError("exact=True works in the model's collapsed body space: use solver='collapsed'")
-    rows, batch = request_rows(measurements)
+    request = prepare(model, measurements, impute=impute)
+    rows, given, batch, warnings = request.rows, request.given, request.batch, list(request.warnings)
     n = len(rows)
-    low, high, what = model.plausible_range
-    check_plausible({k: rows[:, i] for i, k in enumerate(MEASUREMENT_NAMES) if k in measurements}, low, high,
-                    what=what)
-    given = ~np.isnan(rows)
-    warnings = check_request(model.imputer, rows)
-    if not given.any():
-        warnings.append("no measurements given: this is the population's typical body")
-    if np.isnan(rows).any():
-        if not impute:
-            missing = [MEASUREMENT_NAMES[i] for i in np.nonzero(np.isnan(rows).any(0))[0]]
-            raise ValueError(f"impute=False needs all 19 measurements; missing {missing}")
-        rows = model.imputer.impute(rows, check=False)  # checked above, with the model's own range
-        bad = ~given & ((rows < low) | (rows > high) | ~np.isfinite(rows))
-        if bad.any():
-            r, i = (int(a[0]) for a in np.nonzero(bad))
-            raise ValueError(f"the given values make {MEASUREMENT_NAMES[i]} about {rows[r, i]:.0f} "
-                             f"{'kg' if i == 0 else 'mm'} (imputed), outside the plausible range {low[i]:.0f} to "
-                             f"{high[i]:.0f} ({what}): check the given values")
     build = None
     if exact:
         result = exact_vertices(model, rows, method, meet=given)
@@ -167,7 +151,7 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
     elif solver == "collapsed":
         # Measured from the features (jaxbody.online.basis_measure): the mesh itself is only built when the
         # caller looks at it, so a batch costs its measurements, not 165 kB of fresh memory a body.
-        basis = measure_basis(model, method)
+        basis = model.measure_bases[method]
         rows32 = rows.astype(np.float32)
         measured = np.concatenate([_padded(_measured_rows, basis, model, rows32[i:i + CHUNK])
                                    for i in range(0, n, CHUNK)])
@@ -179,6 +163,7 @@ def reshape(model, measurements: dict, method: str = DEFAULT_METHOD, *, impute: 
         ref_solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
         verts = np.stack([reshape_vertices_reference(model, np.asarray(xi), method, solver=ref_solver) for xi in x])
         measured = measure_batch(model.definition, verts)
+    check_answer(model, measured)
     pack = (lambda a: {k: a[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}) if batch else (
         lambda a: {k: float(a[0, i]) for i, k in enumerate(MEASUREMENT_NAMES)})
     faces = np.asarray(model.faces)

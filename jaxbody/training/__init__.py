@@ -9,7 +9,11 @@ vertex basis (:mod:`.collapse`), the population's residual shape modes are
 extracted (:mod:`.residual`), and :mod:`.pipeline` runs it all from a config.
 """
 
-from jaxbody.training.pipeline import load_config, train, train_from_config
-from jaxbody.training.selector import rfe_masks
+from jaxbody.lazy import exports
 
-__all__ = ["train", "train_from_config", "load_config", "rfe_masks"]
+__getattr__, __dir__, __all__ = exports(__name__, {
+    "load_config": ".pipeline",
+    "train": ".pipeline",
+    "train_from_config": ".pipeline",
+    "rfe_masks": ".selector",
+})

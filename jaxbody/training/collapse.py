@@ -20,7 +20,7 @@ from jaxbody.deformation.vertex_solve import (
     solve_displacements,
     solve_displacements_direct,
 )
-from jaxbody.online.maps import MethodMaps
+from jaxbody.model.maps import MethodMaps
 
 __all__ = ["collapse", "build_methods"]
 

@@ -19,15 +19,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxbody.data.dataset import BodyDataset
+from jaxbody.data.mesh_graph import smooth_basis
 from jaxbody.deformation.articulation import arm_weights
 from jaxbody.deformation.gradients import deformation_gradients_batch
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.features import standardize, transform
 from jaxbody.measurements.loading import load_definition
 from jaxbody.measurements.measure import measure_batch
+from jaxbody.measurements.real_people import MARGIN_STD, real_statistics
+from jaxbody.model.body_model import PLAUSIBLE_STD, BodyModel, assemble
 from jaxbody.model.file import default_model_path, save_model
-from jaxbody.online.body_model import BodyModel
-from jaxbody.online.imputer import imputer_for
+from jaxbody.model.imputer import Imputer
+from jaxbody.model.measure_basis import build_measure_basis
 from jaxbody.training.body_parts import anny_vertex_parts, facet_parts, spring_vertex_parts, union_masks
 from jaxbody.training.collapse import build_methods
 from jaxbody.training.facet_maps import fit_facet_maps
@@ -35,10 +38,12 @@ from jaxbody.training.global_map import fit_global_pair
 from jaxbody.training.residual import residual_modes
 from jaxbody.training.selector import rfe_masks
 
-__all__ = ["train", "train_from_config", "split", "load_config", "config_path", "SHIPPED_CONFIGS"]
+__all__ = ["train", "train_from_config", "split", "load_config", "config_path", "imputer_for", "SHIPPED_CONFIGS",
+           "SMOOTH_MODES"]
 
 SHIPPED_CONFIGS = ("default", "quick", "spring")
 
+SMOOTH_MODES = 24  # the mesh's smooth modes a model keeps for refinement (jaxbody.online.refine)
 DEFAULTS = dict(test_fraction=0.1, split_seed=0, k=9, ridge=0.0, pca_components=10, residual_modes=64)
 
 
@@ -49,6 +54,27 @@ def split(n: int, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarr
     perm = np.random.default_rng(seed).permutation(n)
     n_test = int(round(test_fraction * n))
     return np.sort(perm[n_test:]), np.sort(perm[:n_test])
+
+
+def imputer_for(train_config: dict, sex: str, train_measurements) -> tuple[Imputer, np.ndarray, np.ndarray, str]:
+    """The model's Imputer and plausible range ``(imputer, low (19,), high (19,), what the range is)``.
+
+    From the shipped real people's statistics when the [train] config says
+    ``imputer = "real"`` (their extremes widened by MARGIN_STD std), else fitted on
+    the training bodies' measurements (their mean +- PLAUSIBLE_STD std). The
+    model file keeps them, so a model answers as it was trained, whatever ships later.
+    """
+    source = train_config.get("imputer", "population")
+    if source == "real":
+        st = real_statistics(sex)
+        return (Imputer.from_statistics(st.mean, st.std, st.corr, st.n), np.asarray(st.low), np.asarray(st.high),
+                f"real people's extremes +- {MARGIN_STD:g} std")
+    if source != "population":
+        raise ValueError(f"[train] imputer must be 'real' or 'population', got {source!r}")
+    imputer = Imputer.fit(np.asarray(train_measurements))
+    mean, std = np.asarray(imputer.mean), np.asarray(imputer.std)
+    return (imputer, mean - PLAUSIBLE_STD * std, mean + PLAUSIBLE_STD * std,
+            f"training mean +- {PLAUSIBLE_STD:g} std")
 
 
 def train(
@@ -108,13 +134,17 @@ def train(
     modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
     log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
     shares, rings = arm_weights(dataset.faces, facet_parts(vertex_parts, dataset.faces), dataset.n_vertices)
-    return BodyModel(
+    bases = {name: build_measure_basis(mm, definition) for name, mm in methods.items()}
+    smooth = smooth_basis(np.asarray(dataset.faces), dataset.n_vertices, SMOOTH_MODES)
+    imputer, low, high, what = imputer_for(cfg, sex, measurements[tr])
+    log(f"[{sex}] measure bases, smooth modes ({time.perf_counter() - t0:.1f}s)")
+    return assemble(
         template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
-        spring_masks=jnp.asarray(spring), methods=methods,
+        spring_masks=jnp.asarray(spring), methods=methods, measure_bases=bases,
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
-        train_measurements=jnp.asarray(measurements[tr]), imputer=imputer_for(cfg, sex, measurements[tr]),
-        test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
-        arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
+        train_measurements=jnp.asarray(measurements[tr]), imputer=imputer, plausible_low=low, plausible_high=high,
+        plausible_source=what, test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
+        smooth_modes=jnp.asarray(smooth), arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )

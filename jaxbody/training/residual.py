@@ -27,8 +27,8 @@ __all__ = ["residual_modes"]
 def residual_modes(
     vertices: Float[np.ndarray, "N V 3"],
     x: Float[np.ndarray, "N D"],
-    linear: Float[np.ndarray, "D 3V"],
-    offset: Float[np.ndarray, " 3V"],
+    linear: Float[np.ndarray, "D 3*V"],
+    offset: Float[np.ndarray, " 3*V"],
     k: int,
 ) -> Float[np.ndarray, "K V 3"]:
     """The k principal modes of the bodies' residual about v(x), each scaled to one std (metres).

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
-from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
+from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, unit_of
 
 __all__ = ["check_request", "check_values", "check_imputed", "distance", "WARN_SHARE", "REFUSE_DISTANCE",
            "BMI_LIMITS", "HUMAN_LIMITS"]
@@ -47,64 +47,72 @@ HUMAN_LIMITS = {"height": (546.0, 2720.0), "weight": (2.1, 635.0)}  # mm, kg: ad
 _W, _H = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
 
 
-def _unit(i):
-    return "kg" if i == _W else "mm"
+def _unit(i: int) -> str:
+    return unit_of(MEASUREMENT_NAMES[i])
 
 
 def check_request(imputer, rows: np.ndarray) -> list[str]:
     """Judge each (19,) request of ``rows`` ((n, 19) mm and kg, NaN where not given). Returns the warnings.
+
+    Every far-fetched request of a batch gets its own warning, naming its
+    index ("request 3: ...") when there is more than one request.
 
     Raises:
         ValueError: a request no person could have (see the module docstring),
             with the value furthest off and what the others make typical.
     """
     rows = np.atleast_2d(np.asarray(rows, np.float64))
-    warnings = []
     _check_physical(rows)
     bmi = rows[:, _W] / (rows[:, _H] / 1000.0) ** 2
     bad = ~np.isnan(bmi) & ((bmi < BMI_LIMITS[0]) | (bmi > BMI_LIMITS[1]))
     if bad.any():
         r = int(np.argmax(bad))
-        raise ValueError(f"weight {rows[r, _W]:g} kg at height {rows[r, _H]:g} mm is a body mass index of "
-                         f"{bmi[r]:.1f} kg/m^2, outside what any adult has ({BMI_LIMITS[0]:g} to "
+        raise ValueError(f"{_which(r, rows)}weight {rows[r, _W]:g} kg at height {rows[r, _H]:g} mm is a body mass "
+                         f"index of {bmi[r]:.1f} kg/m^2, outside what any adult has ({BMI_LIMITS[0]:g} to "
                          f"{BMI_LIMITS[1]:g}): check the two values and their units")
     mean, std = np.asarray(imputer.mean, np.float64), np.asarray(imputer.std, np.float64)
     corr = np.asarray(imputer.gram, np.float64)[:19, :19] / imputer.n
     z = (rows - mean) / std
     known = ~np.isnan(rows)
+    found: dict[int, str] = {}
     for pattern in (known[:1] if len(known) == 1 else np.unique(known, axis=0)):
         k = int(pattern.sum())
         if k == 0:
             continue
         sel = np.nonzero((known == pattern).all(1))[0]
         idx = np.nonzero(pattern)[0]
-        c = corr[np.ix_(idx, idx)]
+        inv = np.linalg.inv(corr[np.ix_(idx, idx)])
         zk = z[np.ix_(sel, idx)]
-        inv = np.linalg.inv(c)
         d2 = np.einsum("ni,ij,nj->n", zk, inv, zk)
         share = chi2.sf(d2, k)
-        worst = int(np.argmax(d2))
-        if share[worst] >= WARN_SHARE:
+        far = np.nonzero(share < WARN_SHARE)[0]
+        if not len(far):
             continue
-        r = sel[worst]
         # Each given value against what the other given ones make typical (its conditional mean): the
         # leave-one-out residual of a Gaussian is (inv @ z) / diag(inv) in std, its conditional spread
         # 1 / sqrt(diag(inv)); the value furthest off is the one with the largest residual in those spreads.
-        pz = inv @ zk[worst]
+        pz = zk[far] @ inv  # inv is symmetric
         resid = pz / np.diag(inv)
-        j = int(np.argmax(np.abs(pz) / np.sqrt(np.diag(inv)))) if k > 1 else 0
-        m = idx[j]
-        typical = rows[r, m] - resid[j] * std[m] if k > 1 else mean[m]
-        what = (f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {_unit(m)} is furthest off; the other given values "
-                f"make about {typical:.0f} {_unit(m)} typical" if k > 1 else
-                f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {_unit(m)} against a population mean of "
-                f"{typical:.0f} {_unit(m)}")
-        text = (f"the given values lie {np.sqrt(d2[worst]):.1f} std from the population (Mahalanobis distance; "
-                f"a Gaussian population would have a share of {share[worst]:.0e} as far out): {what}")
-        if np.sqrt(d2[worst]) > REFUSE_DISTANCE:
-            raise ValueError(f"no person has this combination: {text}. Check the values and their units")
-        warnings.append(("request %d: " % r if len(rows) > 1 else "") + f"far outside the population: {text}")
-    return warnings
+        js = np.argmax(np.abs(pz) / np.sqrt(np.diag(inv)), axis=1) if k > 1 else np.zeros(len(far), int)
+        for q, (f, j) in enumerate(zip(far, js)):
+            r, m = int(sel[f]), int(idx[j])
+            typical = rows[r, m] - resid[q, j] * std[m] if k > 1 else mean[m]
+            what = (f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {unit_of(MEASUREMENT_NAMES[m])} is furthest off; the "
+                    f"other given values make about {typical:.0f} {unit_of(MEASUREMENT_NAMES[m])} typical" if k > 1
+                    else f"{MEASUREMENT_NAMES[m]} = {rows[r, m]:g} {unit_of(MEASUREMENT_NAMES[m])} against a "
+                         f"population mean of {typical:.0f} {unit_of(MEASUREMENT_NAMES[m])}")
+            text = (f"the given values lie {np.sqrt(d2[f]):.1f} std from the population (Mahalanobis distance; a "
+                    f"Gaussian population would have a share of {share[f]:.0e} as far out): {what}")
+            if np.sqrt(d2[f]) > REFUSE_DISTANCE:
+                raise ValueError(f"{_which(r, rows)}no person has this combination: {text}. Check the values and "
+                                 "their units")
+            found[r] = _which(r, rows) + f"far outside the population: {text}"
+    return [found[r] for r in sorted(found)]
+
+
+def _which(r: int, rows: np.ndarray) -> str:
+    """How a message names request r: by its index when there are several."""
+    return f"request {r}: " if len(rows) > 1 else ""
 
 
 def _check_physical(rows: np.ndarray) -> None:
@@ -121,7 +129,7 @@ def _check_physical(rows: np.ndarray) -> None:
         if out.any():
             x = float(v[np.argmax(out)])
             raise ValueError(f"{name} = {x:g} {_unit(i)} is beyond any adult ever recorded ({low:g} to {high:g} "
-                             f"{_unit(i)}): check the value and its unit ({'kg' if i == _W else 'mm'})")
+                             f"{_unit(i)}): check the value and its unit ({_unit(i)})")
 
 
 def check_imputed(rows: np.ndarray, given: np.ndarray) -> None:

@@ -1,0 +1,79 @@
+"""What exact mode needs of a model and method: the body space's directions and their motions of the paths.
+
+Exact mode (:mod:`jaxbody.online.exact`) moves a method's body within the
+model's body space, ``v(x, z) = base(x) + [dx, z] @ directions``: the method's
+19 feature displacements and the K population residual modes. Its Jacobian
+needs each direction's motion of every path segment, each vertex's face
+corners (to gather the volume's gradient) and the volume faces' winding; they
+depend on the model and method only, so they are built once, when a model is
+trained or loaded (:func:`build_exact_space`), and are part of the model.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from jaxbody.measurements.definition import MeasurementDefinition
+from jaxbody.model.maps import MethodMaps
+
+__all__ = ["ExactSpace", "build_exact_space", "incident_corners"]
+
+
+def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V, D) for each vertex the flat indices (face * 3 + corner) of its face corners, padded with 3F.
+
+    A gather over this table sums per-corner terms into per-vertex ones, several
+    times faster on CPU than the scatter-add a gradient of the volume would do.
+    """
+    corner = np.asarray(faces, np.int64).ravel()
+    count = np.bincount(corner, minlength=n_vertices)
+    order = np.argsort(corner, kind="stable")
+    rank = np.arange(len(corner)) - np.repeat(np.cumsum(count) - count, count)
+    table = np.full((n_vertices, max(int(count.max()), 1)), len(corner), np.int32)
+    table[corner[order], rank] = order
+    return table
+
+
+class ExactSpace(eqx.Module):
+    """What exact mode needs of a model and method (:func:`build_exact_space`), shared by every call.
+
+    base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
+    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_directions:
+    (U, P, 3) each direction's motion of each path segment; incident: (V, D) each vertex's face corners
+    (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
+    """
+
+    linear: Float[Array, "19 VC"]  # VC = 3 V, the coordinates of the vertices
+    offset: Float[Array, " VC"]
+    linear_by_axis: Float[Array, "19 VC"]
+    offset_by_axis: Float[Array, " VC"]
+    feature_mean: Float[Array, "19"]
+    feature_std: Float[Array, "19"]
+    directions: Float[Array, "U V 3"]
+    segment_directions: Float[Array, "U P 3"]
+    incident: Int[Array, "V D"]
+    winding: Float[Array, ""]
+    definition: MeasurementDefinition
+
+
+def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], template: Float[Array, "V 3"],
+                      feature_mean: Float[Array, "19"], feature_std: Float[Array, "19"],
+                      definition: MeasurementDefinition, incident: Int[Array, "V D"]) -> ExactSpace:
+    """A method's :class:`ExactSpace` (numpy on the host, tens of milliseconds; float32 device arrays out).
+
+    ``incident``: :func:`incident_corners` of the definition's volume faces, shared by every method.
+    """
+    d = definition
+    linear = np.asarray(maps.linear, np.float32).reshape(19, -1, 3)
+    directions = np.concatenate([linear, np.asarray(residual_modes, np.float32)])  # (U, V, 3)
+    pv, pw, nxt = np.asarray(d.point_vertices), np.asarray(d.point_weights, np.float32), np.asarray(d.point_next)
+    moved = np.einsum("pk,upkd->upd", pw, directions[:, pv])
+    t, f = np.asarray(template, np.float64), np.asarray(d.volume_faces)
+    # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
+    winding = np.sign(np.sum(t[f[:, 0]] * np.cross(t[f[:, 1]], t[f[:, 2]])))
+    return ExactSpace(maps.linear, maps.offset, maps.linear_by_axis, maps.offset_by_axis, feature_mean, feature_std,
+                      jnp.asarray(directions), jnp.asarray(moved[:, nxt] - moved), incident,
+                      jnp.asarray(winding, jnp.float32), d)
