@@ -174,11 +174,15 @@ def tolerance() -> np.ndarray:
 
 
 def remeasure(model, vertices) -> np.ndarray:
-    """(n, 19) what the answered bodies' own meshes ((V, 3) or (n, V, 3) metres) measure, mm and kg."""
+    """(n, 19) what the answered bodies' own meshes ((V, 3) or (n, V, 3) metres) measure, mm and kg.
+
+    Each body is moved to the origin in float64 first (its measurements do not depend on where it stands), so
+    a body written in a scan's own coordinates is measured without float32's loss far from the origin."""
     from jaxbody.measurements.measure import measure_batch
 
-    v = np.asarray(vertices)
-    return np.asarray(measure_batch(model.definition, v if v.ndim == 3 else v[None]), np.float64)
+    v = np.asarray(vertices, np.float64)
+    v = v if v.ndim == 3 else v[None]
+    return np.asarray(measure_batch(model.definition, v - v.mean(axis=1, keepdims=True)), np.float64)
 
 
 def _rows(request) -> np.ndarray:
@@ -981,6 +985,20 @@ def probe_scanner(p, model, model_path, work):
     p.cli(C, "fit-scan a body's scan moved by (1e5, 1e5, 0) m", ["fit-scan", work / "far_scan.xyz", "--model",
                                                                  model_path, "--json", "-o", work / "far_fit.obj"],
           limit=600, check=lambda rc, out, err: judge_fit(model, rc, out, err, body.measured, work / "far_fit.obj"))
+
+    def same_body_as_obj(rc, out, err):
+        """The completed body written as PLY (float32 coordinates in trimesh's writer) against the OBJ one."""
+        from jaxbody.data.mesh_io import load_mesh
+
+        if rc != 0 or not (work / "far_fit.obj").exists():
+            return False, f"rc {rc}: {(err or out).strip()[:150]}"
+        apart = np.abs(load_mesh(work / "far_fit.ply")[0] - load_mesh(work / "far_fit.obj")[0]).max()
+        return bool(apart <= tol[1] / 1000), f"the PLY's vertices lie up to {1000 * apart:.2f} mm from the OBJ's"
+
+    p.cli(C, "fit-scan a body's scan moved by (1e5, 1e5, 0) m, -o a PLY", ["fit-scan", work / "far_scan.xyz",
+                                                                          "--model", model_path, "--json", "-o",
+                                                                          work / "far_fit.ply"],
+          limit=600, check=same_body_as_obj)
 
 
 def _rotation(axis, degrees: float) -> np.ndarray:

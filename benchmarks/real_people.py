@@ -98,7 +98,7 @@ def main():
     tables = {sex: read_table(spring / f"{sex}_measurements.csv") for sex in sexes}
 
     def protocol_c(model, people, method):
-        body = reshape(model, {k: people[:, idx[k]] for k in MEASUREMENT_NAMES}, method, impute=False)
+        body = reshape(model, {k: people[:, idx[k]] for k in MEASUREMENT_NAMES}, method, impute=False, exact=False)
         return np.abs(_table(body.measured) - people).mean(0)
 
     def protocol_c_exact(model, people, method):
@@ -188,7 +188,7 @@ def main():
         b_rows, b_floor = {}, {}
         for k_in in (2, 5, 19):
             names = MEASUREMENT_NAMES if k_in == 19 else INPUTS[k_in]
-            body = reshape(model_real, {k: real_test[:, idx[k]] for k in names}, impute=k_in != 19)
+            body = reshape(model_real, {k: real_test[:, idx[k]] for k in names}, impute=k_in != 19, exact=False)
             b_rows[k_in] = np.abs(_table(body.measured) - real_test).mean(0)
             if k_in != 19:  # a body that met the given and the imputed values exactly would still read this
                 q = np.full_like(real_test, np.nan)

@@ -67,7 +67,7 @@ def main():
 
     core = best_time(lambda: reshape_vertices(model, x1, "rfe").block_until_ready(), repeat=200)
     given = {"height": float(truth[0, 1]), "weight": float(truth[0, 0]), "chest": float(truth[0, 3])}
-    full = best_time(lambda: model.reshape(given), repeat=20)
+    full = best_time(lambda: model.reshape(given, exact=False), repeat=20)
     solver = make_solver(np.asarray(model.template), np.asarray(model.faces))
     ref = best_time(lambda: reshape_vertices_reference(model, np.asarray(x1), "rfe", float64=False, solver=solver),
                     repeat=3)
@@ -150,11 +150,11 @@ def main():
     imp_draws = best_time(lambda: model.imputer.impute(q2, draws=20), repeat=10)
 
     # The public API, end to end.
-    api_single = best_time(lambda: model.reshape(given), repeat=50)
+    api_single = best_time(lambda: model.reshape(given, exact=False), repeat=50)
     plausibility = best_time(lambda: check_values(model.imputer, given), repeat=50)
     people = {k: truth[pick, MEASUREMENT_NAMES.index(k)] for k in ("height", "weight", "chest")}
-    api_batch = 10_000 / best_time(lambda: model.reshape(people), repeat=4)
-    batch_body = model.reshape(people)
+    api_batch = 10_000 / best_time(lambda: model.reshape(people, exact=False), repeat=4)
+    batch_body = model.reshape(people, exact=False)
     api_stream = 10_000 / best_time(lambda: [v for _, v in batch_body.iter_vertices()][-1], repeat=2)
 
     # Exact mode.
@@ -166,7 +166,7 @@ def main():
     test = test_split(model, config_dataset(load_config("default"), "female", progress=False)[0])
     all19 = measure_batch(model.definition, test.vertices)
     request = {k: all19[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}
-    plain_body = model.reshape(request, impute=False)
+    plain_body = model.reshape(request, impute=False, exact=False)
     exact_body = model.reshape(request, impute=False, exact=True)
     verr = {label: np.linalg.norm(b.vertices - test.vertices, axis=-1).mean() * 1000
             for label, b in (("plain", plain_body), ("exact", exact_body))}

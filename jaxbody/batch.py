@@ -124,7 +124,8 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
         return {"input": scan, "error": f"{type(e).__name__}: {e}"}
 
 
-def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str) -> list[dict]:
+def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str,
+            exact: bool = True) -> list[dict]:
     """A block of table rows reshaped (OBJ + JSON each) or imputed (JSON each). Errors are returned per row."""
     from jaxbody.data.mesh_io import save_mesh
     from jaxbody.online.prepare import prepare
@@ -133,7 +134,7 @@ def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, meth
     for ident, values in rows:
         try:
             if kind == "reshape":
-                body = model.reshape(values, method=method)
+                body = model.reshape(values, method=method, exact=exact)
                 save_mesh(out / f"{ident}.obj", body.vertices, body.faces)
                 record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
                           "warnings": body.warnings}
@@ -197,9 +198,12 @@ def run_scans(spec: str, out_dir: str | Path, model_path: str | Path, *, sex: st
 
 
 def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path, *, kind: str, sex: str,
-              method: str = "local_all", address: str | None = None, workers: int | None = None,
-              progress: bool = True) -> dict:
-    """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary."""
+              method: str = "local_all", exact: bool = True, address: str | None = None,
+              workers: int | None = None, progress: bool = True) -> dict:
+    """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary.
+
+    exact: reshaped bodies measure the row's given values (the default, as ``jaxbody reshape``); False for the
+    paper's mode."""
     if kind not in ("reshape", "impute"):
         raise ValueError(f"kind must be 'reshape' or 'impute', got {kind!r}")
     rows, out = table_rows(table), Path(out_dir)
@@ -210,7 +214,7 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path, *,
     todo = [r for r in rows if not ((out / f"{r[0]}.json").exists() and (kind == "impute" or
                                                                           (out / f"{r[0]}.obj").exists()))]
     blocks = [todo[i:i + ROWS_PER_TASK] for i in range(0, len(todo), ROWS_PER_TASK)]
-    jobs = [(_people, (b, str(out), str(model_path), sex, kind, method)) for b in blocks]
+    jobs = [(_people, (b, str(out), str(model_path), sex, kind, method, bool(exact))) for b in blocks]
     return _run(kind, jobs, len(rows), len(rows) - len(todo), out, address, workers, progress)
 
 
@@ -259,8 +263,9 @@ def table_command(args) -> int | None:
         return None
     if args.values:
         raise ValueError("give measurements or --table, not both")
-    from jaxbody.model.maps import DEFAULT_METHOD
+    from jaxbody.model.methods import DEFAULT_METHOD
 
     return from_command_line(args, lambda model: run_table(
         args.table, args.out_dir, model, kind=args.command, sex=args.sex,
-        method=getattr(args, "method", DEFAULT_METHOD), address=args.address, workers=args.workers))
+        method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True), address=args.address,
+        workers=args.workers))

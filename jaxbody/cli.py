@@ -176,8 +176,9 @@ def _register_online(sub):
                            help="stochastic imputations for a spread (at least 2; default: none, no spread)")
         else:
             c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD)
-            c.add_argument("--exact", action="store_true",
-                           help="a body whose own measurements equal the used ones (0.5 mm, 0.05 kg)")
+            c.add_argument("--exact", action=argparse.BooleanOptionalAction, default=True,
+                           help="the body measures the given values (0.5 mm, 0.05 kg): the default; --no-exact is "
+                                "the paper's mode, the method's body as its maps give it")
             c.add_argument("-o", "--output", default=None)
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output")

@@ -1,13 +1,21 @@
-"""Fuzz tests (hypothesis): every reader and input handler raises only its documented errors.
+"""Fuzz tests (hypothesis): every reader and input handler raises only its documented errors, and every
+answer it gives is right.
 
 The measurement-string parser, the OBJ / PLY / STL and control-point readers, the model, dataset and
 definition loaders, and reshape's and the Imputer's request handling, each on generated input: a result, or
 one of the documented types (ValueError, its kinds FileFormatError and ScanError, TypeError, OSError), never
-an IndexError, KeyError, AttributeError or a numpy message. Examples per test are set to matter in CI.
+an IndexError, KeyError, AttributeError or a numpy message: a ValueError or TypeError counts only when jaxbody
+raised it, with a message of its own (:func:`_only_documented`). An accepted request's body is measured again
+on its own mesh: in exact mode it measures its given values to the answer's tolerance, and in either mode it
+lies inside the refusal limits (body mass index, distance from real people). A model file whose header lies
+(its checksum recomputed) is refused, or loads as the very model it was. Examples per test are set to matter
+in CI.
 """
 
+import re
 import string
 import tempfile
+import traceback
 from pathlib import Path
 
 import numpy as np
@@ -15,11 +23,27 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import jaxbody
+from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.model.methods import METHODS
 
 from .conftest import rewritten_container
 
 DOCUMENTED = (ValueError, TypeError, OSError)
+JAXBODY = Path(jaxbody.__file__).resolve().parent
+# How numpy, JAX and Python word their own errors: a message jaxbody lets through instead of saying what was wrong.
+BARE = re.compile("|".join((
+    r"could not convert", r"invalid literal for", r"setting an array element", r"operands could not be broadcast",
+    r"could not broadcast", r"cannot reshape", r"[Cc]annot cast", r"unsupported operand",
+    r"'[^']+' not supported between", r"index -?\d+ is out of bounds", r"axis -?\d+ is out of bounds",
+    r"too many indices", r"only integer scalar arrays", r"[Tt]he truth value of an array", r"zero-size array",
+    r"(int|float|complex)\(\) argument", r"must be real number", r"object of type", r"'[^']+' object (is not|has no)",
+    r"[Ii]ncompatible shapes", r"Unable to allocate", r"all the input array", r"need at least one array",
+    r"'[^']+' codec can't", r"[Ee]xpecting (value|property name)", r"Singular matrix", r"int too large",
+    r"math domain error", r"array must not contain", r"expected str, bytes", r"argument of type", r"unhashable type",
+    r"\w+ indices must be", r"can only concatenate", r"bad operand type", r"(not enough|too many) values to unpack",
+    r"embedded null")))
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                          HealthCheck.too_slow])
 SLOW_FUZZ = settings(FUZZ, max_examples=40)
@@ -34,10 +58,24 @@ tokens = st.one_of(
 )
 
 
+def _own_message(e: BaseException) -> bool:
+    """Whether a ValueError or TypeError is jaxbody's own: raised in the package (not by numpy, JAX or a library
+    it calls), with a message that is not one of theirs passed on bare (numpy's ``float()`` of a bad string
+    raises in the caller's frame, so the frame alone does not tell)."""
+    frames = traceback.extract_tb(e.__traceback__)
+    return bool(frames) and Path(frames[-1].filename).resolve().is_relative_to(JAXBODY) and not BARE.match(str(e))
+
+
 def _only_documented(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``, or None when it refused as documented: an OSError, or a ValueError or TypeError
+    that is jaxbody's own (:func:`_own_message`); any other error fails the test."""
     try:
         return fn(*args, **kwargs)
-    except DOCUMENTED:
+    except (ValueError, TypeError) as e:
+        if not _own_message(e):
+            raise AssertionError(f"not jaxbody's own message: {type(e).__name__}: {e}") from e
+        return None
+    except OSError:
         return None
 
 
@@ -85,6 +123,76 @@ def test_reshape_answers_or_refuses(mini_model, request_):
     imputed = _only_documented(mini_model.imputer.impute, request_)
     if imputed is not None:
         assert np.isfinite(imputed.values).all() and (imputed.values > 0).all()
+
+
+def _remeasured(model, body) -> np.ndarray:
+    """(19,) what the answered body's own mesh measures (mm, kg), measured apart from the answer's own values."""
+    from jaxbody.measurements.measure import measure
+
+    return np.asarray(measure(model.definition, np.asarray(body.vertices)), np.float64)
+
+
+def _tolerance() -> np.ndarray:
+    """(19,) exact mode's tolerance (0.05 kg, then 0.5 mm)."""
+    from jaxbody.online.exact import TOLERANCE, UNITS
+
+    return TOLERANCE * np.asarray(UNITS, np.float64)
+
+
+# A request by where each given value lies in the model's plausible range (0: its low end, 1: its high end), so
+# that the extremes, and the combinations no person has, are drawn as often as ordinary values.
+placed = st.dictionaries(st.sampled_from(MEASUREMENT_NAMES), st.floats(0.0, 1.0), min_size=1, max_size=4)
+
+
+def _placed_request(model, where: dict) -> dict:
+    low, high, _ = model.plausible_range
+    return {k: float(low[i] + u * (high[i] - low[i])) for k, u in where.items()
+            for i in [MEASUREMENT_NAMES.index(k)]}
+
+
+def _answer(model, request_, exact: bool):
+    """The body for a request, or None where it was refused as documented (a ConvergenceError in exact mode
+    too: a request the body space cannot reach)."""
+    try:
+        return _only_documented(model.reshape, request_, exact=exact)
+    except ConvergenceError:
+        return None
+
+
+@SLOW_FUZZ
+@given(placed)
+def test_an_exact_answer_measures_its_given_values(mini_model, where):
+    """Exact mode: the accepted body's own mesh measures every given value to 0.5 mm and 0.05 kg, and the
+    values the body says it measures are what its mesh measures."""
+    request_ = _placed_request(mini_model, where)
+    body = _answer(mini_model, request_, exact=True)
+    if body is None:
+        return
+    got, tol = _remeasured(mini_model, body), _tolerance()
+    for k, v in request_.items():
+        i = MEASUREMENT_NAMES.index(k)
+        assert abs(got[i] - v) <= tol[i], f"{k}: asked {v:.2f}, the body measures {got[i]:.2f}"
+    claimed = np.array([body.measured[k] for k in MEASUREMENT_NAMES])
+    assert (np.abs(claimed - got) <= tol).all(), f"claimed {claimed}, measured {got}"
+
+
+@SLOW_FUZZ
+@given(placed, st.booleans())
+def test_every_accepted_body_lies_inside_the_refusal_limits(mini_model, where, exact):
+    """Plain or exact: an accepted body, measured on its own mesh, has a body mass index within BMI_LIMITS and
+    lies less than REFUSE_DISTANCE from real people (the answered body judged, not only the given values)."""
+    from jaxbody.measurements.plausibility import BMI_LIMITS, REFUSE_DISTANCE, distance
+
+    request_ = _placed_request(mini_model, where)
+    body = _answer(mini_model, request_, exact=exact)
+    if body is None:
+        return
+    got = _remeasured(mini_model, body)
+    w, h = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
+    bmi = got[w] / (got[h] / 1000) ** 2
+    assert BMI_LIMITS[0] <= bmi <= BMI_LIMITS[1], f"{request_} built a body of BMI {bmi:.1f}"
+    far = distance(mini_model.imputer, got)[0]
+    assert far < REFUSE_DISTANCE, f"{request_} built a body {far:.1f} std from real people"
 
 
 obj_lines = st.one_of(
@@ -184,14 +292,31 @@ def test_container_loaders_on_damaged_files(good_files, kind, dmg):
 header_values = st.recursive(st.none() | st.booleans() | st.integers(-3, 10**6) | st.floats() | st.text(max_size=8),
                              lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=8), inner,
                                                                                          max_size=3), max_leaves=5)
+# Lies a forger would tell: near the truth, of the right type (a row count, a density, the other sex, a subset of
+# the methods, another topology's name), as well as anything at all.
+header_lies = header_values | st.integers(21, 5000) | st.floats(900.0, 1100.0) | st.sampled_from(
+    ["female", "male", "anny", "spring", "custom"]) | st.lists(st.sampled_from(METHODS), min_size=1, max_size=5)
+HEADER_FIELDS = ("sex", "methods", "config", "definition", "dataset_hash", "measurement_names", "imputer_n",
+                 "plausible_source", "compact", "format", "format_version")
+
+
+@pytest.fixture(scope="module")
+def original_answers(mini_model):
+    """What the mini model answers, to hold an accepted forged file against."""
+    request_ = {"height": 1650.0, "weight": 60.0}
+    return request_, {m: mini_model.reshape(request_, method=m, exact=False) for m in mini_model.methods}
 
 
 @SLOW_FUZZ
-@given(st.sampled_from(["sex", "methods", "config", "definition", "dataset_hash", "measurement_names",
-                        "format_version"]), header_values, st.booleans())
-def test_model_loader_on_well_formed_lies(mini_model_path, field, value, nested):
-    """Header fields replaced by anything (the checksum recomputed): a FileFormatError, never a KeyError."""
+@given(st.sampled_from(HEADER_FIELDS), header_lies, st.booleans())
+def test_model_loader_on_well_formed_lies(mini_model, mini_model_path, original_answers, field, value, nested):
+    """Header fields replaced by anything (the checksum recomputed): a FileFormatError, never a KeyError; and a
+    file the loader accepts is used as the very model it was: the same sex, definition, Imputer and answers, its
+    methods some of the file's. Only the records of how it was trained (config, dataset hash, the plausible
+    range's description) may say anything of their type."""
     from jaxbody.errors import FileFormatError
+    from jaxbody.measurements.definition import definition_header
+    from jaxbody.measurements.plausibility import distance
     from jaxbody.model.file import load_model
 
     def edit(header, arrays):
@@ -202,6 +327,19 @@ def test_model_loader_on_well_formed_lies(mini_model_path, field, value, nested)
 
     with tempfile.TemporaryDirectory() as d:
         try:
-            load_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
+            model = load_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
         except FileFormatError:
-            pass
+            return
+    what = f"a header with {field} = {value!r}{' (nested)' if nested else ''} was accepted"
+    assert model.sex == mini_model.sex, what
+    assert definition_header(model.definition) == definition_header(mini_model.definition), what
+    assert list(model.methods) and set(model.methods) <= set(mini_model.methods), what
+    for a, b in ((model.imputer.mean, mini_model.imputer.mean), (model.imputer.std, mini_model.imputer.std)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=what)
+    probe = np.where(np.arange(19) < 3, np.asarray(mini_model.imputer.mean) * 1.1, np.nan)
+    assert distance(model.imputer, probe) == distance(mini_model.imputer, probe), what  # the Imputer's n and Gram
+    request_, answers = original_answers
+    for m in model.methods:
+        body = model.reshape(request_, method=m, exact=False)
+        np.testing.assert_array_equal(body.vertices, answers[m].vertices, err_msg=f"{what}: method {m}")
+        assert body.measured == answers[m].measured and body.warnings == answers[m].warnings, f"{what}: method {m}"

@@ -37,14 +37,20 @@ from scipy.stats import chi2
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, unit_of
 
-__all__ = ["check_request", "check_values", "check_imputed", "distance", "WARN_SHARE", "REFUSE_DISTANCE",
-           "BMI_LIMITS", "HUMAN_LIMITS"]
+__all__ = ["check_request", "check_values", "check_imputed", "check_geometry", "distance", "WARN_SHARE",
+           "REFUSE_DISTANCE", "BMI_LIMITS", "HUMAN_LIMITS", "BELOW"]
 
 WARN_SHARE = 1e-3  # a combination rarer than this among the population is answered with a warning
 REFUSE_DISTANCE = 30.0  # std: refused beyond (the farthest of the release's real people is 20.8)
 BMI_LIMITS = (10.0, 100.0)  # kg/m^2, refused outside
 HUMAN_LIMITS = {"height": (546.0, 2720.0), "weight": (2.1, 635.0)}  # mm, kg: adult records (module docstring)
 _W, _H = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
+#: Pairs (a, b, why) where a body's a is less than its b by its geometry, not by statistics: no body has them the
+#: other way (on the release's 2748 real people the largest a / b is 0.88, 0.81, 0.63 and 0.87 in turn).
+BELOW = (("crotch_knee_floor", "outer_natural_waist_to_floor", "the crotch lies below the waist"),
+         ("outer_natural_waist_to_floor", "height", "the waist lies below the crown"),
+         ("neck_to_gluteal_hip", "height", "the back from neck to seat is part of the height"),
+         ("maximum_thigh", "maximum_hip", "the hip girth goes round both thighs"))
 
 
 def _unit(i: int) -> str:
@@ -63,6 +69,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
     """
     rows = np.atleast_2d(np.asarray(rows, np.float64))
     _check_physical(rows)
+    check_geometry(rows)
     bmi = rows[:, _W] / (rows[:, _H] / 1000.0) ** 2
     bad = ~np.isnan(bmi) & ((bmi < BMI_LIMITS[0]) | (bmi > BMI_LIMITS[1]))
     if bad.any():
@@ -113,6 +120,23 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
 def _which(r: int, rows: np.ndarray) -> str:
     """How a message names request r: by its index when there are several."""
     return f"request {r}: " if len(rows) > 1 else ""
+
+
+def check_geometry(rows: np.ndarray) -> None:
+    """Refuse a request whose given values contradict a body's geometry (BELOW), naming the two values.
+
+    Raises:
+        ValueError: the first request and pair that conflict.
+    """
+    rows = np.atleast_2d(np.asarray(rows, np.float64))
+    for a, b, why in BELOW:
+        i, j = MEASUREMENT_NAMES.index(a), MEASUREMENT_NAMES.index(b)
+        with np.errstate(invalid="ignore"):
+            bad = rows[:, i] >= rows[:, j]  # NaN (not given) compares False
+        if bad.any():
+            r = int(np.argmax(bad))
+            raise ValueError(f"{_which(r, rows)}{a} = {rows[r, i]:g} mm is not less than {b} = {rows[r, j]:g} mm, "
+                             f"which no body has ({why}): check the two values")
 
 
 def _check_physical(rows: np.ndarray) -> None:

@@ -7,7 +7,8 @@ affine maps and collapsed vertex basis (:class:`~jaxbody.model.maps.MethodMaps`)
 and its measure basis (:mod:`jaxbody.model.measure_basis`), the Imputer
 (:class:`~jaxbody.model.imputer.Imputer`: the statistics it was built from)
 and the plausible range of each measurement, the population's residual shape
-modes (:mod:`jaxbody.training.residual`), the mesh's smooth modes (refinement)
+modes (:mod:`jaxbody.training.residual`), the mesh's smooth modes (refinement), each
+measurement's local field (:mod:`jaxbody.training.local_fields`)
 and the arms' vertex shares and shoulder rings
 (:mod:`jaxbody.deformation.articulation`). What is derived from those
 (each method's exact-mode space) is built once, by :func:`assemble`, when a
@@ -57,6 +58,7 @@ class BodyModel(eqx.Module):
     test_measurements: Float[Array, "N_test 19"]
     residual_modes: Float[Array, "K V 3"]  # one population std each, metres
     smooth_modes: Float[Array, "V S"]  # the mesh graph Laplacian's lowest eigenvectors (refinement's residual)
+    local_fields: Float[Array, "19 V 3"]  # each measurement's local field (exact mode's last resort), metres
     arm_shares: Float[Array, "2 V"]  # each vertex's share of the left and right arm
     shoulder_rings: Float[Array, "2 V"]  # weights whose product with the vertices is each shoulder's centre
     imputer: Imputer  # from real people (config imputer = "real") or fitted on train_measurements
@@ -101,14 +103,15 @@ class BodyModel(eqx.Module):
 
 
 def assemble(*, methods: dict[str, MethodMaps], template, definition: MeasurementDefinition, feature_mean,
-             feature_std, residual_modes, **stored) -> BodyModel:
+             feature_std, residual_modes, local_fields, **stored) -> BodyModel:
     """A :class:`BodyModel` from what a model file stores, with what is derived from it built once.
 
     ``stored``: every other field of :class:`BodyModel` (measure_bases, imputer, plausible_*, ...).
     """
     faces = np.ascontiguousarray(np.asarray(definition.volume_faces, np.int32))
     incident = jnp.asarray(incident_corners(faces, definition.n_vertices))
-    spaces = {name: build_exact_space(maps, residual_modes, template, feature_mean, feature_std, definition, incident)
-              for name, maps in methods.items()}
+    spaces = {name: build_exact_space(maps, residual_modes, template, feature_mean, feature_std, definition, incident,
+                                      local_fields) for name, maps in methods.items()}
     return BodyModel(methods=methods, template=template, definition=definition, feature_mean=feature_mean,
-                     feature_std=feature_std, residual_modes=residual_modes, exact_spaces=spaces, **stored)
+                     feature_std=feature_std, residual_modes=residual_modes, local_fields=local_fields,
+                     exact_spaces=spaces, **stored)

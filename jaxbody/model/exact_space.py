@@ -42,7 +42,9 @@ class ExactSpace(eqx.Module):
 
     base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
     copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_directions:
-    (U, P, 3) each direction's motion of each path segment; incident: (V, D) each vertex's face corners
+    (U, P, 3) each direction's motion of each path segment; fields, field_segments: the same for the L = 19
+    measurements' local fields, which exact mode adds where the body space falls short; incident: (V, D) each
+    vertex's face corners
     (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
     """
 
@@ -54,6 +56,8 @@ class ExactSpace(eqx.Module):
     feature_std: Float[Array, "19"]
     directions: Float[Array, "U V 3"]
     segment_directions: Float[Array, "U P 3"]
+    fields: Float[Array, "L V 3"]  # each measurement's local field (jaxbody.training.local_fields), one unit each
+    field_segments: Float[Array, "L P 3"]  # their motions of each path segment
     incident: Int[Array, "V D"]
     winding: Float[Array, ""]
     definition: MeasurementDefinition
@@ -61,7 +65,8 @@ class ExactSpace(eqx.Module):
 
 def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], template: Float[Array, "V 3"],
                       feature_mean: Float[Array, "19"], feature_std: Float[Array, "19"],
-                      definition: MeasurementDefinition, incident: Int[Array, "V D"]) -> ExactSpace:
+                      definition: MeasurementDefinition, incident: Int[Array, "V D"],
+                      local_fields: Float[Array, "L V 3"]) -> ExactSpace:
     """A method's :class:`ExactSpace` (numpy on the host, tens of milliseconds; float32 device arrays out).
 
     ``incident``: :func:`incident_corners` of the definition's volume faces, shared by every method.
@@ -71,9 +76,11 @@ def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], t
     directions = np.concatenate([linear, np.asarray(residual_modes, np.float32)])  # (U, V, 3)
     pv, pw, nxt = np.asarray(d.point_vertices), np.asarray(d.point_weights, np.float32), np.asarray(d.point_next)
     moved = np.einsum("pk,upkd->upd", pw, directions[:, pv])
+    fields = np.asarray(local_fields, np.float32)
+    field_moved = np.einsum("pk,upkd->upd", pw, fields[:, pv])
     t, f = np.asarray(template, np.float64), np.asarray(d.volume_faces)
     # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
     winding = np.sign(np.sum(t[f[:, 0]] * np.cross(t[f[:, 1]], t[f[:, 2]])))
     return ExactSpace(maps.linear, maps.offset, maps.linear_by_axis, maps.offset_by_axis, feature_mean, feature_std,
-                      jnp.asarray(directions), jnp.asarray(moved[:, nxt] - moved), incident,
-                      jnp.asarray(winding, jnp.float32), d)
+                      jnp.asarray(directions), jnp.asarray(moved[:, nxt] - moved), jnp.asarray(fields),
+                      jnp.asarray(field_moved[:, nxt] - field_moved), incident, jnp.asarray(winding, jnp.float32), d)

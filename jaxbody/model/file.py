@@ -37,10 +37,11 @@ __all__ = ["save_model", "load_model", "read_model", "cache_dir", "default_model
 
 FORMAT = "jaxbody.BodyModel"
 # 2: residual_modes; 3: arm shares, shoulder rings; 4: checksum covers the header; 5: local_all; 6: self-contained
-# (the Imputer's statistics, the plausible range, each method's measure basis, the smooth modes)
+# (the Imputer's statistics, the plausible range, each method's measure basis, the smooth modes, local fields)
 FORMAT_VERSION = 6
 _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "feature_std", "train_measurements",
-           "test_measurements", "test_ids", "residual_modes", "smooth_modes", "arm_shares", "shoulder_rings",
+           "test_measurements", "test_ids", "residual_modes", "smooth_modes", "local_fields", "arm_shares",
+           "shoulder_rings",
            "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
 _METHOD_FIELDS = ("w", "q0", "basis") + tuple(f"measure.{f}" for f in MEASURE_BASIS_FIELDS)
 _REMEDY = "train it again with `jaxbody train`"
@@ -128,6 +129,7 @@ def _check_arrays(path, header, arrays) -> None:
               "arm_shares": (2, v), "shoulder_rings": (2, v), "plausible_low": (N_MEASUREMENTS,),
               "plausible_high": (N_MEASUREMENTS,), "imputer.mean": (N_MEASUREMENTS,),
               "imputer.std": (N_MEASUREMENTS,), "imputer.gram": (N_MEASUREMENTS + 1, N_MEASUREMENTS + 1)}
+    shapes["local_fields"] = (N_MEASUREMENTS, v, 3)
     shapes["smooth_modes"] = (v, arrays["smooth_modes"].shape[1] if arrays["smooth_modes"].ndim == 2 else -1)
     k = arrays["residual_modes"].shape[0] if arrays["residual_modes"].ndim == 3 else -1
     shapes["residual_modes"] = (k, v, 3)
@@ -205,6 +207,7 @@ def _load_file(path: str | Path) -> BodyModel:
         plausible_source=header["plausible_source"], test_measurements=jnp.asarray(arrays["test_measurements"]),
         residual_modes=jnp.asarray(arrays["residual_modes"], jnp.float32),
         smooth_modes=jnp.asarray(arrays["smooth_modes"], jnp.float32),
+        local_fields=jnp.asarray(arrays["local_fields"], jnp.float32),
         arm_shares=jnp.asarray(arrays["arm_shares"]), shoulder_rings=jnp.asarray(arrays["shoulder_rings"]),
         test_ids=tuple(arrays["test_ids"].tolist()), definition=definition, sex=header["sex"],
         config_json=json.dumps(header["config"]), dataset_hash=header["dataset_hash"],

@@ -59,6 +59,8 @@ TOLERANCE = 0.5  # in UNITS: 0.5 mm and 0.05 kg
 # solved again with a fresh Jacobian every step (FALLBACK).
 SCHEDULE = (True, False, False, False)
 FALLBACK = (True, True, True, True, True, True)
+POLISH_STEPS = 8  # Gauss-Newton steps with the local fields, for what the body space leaves short (near-linear)
+MAX_FIELD_STEP = 40.0  # units (mm, 0.1 kg): the most a local field moves in one of those steps
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
 CHUNK = 256  # requests solved together (memory: a few meshes each); a short chunk is padded to a power of two
@@ -70,14 +72,17 @@ class ExactResult(eqx.Module):
     """Exact-mode bodies, one per request of the batch.
 
     vertices: (*B, V, 3) metres, feet on the floor; features, modes: where in
-    the body space they lie; measured: (*B, 19) their own measurements (mm,
-    kg); residual: (*B,) the largest |measured - target| in units of 1 mm and
-    0.1 kg (at most TOLERANCE when the request was reached).
+    the body space they lie; local: (*B, 19) how much of each measurement's
+    local field was added where the body space fell short (in its units, 1 mm
+    or 0.1 kg; zero where it did not); measured: (*B, 19) their own
+    measurements (mm, kg); residual: (*B,) the largest |measured - target| in
+    units of 1 mm and 0.1 kg (at most TOLERANCE when the request was reached).
     """
 
     vertices: Float[Array, "*B V 3"]
     features: Float[Array, "*B 19"]
     modes: Float[Array, "*B K"]
+    local: Float[Array, "*B 19"]
     measured: Float[Array, "*B 19"]
     residual: Float[Array, "*B"]
 
@@ -168,12 +173,50 @@ def _solve_one(space: ExactSpace, target, meet, schedule):
         du = jac.T @ jax.scipy.linalg.cho_solve(factor, r)
         u = u - du * jnp.minimum(1.0, MAX_STEP / jnp.maximum(jnp.linalg.norm(du), 1e-12))
     # The best body seen (the last one unless the request is out of reach), its measurements from its round.
-    return ExactResult(place_on_floor(body(best_u)), x0 + best_u[:19], best_u[19:], best_m, best)
+    return ExactResult(place_on_floor(body(best_u)), x0 + best_u[:19], best_u[19:], jnp.zeros(19, u.dtype), best_m,
+                       best)
+
+
+def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
+    """What the body space left short, closed with the measurements' local fields (Gauss-Newton, minimum-norm
+    in the fields' units, so each field moves as few millimetres as the request needs)."""
+    units = jnp.asarray(UNITS)
+    d = space.definition
+    h = meet.astype(jnp.float32)
+    free = jnp.diag(1.0 - h)
+    u = jnp.zeros(space.fields.shape[0], jnp.float32)
+    best_u, best_m, best = u, start.measured, start.residual
+
+    def body(u):
+        return start.vertices + jnp.tensordot(u, space.fields, axes=1)
+
+    for last in (False,) * POLISH_STEPS + (True,):
+        v = body(u)
+        measured = measure(d, v)
+        r = (measured - target) / units * h
+        worst = jnp.max(jnp.abs(r))
+        better = worst < best
+        best_u, best_m = jnp.where(better, u, best_u), jnp.where(better, measured, best_m)
+        best = jnp.minimum(worst, best)
+        if last:
+            break
+        jac = _jacobian(d, v, space.fields, space.field_segments, space.incident, space.winding)
+        jac = jac / units[:, None] * h[:, None]
+        du = jac.T @ jnp.linalg.solve(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=u.dtype), r)
+        # At most MAX_FIELD_STEP units of any field a step: overlapping paths (neck, back, arm) make near-tied
+        # fields, whose first-order step can be large and wrong; short steps stay where the linearization holds.
+        u = u - du * jnp.minimum(1.0, MAX_FIELD_STEP / jnp.maximum(jnp.max(jnp.abs(du)), 1e-12))
+    return ExactResult(place_on_floor(body(best_u)), start.features, start.modes, best_u, best_m, best)
 
 
 @eqx.filter_jit
 def _solve(space, targets, meet, schedule):
     return jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)
+
+
+@eqx.filter_jit
+def _polish(space, start, targets, meet):
+    return jax.vmap(lambda s, t, m: _polish_one(space, s, t, m))(start, targets, meet)
 
 
 def padded_size(n: int) -> int:
@@ -184,22 +227,31 @@ def padded_size(n: int) -> int:
     return CHUNK if n >= CHUNK else max(MIN_BATCH, 1 << (n - 1).bit_length())
 
 
-def _solve_in_chunks(space, targets, meet, schedule):
-    """:func:`_solve` over CHUNK requests at a time (each holds a few meshes in flight), joined; the last chunk
-    padded with copies of its last request (their answers are dropped)."""
-    parts = []
-    for i in range(0, len(targets), CHUNK):
-        t, m = targets[i:i + CHUNK], meet[i:i + CHUNK]
-        size = padded_size(len(t))
-        pad = size - len(t)
-        t, m = np.concatenate([t, np.repeat(t[-1:], pad, 0)]), np.concatenate([m, np.repeat(m[-1:], pad, 0)])
-        out = _solve(space, jnp.asarray(t), jnp.asarray(m), schedule)
-        parts.append(jax.tree_util.tree_map(lambda a, n=size - pad: a[:n], out))
-    return jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
+def _in_chunks(solve, *batched):
+    """``solve(*chunk)`` over CHUNK requests at a time (each holds a few meshes in flight), joined; the last chunk
+    padded with copies of its last request (their answers are dropped), so any batch size reuses a few shapes.
+    Inputs and outputs are numpy: slicing and joining on the host compiles nothing."""
+    parts, n = [], len(jax.tree_util.tree_leaves(batched[0])[0])
+    for i in range(0, n, CHUNK):
+        chunk = jax.tree_util.tree_map(lambda a: a[i:i + CHUNK], batched)
+        size = len(jax.tree_util.tree_leaves(chunk[0])[0])
+        pad = padded_size(size) - size
+        chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, 0)]), chunk)
+        parts.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:size], solve(*chunk)))
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
+
+
+def _replace(out, rows, new):
+    """``out`` with its rows ``rows`` replaced by ``new`` (numpy pytrees)."""
+    def put(a, b):
+        a = a.copy()
+        a[rows] = b
+        return a
+    return jax.tree_util.tree_map(put, out, new)
 
 
 def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
-                   meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE,
+                   meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE, local: bool = True,
                    throw: bool = True) -> ExactResult:
     """Exact-mode bodies for complete requests (19 values each, mm and kg; impute first).
 
@@ -211,8 +263,13 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
             ones allow (pass the given ones, and an imputed value follows the
             body). A few of the 19 are nearly tied to each other on the body
             (the two arm lengths and the back width), so a full set that
-            breaks the tie cannot be met; met values as given, the others free,
-            always can within the population.
+            breaks the tie cannot be met in the body space alone; the local
+            fields then close it.
+        local: where the body space falls short, add the measurements' local
+            fields (:mod:`jaxbody.training.local_fields`: smooth displacements
+            around each measurement's path) until the met values are met; the
+            body space answers alone where it can, so a request it reaches keeps
+            its body. With False, only the body space (the earlier exact mode).
 
     Raises:
         ConvergenceError: (with throw=True) a request the body space could not
@@ -230,11 +287,18 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
         raise ValueError(f"meet must be a bool mask of the targets' shape {t.shape}, got {mask.dtype} {mask.shape}")
     space = model.exact_spaces[method]
     flat_t, flat_m = t.reshape(-1, 19), mask.reshape(-1, 19)
-    out = _solve_in_chunks(space, flat_t, flat_m, tuple(bool(b) for b in schedule))
-    short = np.nonzero(np.asarray(out.residual) > TOLERANCE)[0]
-    if len(short) and tuple(schedule) == SCHEDULE:
-        again = _solve_in_chunks(space, flat_t[short], flat_m[short], FALLBACK)
-        out = jax.tree_util.tree_map(lambda a, b: a.at[short].set(b), out, again)
+    schedule = tuple(bool(b) for b in schedule)
+    targets, meets = flat_t, flat_m
+    out = _in_chunks(lambda t, m: _solve(space, t, m, schedule), targets, meets)
+    short = np.nonzero(out.residual > TOLERANCE)[0]
+    if len(short) and schedule == SCHEDULE:
+        out = _replace(out, short, _in_chunks(lambda t, m: _solve(space, t, m, FALLBACK), targets[short],
+                                              meets[short]))
+    short = np.nonzero(out.residual > TOLERANCE)[0]
+    if len(short) and local:  # what the body space cannot reach: its measurements' local fields close it
+        start = jax.tree_util.tree_map(lambda a: a[short], out)
+        out = _replace(out, short, _in_chunks(lambda s, t, m: _polish(space, s, t, m), start, targets[short],
+                                              meets[short]))
     out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)
     residual = np.asarray(out.residual).reshape(-1)
     if throw and residual.size and residual.max() > TOLERANCE:
@@ -244,8 +308,8 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
         order = [i for i in np.argsort(-miss) if miss[i] > TOLERANCE][:3]
         what = "; ".join(f"{MEASUREMENT_NAMES[i]} asked {asked[i]:.1f}, reached {got[i]:.1f}" for i in order)
         raise ConvergenceError("exact reshape", float(residual[worst]), TOLERANCE,
-                               f"request {worst} of {residual.size} is outside what the body space reaches: {what} "
-                               "on the nearest body found "
-                               "(mm, kg; the residual is in units of 1 mm and 0.1 kg). Ask for values nearer the "
-                               "population's, or call without exact=True for the model's nearest body")
+                               f"request {worst} of {residual.size} could not be met"
+                               f"{' with the local fields either' if local else ' in the body space'}: {what} on the "
+                               "nearest body found (mm, kg; the residual is in units of 1 mm and 0.1 kg). Check the "
+                               "values, or call with exact=False for the model's nearest body")
     return out

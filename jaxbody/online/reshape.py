@@ -114,7 +114,7 @@ def _padded(fn, first, model, rows):
 
 
 def reshape(model: BodyModel, measurements: dict, method: str = DEFAULT_METHOD, *, impute: bool = True,
-            solver: str = "collapsed", exact: bool = False) -> Body:
+            solver: str = "collapsed", exact: bool | None = None) -> Body:
     """Build a body from measurements (mm, kg).
 
     measurements: {name: value} for one person, or {name: array} of equal length
@@ -123,11 +123,14 @@ def reshape(model: BodyModel, measurements: dict, method: str = DEFAULT_METHOD, 
     :func:`jaxbody.online.prepare.prepare` (the path every entry point takes),
     and the body it makes is judged on its own measurements
     (:func:`~jaxbody.online.prepare.check_answer`).
-    exact: move the method's body within the model's body space until its own
-    measurements equal the given ones to 0.5 mm and 0.05 kg, moving as little
-    as it can in the population's shape space (:mod:`jaxbody.online.exact`;
-    collapsed solver only); ``used`` then holds the body's own values for the
-    imputed ones, so ``measured`` equals ``used``.
+    exact: the default (None) is True with the collapsed solver: the method's
+    body is moved within the model's body space, and where that falls short by
+    each measurement's local field, until its own measurements equal the given
+    ones to 0.5 mm and 0.05 kg (:mod:`jaxbody.online.exact`); ``used`` then
+    holds the body's own values for the imputed ones, so ``measured`` equals
+    ``used``. ``exact=False`` is the paper's mode: the method's body as its
+    maps give it (what the Table 2 protocol measures), which misses its inputs
+    by millimetres. The reference solver is never exact.
 
     Raises:
         ValueError: a request (or the body it makes) no person could have; see prepare.
@@ -137,6 +140,8 @@ def reshape(model: BodyModel, measurements: dict, method: str = DEFAULT_METHOD, 
     check_method(model.methods, method)
     if solver not in ("collapsed", "reference"):
         raise ValueError(f"solver must be 'collapsed' or 'reference', got {solver!r}")
+    if exact is None:
+        exact = solver == "collapsed"
     if exact and solver != "collapsed":
         raise ValueError("exact=True works in the model's collapsed body space: use solver='collapsed'")
     request = prepare(model, measurements, impute=impute)

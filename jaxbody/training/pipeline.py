@@ -35,6 +35,7 @@ from jaxbody.training.body_parts import anny_vertex_parts, facet_parts, spring_v
 from jaxbody.training.collapse import build_methods
 from jaxbody.training.facet_maps import fit_facet_maps
 from jaxbody.training.global_map import fit_global_pair
+from jaxbody.training.local_fields import local_fields
 from jaxbody.training.residual import residual_modes
 from jaxbody.training.selector import rfe_masks
 
@@ -136,15 +137,17 @@ def train(
     shares, rings = arm_weights(dataset.faces, facet_parts(vertex_parts, dataset.faces), dataset.n_vertices)
     bases = {name: build_measure_basis(mm, definition) for name, mm in methods.items()}
     smooth = smooth_basis(np.asarray(dataset.faces), dataset.n_vertices, SMOOTH_MODES)
+    fields = local_fields(template, np.asarray(dataset.faces), definition)
     imputer, low, high, what = imputer_for(cfg, sex, measurements[tr])
-    log(f"[{sex}] measure bases, smooth modes ({time.perf_counter() - t0:.1f}s)")
+    log(f"[{sex}] measure bases, smooth modes, local fields ({time.perf_counter() - t0:.1f}s)")
     return assemble(
         template=jnp.asarray(template), faces=jnp.asarray(dataset.faces), masks=jnp.asarray(masks),
         spring_masks=jnp.asarray(spring), methods=methods, measure_bases=bases,
         feature_mean=jnp.asarray(mean, jnp.float32), feature_std=jnp.asarray(std, jnp.float32),
         train_measurements=jnp.asarray(measurements[tr]), imputer=imputer, plausible_low=low, plausible_high=high,
         plausible_source=what, test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
-        smooth_modes=jnp.asarray(smooth), arm_shares=jnp.asarray(shares), shoulder_rings=jnp.asarray(rings),
+        smooth_modes=jnp.asarray(smooth), local_fields=jnp.asarray(fields), arm_shares=jnp.asarray(shares),
+        shoulder_rings=jnp.asarray(rings),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )
