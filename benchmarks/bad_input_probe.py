@@ -234,7 +234,7 @@ def judge(model, measured, request, *, exact: bool, reported=None) -> tuple[bool
     given = ~np.isnan(rows)
     if given.any():
         miss = np.where(given, np.abs(m - np.where(given, rows, 0.0)), 0.0)
-        r, i = np.unravel_index(int(np.argmax(miss / tol)), miss.shape)
+        r, i = np.unravel_index(int(np.argmax(np.where(given, miss / tol, -np.inf))), miss.shape)
         name, unit = MEASUREMENT_NAMES[i], unit_of(MEASUREMENT_NAMES[i])
         text = f"{name} {m[r, i]:.2f} {unit} for {rows[r, i]:g}"
         if exact and miss[r, i] > tol[i]:
@@ -350,11 +350,13 @@ def probe_cli(p, model, model_path, work):
     target = work / "target.obj"
     target.write_text("old")
     (work / "link.obj").symlink_to(target)
-    p.cli(C, "reshape -o onto a symlink (written through)", ["reshape", "height=165cm", *m, "-o", work / "link.obj"],
+    p.cli(C, "reshape -o onto a symlink (written through)", ["reshape", "height=165cm", *m, "--no-exact", "-o",
+                                                            work / "link.obj"],
           check=lambda rc, out, err: both((rc == 0 and (work / "link.obj").is_symlink() and
                                            "\nv " in target.read_text(), f"rc {rc}, link kept, target written"),
                                           judge_file(model, target, {"height": 1650.0}, exact=False)))
-    p.cli(C, "reshape -o into new folders", ["reshape", "height=165cm", *m, "-o", work / "new" / "deep" / "b.ply"],
+    p.cli(C, "reshape -o into new folders", ["reshape", "height=165cm", *m, "--no-exact", "-o",
+                                                    work / "new" / "deep" / "b.ply"],
           check=lambda rc, out, err: both((rc == 0, f"rc {rc}"), judge_file(
               model, work / "new" / "deep" / "b.ply", {"height": 1650.0}, exact=False)))
     for n, hint in (("100000000", "--n must be"), ("0", "--n must be"), ("-5", "--n must be")):
@@ -848,8 +850,8 @@ def probe_physics(p, models, model_path, work):
     for values, exact in ((["weight=3kg"], True), (["weight=12kg"], False), (["height=122.5cm", "chest=190cm"], True)):
         out = work / f"answer_{len(p.rows)}.obj"
         req = {k.split("=")[0]: float(k.split("=")[1][:-2]) * (1 if k.endswith("kg") else 10) for k in values}
-        p.cli(C, f"reshape {' '.join(values)}{' --exact' if exact else ''}",
-              ["reshape", *values, *m, "--json", "-o", out, *(["--exact"] if exact else [])], BODY_REFUSAL,
+        p.cli(C, f"reshape {' '.join(values)} {'--exact' if exact else '--no-exact'}",
+              ["reshape", *values, *m, "--json", "-o", out, "--exact" if exact else "--no-exact"], BODY_REFUSAL,
               may_refuse=True, check=lambda rc, o, e, out=out, req=req, exact=exact: judge_file(
                   model, out, req, exact=exact, reported=_json(o)["measured"]))
     p.cli(C, "impute weight=3kg", ["impute", "weight=3kg", *m, "--json"], BODY_REFUSAL, may_refuse=True,
@@ -1228,14 +1230,14 @@ def probe_symlinks(p, model, model_path, work):
     os.symlink("real/l2.obj", work / "l1.obj")
     os.symlink("absent.obj", work / "dangling.obj")
     p.cli(C, "reshape -o l1.obj (a chain of two links, written through)",
-          ["reshape", "height=165cm", *m, "-o", work / "l1.obj", "--json"],
+          ["reshape", "height=165cm", *m, "--no-exact", "-o", work / "l1.obj", "--json"],
           check=lambda rc, out, err: both((rc == 0 and (work / "l1.obj").is_symlink() and (work / "real" / "l2.obj")
                                            .is_symlink() and "\nv " in (work / "real" / "t.obj").read_text(),
                                            f"rc {rc}, links kept, t.obj written"),
                                           judge_file(model, work / "real" / "t.obj", {"height": 1650.0}, exact=False,
                                                      reported=_json(out)["measured"])))
     p.cli(C, "reshape -o dangling.obj (a link to a file not there yet: made through it)",
-          ["reshape", "height=165cm", *m, "-o", work / "dangling.obj"],
+          ["reshape", "height=165cm", *m, "--no-exact", "-o", work / "dangling.obj"],
           check=lambda rc, out, err: both((rc == 0 and (work / "dangling.obj").is_symlink() and
                                            (work / "absent.obj").exists(), f"rc {rc}, link kept, absent.obj made"),
                                           judge_file(model, work / "absent.obj", {"height": 1650.0}, exact=False)))

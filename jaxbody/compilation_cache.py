@@ -14,7 +14,7 @@ import os
 
 __all__ = ["enable"]
 
-MIN_COMPILE_SECONDS = 0.5  # smaller compilations are not worth a file
+MIN_COMPILE_SECONDS = 0.0  # every compilation: a one-body command is mostly small ones (0.1 to 0.3 s each)
 
 
 def enable() -> None:

@@ -61,20 +61,78 @@ def test_unreachable_request_raises_with_what_was_reached(mini_model, mini_model
 
     far = np.asarray(mini_model.test_measurements)[0].copy()
     far[MEASUREMENT_NAMES.index("neck_shoulder_elbow_wrist")] += 150  # the arm longer, the hand-to-shoulder not
+    # The body space alone cannot reach it, and says what it reached.
     with pytest.raises(ConvergenceError, match="neck_shoulder_elbow_wrist asked"):
-        exact_vertices(mini_model, far)
-    out = exact_vertices(mini_model, far, throw=False)
-    assert float(out.residual) > TOLERANCE and not bool(out.reached)
+        exact_vertices(mini_model, far, local=False)
+    out = exact_vertices(mini_model, far, throw=False, local=False)
+    assert float(out.residual) > TOLERANCE and not bool(out.reached) and not np.asarray(out.local).any()
     with pytest.raises(ValueError, match="bool mask"):
         exact_vertices(mini_model, far, meet=np.ones(19))
     with pytest.raises(ValueError, match="collapsed"):
         mini_model.reshape({"height": 1650.0}, exact=True, solver="reference")
-    # The CLI: --exact builds the exact body, and an unreachable request is one line on stderr.
-    assert main(["reshape", "--model", str(mini_model_path), "height=165cm", "weight=60kg", "--exact", "--json"]) == 0
+    # The CLI: exact is the default; --no-exact is the paper's mode.
+    assert main(["reshape", "--model", str(mini_model_path), "height=165cm", "weight=60kg", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert abs(res["measured"]["height"] - 1650) <= 0.5 and abs(res["measured"]["weight"] - 60) <= 0.05
+    assert main(["reshape", "--model", str(mini_model_path), "height=165cm", "weight=60kg", "--no-exact",
+                 "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert plain["measured"]["height"] != res["measured"]["height"]
+    # A request no body has (the crotch above the waist) is refused naming the two values, one line, exit 2.
     values = [f"{k}={v:.1f}{'kg' if k == 'weight' else 'mm'}" for k, v in zip(MEASUREMENT_NAMES, far)]
-    assert main(["reshape", "--model", str(mini_model_path), *values, "--exact"]) != 0
+    values[MEASUREMENT_NAMES.index("crotch_knee_floor")] = "crotch_knee_floor=1300mm"
+    assert main(["reshape", "--model", str(mini_model_path), *values]) == 2
     err = capsys.readouterr().err
-    assert "exact reshape" in err and "neck_shoulder_elbow_wrist asked" in err and "Traceback" not in err
+    assert "crotch_knee_floor = 1300 mm is not less than outer_natural_waist_to_floor" in err
+    assert "Traceback" not in err and err.count("\n") == 1
 
+
+def _real_rows(spring_dir, sex, n, seed=0):
+    t = np.genfromtxt(spring_dir / f"{sex}_measurements.csv", delimiter=",", skip_header=1)
+    return t[np.random.default_rng(seed).choice(len(t), n, replace=False)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sex", ["female", "male"])
+def test_exact_meets_every_real_person(spring_dir, mini_model_path, sex):
+    """Real people of the release's tables, all 19 given and 5 given: every one met to 0.5 mm / 0.05 kg, even by
+    the 40-body mini model, whose body space reaches few of them alone (the local fields close the rest)."""
+    from jaxbody.model.file import load_model
+
+    model = load_model(mini_model_path.with_name(f"model-{sex}.npz"))
+    rows = _real_rows(spring_dir, sex, 24).astype(np.float32)
+    alone = exact_vertices(model, rows, local=False, throw=False)
+    out = exact_vertices(model, rows)  # raises if any is not met
+    assert (np.asarray(alone.residual) > TOLERANCE).sum() >= 5  # the body space alone falls short ...
+    assert (np.abs(np.asarray(out.measured) - rows) / UNITS).max() <= TOLERANCE  # ... the fields close it
+    met = np.asarray(alone.residual) <= TOLERANCE
+    assert not np.asarray(out.local)[met].any()  # where the body space reached, no field was added
+    five = ["height", "weight", "chest", "natural_waist", "maximum_hip"]
+    idx = [MEASUREMENT_NAMES.index(k) for k in five]
+    body = model.reshape({k: rows[:, i] for k, i in zip(five, idx)})  # exact by default, the rest imputed
+    got = np.stack([body.measured[k] for k in five], 1)
+    assert (np.abs(got - rows[:, idx]) / UNITS[idx]).max() <= TOLERANCE
+
+
+def test_local_fields_move_their_own_measurement_and_stay_local(mini_model):
+    """Each field moves its own measurement by one unit at the template, and (but for height and weight) barely
+    moves the body far from its path."""
+    import jax
+
+    from jaxbody.measurements.measure import measure, path_points
+
+    m = mini_model
+    fields = np.asarray(m.local_fields, np.float64)
+    template = np.asarray(m.template, np.float64)
+    jac = np.asarray(jax.jacrev(lambda v: measure(m.definition, v))(jax.numpy.asarray(template, "float32")))
+    effect = np.einsum("ivd,jvd->ij", jac, fields)  # measurement i moved by field j
+    np.testing.assert_allclose(np.diag(effect), UNITS, rtol=1e-3)
+    points = np.asarray(path_points(m.definition, template))
+    owner = np.asarray(m.definition.point_measurement)
+    for i, name in enumerate(MEASUREMENT_NAMES):
+        if name in ("height", "weight"):
+            continue
+        path = points[owner == i]
+        far = np.min(np.linalg.norm(template[:, None] - path[None], axis=-1), axis=1) > 0.15
+        move = np.linalg.norm(fields[i], axis=1)
+        assert move[far].max() <= 0.05 * move.max(), name

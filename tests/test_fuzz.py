@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import jaxbody
@@ -300,16 +300,31 @@ HEADER_FIELDS = ("sex", "methods", "config", "definition", "dataset_hash", "meas
                  "plausible_source", "compact", "format", "format_version")
 
 
+class _Original:
+    """The mini model, its file and what it answers, to hold an accepted forged file against (with a short repr:
+    hypothesis prints a failing test's arguments)."""
+
+    def __init__(self, model, path):
+        self.model, self.path, self.request = model, path, {"height": 1650.0, "weight": 60.0}
+        self.answers = {m: model.reshape(self.request, method=m, exact=False) for m in model.methods}
+
+    def __repr__(self):
+        return f"the mini model at {self.path}"
+
+
 @pytest.fixture(scope="module")
-def original_answers(mini_model):
-    """What the mini model answers, to hold an accepted forged file against."""
-    request_ = {"height": 1650.0, "weight": 60.0}
-    return request_, {m: mini_model.reshape(request_, method=m, exact=False) for m in mini_model.methods}
+def original(mini_model, mini_model_path):
+    return _Original(mini_model, mini_model_path)
 
 
 @SLOW_FUZZ
 @given(st.sampled_from(HEADER_FIELDS), header_lies, st.booleans())
-def test_model_loader_on_well_formed_lies(mini_model, mini_model_path, original_answers, field, value, nested):
+@example("imputer_n", 100, False)  # the Imputer's correlations are its Gram matrix over this count
+@example("definition", 900.0, True)  # the first of the definition's fields: its density, within a body's range
+@example("sex", "male", False)
+@example("methods", ["rfe"], False)  # honest: some of the file's methods
+@example("compact", True, False)
+def test_model_loader_on_well_formed_lies(original, field, value, nested):
     """Header fields replaced by anything (the checksum recomputed): a FileFormatError, never a KeyError; and a
     file the loader accepts is used as the very model it was: the same sex, definition, Imputer and answers, its
     methods some of the file's. Only the records of how it was trained (config, dataset hash, the plausible
@@ -327,19 +342,20 @@ def test_model_loader_on_well_formed_lies(mini_model, mini_model_path, original_
 
     with tempfile.TemporaryDirectory() as d:
         try:
-            model = load_model(rewritten_container(mini_model_path, Path(d) / "m.npz", edit))
+            model = load_model(rewritten_container(original.path, Path(d) / "m.npz", edit))
         except FileFormatError:
             return
+    truth = original.model
     what = f"a header with {field} = {value!r}{' (nested)' if nested else ''} was accepted"
-    assert model.sex == mini_model.sex, what
-    assert definition_header(model.definition) == definition_header(mini_model.definition), what
-    assert list(model.methods) and set(model.methods) <= set(mini_model.methods), what
-    for a, b in ((model.imputer.mean, mini_model.imputer.mean), (model.imputer.std, mini_model.imputer.std)):
+    assert model.sex == truth.sex, what
+    assert definition_header(model.definition) == definition_header(truth.definition), what
+    assert list(model.methods) and set(model.methods) <= set(truth.methods), what
+    for a, b in ((model.imputer.mean, truth.imputer.mean), (model.imputer.std, truth.imputer.std)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=what)
-    probe = np.where(np.arange(19) < 3, np.asarray(mini_model.imputer.mean) * 1.1, np.nan)
-    assert distance(model.imputer, probe) == distance(mini_model.imputer, probe), what  # the Imputer's n and Gram
-    request_, answers = original_answers
+    row = np.where(np.arange(19) < 3, np.asarray(truth.imputer.mean) * 1.1, np.nan)
+    assert distance(model.imputer, row) == distance(truth.imputer, row), what  # the Imputer's row count and Gram
     for m in model.methods:
-        body = model.reshape(request_, method=m, exact=False)
-        np.testing.assert_array_equal(body.vertices, answers[m].vertices, err_msg=f"{what}: method {m}")
-        assert body.measured == answers[m].measured and body.warnings == answers[m].warnings, f"{what}: method {m}"
+        body = model.reshape(original.request, method=m, exact=False)
+        np.testing.assert_array_equal(body.vertices, original.answers[m].vertices, err_msg=f"{what}: method {m}")
+        assert body.measured == original.answers[m].measured, f"{what}: method {m}"
+        assert body.warnings == original.answers[m].warnings, f"{what}: method {m}"

@@ -184,3 +184,26 @@ def test_half_error_bounds_the_vertex_error():
     xt = np.column_stack([x, np.ones(len(x))])
     err = np.abs(np.einsum("vcd,bd->bvc", basis.astype(np.float16).astype(np.float64) - basis, xt)).max()
     assert err <= half_error(basis, axis=2, constant_last=True) + 1e-15
+
+
+@pytest.mark.slow
+def test_a_fresh_install_answers_with_the_shipped_models(tmp_path):
+    """An empty cache (no Anny build, no training): ``jaxbody reshape -o`` answers with the compact model that ships
+    in the package, and ``jaxbody measure`` reads the body back."""
+    import os
+
+    from jaxbody.model.file import shipped_model_path
+
+    if not all(shipped_model_path(s).exists() for s in ("female", "male")):
+        pytest.skip("the compact default models are not built in this tree (tools/derive_compact_models.py)")
+    env = dict(os.environ, JAXBODY_CACHE=str(tmp_path / "cache"))
+    out = subprocess.run(["jaxbody", "reshape", "--sex", "male", "height=178cm", "weight=78kg", "-o",
+                          str(tmp_path / "b.obj"), "--json"], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout)
+    assert abs(res["measured"]["height"] - 1780) <= 0.5 and abs(res["measured"]["weight"] - 78) <= 0.05
+    assert not (tmp_path / "cache" / "model-male.npz").exists()  # nothing was trained
+    got = subprocess.run(["jaxbody", "measure", str(tmp_path / "b.obj"), "--json"], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert got.returncode == 0, got.stderr
+    assert abs(json.loads(got.stdout)["height"] - 1780) <= 0.5

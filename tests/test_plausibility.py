@@ -82,3 +82,23 @@ def test_every_real_person_is_accepted(spring_dir):
             sub = np.full_like(table, np.nan)
             sub[:, cols] = table[:, cols]
             check_request(imp, sub)
+
+
+def test_geometry_rules_refuse_what_no_body_has_and_hold_for_real_people(spring_dir):
+    """BELOW: each pair is refused the other way round, naming both values; every real person keeps them with a
+    margin (these are geometry, not statistics: set on nothing, checked on everyone)."""
+    from jaxbody.measurements.names import MEASUREMENT_NAMES
+    from jaxbody.measurements.plausibility import BELOW, check_geometry
+
+    for sex in ("female", "male"):
+        t = np.genfromtxt(spring_dir / f"{sex}_measurements.csv", delimiter=",", skip_header=1)
+        check_geometry(t)
+        for a, b, _ in BELOW:
+            ratio = t[:, MEASUREMENT_NAMES.index(a)] / t[:, MEASUREMENT_NAMES.index(b)]
+            assert ratio.max() < 0.95, (sex, a, b)
+    for a, b, _ in BELOW:
+        row = np.full((3, 19), np.nan)
+        row[1, MEASUREMENT_NAMES.index(a)], row[1, MEASUREMENT_NAMES.index(b)] = 900.0, 850.0
+        with pytest.raises(ValueError, match=rf"request 1: {a} = 900 mm is not less than {b} = 850 mm"):
+            check_geometry(row)
+        check_geometry(row[:1])  # nothing given: nothing to refuse

@@ -33,7 +33,7 @@ are near 100+).
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincc
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, unit_of
 
@@ -91,7 +91,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
         inv = np.linalg.inv(corr[np.ix_(idx, idx)])
         zk = z[np.ix_(sel, idx)]
         d2 = np.einsum("ni,ij,nj->n", zk, inv, zk)
-        share = chi2.sf(d2, k)
+        share = gammaincc(k / 2.0, d2 / 2.0)  # chi-square's survival function (scipy.stats costs 1.5 s to import)
         far = np.nonzero(share < WARN_SHARE)[0]
         if not len(far):
             continue

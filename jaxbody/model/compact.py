@@ -17,19 +17,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["compact_arrays", "half_error", "COMPACT_METHODS", "TOLERANCE", "FEATURE_RANGE"]
+__all__ = ["compact_arrays", "half_error", "COMPACT_METHODS", "TOLERANCE", "FEATURE_RANGE", "SMOOTH_RANGE"]
 
 COMPACT_METHODS = ("local_all", "rfe")  # the default method and the paper's RFE-local
 TOLERANCE = 1e-4  # metres: the most a compact body's vertex may move from the full model's
 FEATURE_RANGE = 4.0  # std: the furthest a feature or residual mode goes in an answered body
+SMOOTH_RANGE = 0.1  # metres: the largest refinement coefficient of a smooth mode (its corrections are millimetres)
 
 
-def half_error(a: np.ndarray, axis: int, constant_last: bool = False) -> float:
+def half_error(a: np.ndarray, axis: int, constant_last: bool = False, scale: float = FEATURE_RANGE) -> float:
     """The largest vertex error (metres) storing ``a`` in float16 can make: over the vertices, the sum along
-    ``axis`` (the features or modes) of each coefficient's rounding error times FEATURE_RANGE (once for a last
-    constant column)."""
+    ``axis`` (the features or modes) of each coefficient's rounding error times ``scale``, the most a feature
+    or mode goes (FEATURE_RANGE std; once for a last constant column)."""
     err = np.abs(a.astype(np.float16).astype(np.float64) - a)
-    weights = np.full(a.shape[axis], FEATURE_RANGE)
+    weights = np.full(a.shape[axis], scale)
     if constant_last:
         weights[-1] = 1.0
     shape = [1] * a.ndim
@@ -37,8 +38,9 @@ def half_error(a: np.ndarray, axis: int, constant_last: bool = False) -> float:
     return float((err * weights.reshape(shape)).sum(axis=axis).max())
 
 
-def _maybe_half(a: np.ndarray, axis: int, constant_last: bool = False) -> tuple[np.ndarray, float]:
-    error = half_error(a, axis, constant_last)
+def _maybe_half(a: np.ndarray, axis: int, constant_last: bool = False,
+                scale: float = FEATURE_RANGE) -> tuple[np.ndarray, float]:
+    error = half_error(a, axis, constant_last, scale)
     return (a.astype(np.float16), error) if error <= TOLERANCE else (a, 0.0)
 
 
@@ -48,12 +50,14 @@ def compact_arrays(arrays: dict[str, np.ndarray], methods: tuple[str, ...]) -> t
     out, errors = {}, {}
     for key, a in arrays.items():
         name, _, field = key.partition(".")
-        if field in ("w", "q0", "basis") or field.startswith("measure."):
+        if field in ("w", "q0", "basis", "volume"):
             if name not in methods or field in ("w", "q0"):
                 continue
         if field == "basis":  # (V, 3, D + 1): the features, then the constant
             a, errors[key] = _maybe_half(a, axis=2, constant_last=True)
         elif key == "residual_modes":  # (K, V, 3), one population std each
             a, errors[key] = _maybe_half(a, axis=0)
+        elif key == "smooth_modes":  # (V, S) orthonormal; refinement's coefficients are metres, at most SMOOTH_RANGE
+            a, errors[key] = _maybe_half(a, axis=1, scale=SMOOTH_RANGE)
         out[key] = a
     return out, errors

@@ -29,7 +29,7 @@ from jaxbody.model.body_model import BodyModel, assemble
 from jaxbody.model.compact import COMPACT_METHODS, compact_arrays
 from jaxbody.model.imputer import Imputer
 from jaxbody.model.maps import METHODS, MethodMaps
-from jaxbody.model.measure_basis import MEASURE_BASIS_FIELDS, measure_basis_of
+from jaxbody.model.measure_basis import build_measure_basis
 
 __all__ = ["save_model", "load_model", "read_model", "cache_dir", "default_model_path", "shipped_model_path",
            "model_path", "FORMAT_VERSION",
@@ -43,7 +43,7 @@ _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "featur
            "test_measurements", "test_ids", "residual_modes", "smooth_modes", "local_fields", "arm_shares",
            "shoulder_rings",
            "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
-_METHOD_FIELDS = ("w", "q0", "basis") + tuple(f"measure.{f}" for f in MEASURE_BASIS_FIELDS)
+_METHOD_FIELDS = ("w", "q0", "basis", "volume")  # volume: the measure basis's cubic form (the rest is derived)
 _REMEDY = "train it again with `jaxbody train`"
 #: Real people's mean measurements (mm, kg; the SPRING release's CAESAR-derived tables, MIT, (c) 2019 Yanhong
 #: Zeng, rounded): a model file's training bodies must be nearer those of its header's sex. Kept here so that
@@ -68,8 +68,7 @@ def save_model(model: BodyModel, path: str | Path, *, compact: bool = False) -> 
     for name, mm in model.methods.items():
         for field in ("w", "q0", "basis"):
             arrays[f"{name}.{field}"] = np.asarray(getattr(mm, field))
-        for field in MEASURE_BASIS_FIELDS:
-            arrays[f"{name}.measure.{field}"] = np.asarray(getattr(model.measure_bases[name], field))
+        arrays[f"{name}.volume"] = np.asarray(model.measure_bases[name].volume)
     for field in ARRAY_FIELDS:
         arrays[f"definition.{field}"] = np.asarray(getattr(model.definition, field))
     header = dict(sex=model.sex, methods=list(model.methods), config=json.loads(model.config_json),
@@ -139,8 +138,7 @@ def _check_arrays(path, header, arrays) -> None:
         if not compact:
             shapes.update({f"{m}.w": (f, d, 9), f"{m}.q0": (f, 9)})
         shapes.update({f"{m}.basis": (v, 3, d + 1),
-                       f"{m}.measure.points": (d + 1, arrays["definition.point_vertices"].shape[0], 3),
-                       f"{m}.measure.heights": (d + 1, v), f"{m}.measure.volume": (d + 1,) * 3})
+                       f"{m}.volume": (d + 1,) * 3})
     for name, shape in shapes.items():
         a = arrays[name]
         if a.shape != shape:
@@ -191,8 +189,7 @@ def _load_file(path: str | Path) -> BodyModel:
                              f"{len(arrays['template'])}")
         methods = {m: MethodMaps.of(arrays.get(f"{m}.w"), arrays.get(f"{m}.q0"), arrays[f"{m}.basis"],
                                     arrays["template"]) for m in header["methods"]}
-        bases = {m: measure_basis_of(*(arrays[f"{m}.measure.{f}"] for f in MEASURE_BASIS_FIELDS), definition)
-                 for m in header["methods"]}
+        bases = {m: build_measure_basis(methods[m], definition, arrays[f"{m}.volume"]) for m in header["methods"]}
         imputer = Imputer.from_gram(arrays["imputer.mean"], arrays["imputer.std"], arrays["imputer.gram"],
                                     header["imputer_n"])
     except (KeyError, TypeError, ValueError) as e:

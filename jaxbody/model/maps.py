@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from jaxbody.model.methods import DEFAULT_METHOD, METHOD_LABELS, METHODS, PAPER_METHODS
@@ -41,12 +42,15 @@ class MethodMaps(eqx.Module):
 
     @staticmethod
     def of(w, q0, basis, template) -> "MethodMaps":
-        basis = jnp.asarray(basis, jnp.float32)
-        full = jnp.transpose(basis, (2, 0, 1)).at[-1].add(jnp.asarray(template, basis.dtype))  # (D + 1, V, 3)
+        # Laid out on the host and sent once: op-by-op JAX here would compile a dozen small programs a load.
+        basis = np.asarray(basis, np.float32)
+        full = np.transpose(basis, (2, 0, 1)).copy()  # (D + 1, V, 3)
+        full[-1] += np.asarray(template, np.float32)
         flat = full.reshape(full.shape[0], -1)
-        by_axis = jnp.transpose(full, (0, 2, 1)).reshape(full.shape[0], -1)
+        by_axis = np.transpose(full, (0, 2, 1)).reshape(full.shape[0], -1)
         w, q0 = (None if a is None else jnp.asarray(a, jnp.float32) for a in (w, q0))
-        return MethodMaps(w, q0, basis, flat[:-1], flat[-1], by_axis[:-1], by_axis[-1])
+        return MethodMaps(w, q0, jnp.asarray(basis), jnp.asarray(flat[:-1]), jnp.asarray(flat[-1]),
+                          jnp.asarray(by_axis[:-1]), jnp.asarray(by_axis[-1]))
 
 
 def check_method(methods: dict, method: str) -> None:

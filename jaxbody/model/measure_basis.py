@@ -11,8 +11,9 @@ offset`` (:class:`~jaxbody.model.maps.MethodMaps`), so with x~ = [x, 1]:
   sum_ijk T_ijk x~_i x~_j x~_k, whose 20 x 20 x 20 coefficients are summed
   over the triangles once per model and method.
 
-:func:`build_measure_basis` makes it when a model is trained (the model file
-stores it); :func:`jaxbody.online.basis_measure.measure_features` evaluates it.
+:func:`build_measure_basis` makes it when a model is trained or loaded (the
+model file stores the volume's form, the rest is a gather of the maps);
+:func:`jaxbody.online.basis_measure.measure_features` evaluates it.
 """
 
 from __future__ import annotations
@@ -25,9 +26,7 @@ from jaxtyping import Array, Float
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.model.maps import MethodMaps
 
-__all__ = ["MeasureBasis", "build_measure_basis", "measure_basis_of", "MEASURE_BASIS_FIELDS"]
-
-MEASURE_BASIS_FIELDS = ("points", "heights", "volume")  # what a model file stores of it
+__all__ = ["MeasureBasis", "build_measure_basis", "volume_form"]
 
 _FACE_CHUNK = 2048  # triangles per block while summing the volume's cubic form (bounds the temporary)
 
@@ -48,22 +47,23 @@ class MeasureBasis(eqx.Module):
     kinds: tuple = eqx.field(static=True)
 
 
-def build_measure_basis(maps: MethodMaps, definition: MeasurementDefinition) -> MeasureBasis:
-    """A method's :class:`MeasureBasis` from its maps and the measurement definition (numpy, about a second)."""
-    d, mm = definition, maps
-    n = d.n_vertices
-    rows = np.concatenate([np.asarray(mm.linear, np.float64), np.asarray(mm.offset, np.float64)[None]])
-    rows = rows.reshape(20, n, 3)  # x~ coefficients of every vertex
-    w, idx = np.asarray(d.point_weights, np.float64), np.asarray(d.point_vertices)
-    points = np.einsum("pk,ipkd->ipd", w, rows[:, idx])
+def _vertex_rows(maps: MethodMaps, n: int) -> np.ndarray:
+    """(20, V, 3) float64: every vertex's coefficients of x~ = [x, 1]."""
+    return np.concatenate([np.asarray(maps.linear, np.float64),
+                           np.asarray(maps.offset, np.float64)[None]]).reshape(20, n, 3)
+
+
+def volume_form(maps: MethodMaps, definition: MeasurementDefinition) -> np.ndarray:
+    """(20, 20, 20) float64 m^3: the enclosed volume as a symmetric cubic form in x~ (what a model file stores;
+    about 0.3 s)."""
+    rows = _vertex_rows(maps, definition.n_vertices)
     # Centred on the constant body's centroid first, like enclosed_volume, so float32 inputs lose little.
-    rows_c = rows.copy()
-    rows_c[-1] -= rows[-1].mean(0)
-    faces = np.asarray(d.volume_faces)
+    rows[-1] -= rows[-1].mean(0)
+    faces = np.asarray(definition.volume_faces)
     cubic = np.zeros((20, 20, 20))
     for s in range(0, len(faces), _FACE_CHUNK):
         f = faces[s:s + _FACE_CHUNK]
-        a, b, c = rows_c[:, f[:, 0]], rows_c[:, f[:, 1]], rows_c[:, f[:, 2]]  # (20, Fc, 3)
+        a, b, c = rows[:, f[:, 0]], rows[:, f[:, 1]], rows[:, f[:, 2]]  # (20, Fc, 3)
         # a . (b x c) summed over the triangles, one coordinate term at a time as a matrix product (BLAS):
         # (b x c)_i = b_e c_g - b_g c_e for (i, e, g) a cyclic turn of (0, 1, 2).
         for i, e, g in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -71,13 +71,19 @@ def build_measure_basis(maps: MethodMaps, definition: MeasurementDefinition) -> 
                 ab = (a[:, None, :, i] * b[None, :, :, be]).reshape(400, -1)  # (20 * 20, Fc)
                 cubic += sign * (ab @ c[:, :, cg].T).reshape(20, 20, 20) / 6.0
     # Only the symmetric part acts on x~ x~ x~.
-    sym = sum(np.transpose(cubic, p) for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))) / 6
-    return measure_basis_of(points, rows[:, :, 2], sym, d)
+    return sum(np.transpose(cubic, p) for p in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0))) / 6
 
 
-def measure_basis_of(points, heights, volume, definition: MeasurementDefinition) -> MeasureBasis:
-    """A stored :class:`MeasureBasis` (its arrays, as a model file keeps them) with the definition's paths."""
+def build_measure_basis(maps: MethodMaps, definition: MeasurementDefinition,
+                        volume: np.ndarray | None = None) -> MeasureBasis:
+    """A method's :class:`MeasureBasis` from its maps and the definition; ``volume`` the stored
+    :func:`volume_form` (computed when not given). The path points and heights are a gather of the maps' rows
+    (milliseconds), so only the volume's form is worth storing."""
     d = definition
-    return MeasureBasis(points=jnp.asarray(points, jnp.float32), heights=jnp.asarray(heights, jnp.float32),
+    rows = _vertex_rows(maps, d.n_vertices)
+    w, idx = np.asarray(d.point_weights, np.float64), np.asarray(d.point_vertices)
+    points = np.einsum("pk,ipkd->ipd", w, rows[:, idx])
+    volume = volume_form(maps, d) if volume is None else volume
+    return MeasureBasis(points=jnp.asarray(points, jnp.float32), heights=jnp.asarray(rows[:, :, 2], jnp.float32),
                         volume=jnp.asarray(volume, jnp.float32), point_next=d.point_next,
                         point_measurement=d.point_measurement, density=float(d.density), kinds=tuple(d.kinds))
