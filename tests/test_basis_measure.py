@@ -26,14 +26,14 @@ def test_features_measure_like_the_mesh(mini_model, method):
 def test_batch_body_builds_its_vertices_lazily_and_alike(mini_model):
     truth = np.asarray(mini_model.test_measurements)[:3]
     given = {k: truth[:, i] for i, k in enumerate(MEASUREMENT_NAMES) if k in ("height", "weight", "chest")}
-    batch = mini_model.reshape(given)
+    batch = mini_model.reshape(given, exact=False)  # the paper's mode measures from the features (exact builds)
     assert batch._vertices is None  # nothing built yet
     blocks = list(batch.iter_vertices(chunk=2))
     assert [s for s, _ in blocks] == [0, 2] and batch._vertices is None
     streamed = np.concatenate([v for _, v in blocks])
     np.testing.assert_allclose(streamed, batch.vertices, atol=1e-6)
     for i in range(3):
-        one = mini_model.reshape({k: float(v[i]) for k, v in given.items()})
+        one = mini_model.reshape({k: float(v[i]) for k, v in given.items()}, exact=False)
         np.testing.assert_allclose(batch.vertices[i], one.vertices, atol=1e-6)
         # float32 sums in another order (a batch's padding and chunks): equal to 0.01 mm, as the mesh below.
         assert batch.measured["chest"][i] == pytest.approx(one.measured["chest"], abs=0.01)

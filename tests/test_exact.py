@@ -80,10 +80,11 @@ def test_unreachable_request_raises_with_what_was_reached(mini_model, mini_model
     assert plain["measured"]["height"] != res["measured"]["height"]
     # A request no body has (the crotch above the waist) is refused naming the two values, one line, exit 2.
     values = [f"{k}={v:.1f}{'kg' if k == 'weight' else 'mm'}" for k, v in zip(MEASUREMENT_NAMES, far)]
-    values[MEASUREMENT_NAMES.index("crotch_knee_floor")] = "crotch_knee_floor=1300mm"
+    waist = far[MEASUREMENT_NAMES.index("outer_natural_waist_to_floor")]
+    values[MEASUREMENT_NAMES.index("crotch_knee_floor")] = f"crotch_knee_floor={waist + 20:.1f}mm"
     assert main(["reshape", "--model", str(mini_model_path), *values]) == 2
     err = capsys.readouterr().err
-    assert "crotch_knee_floor = 1300 mm is not less than outer_natural_waist_to_floor" in err
+    assert f"crotch_knee_floor = {waist + 20:g} mm is not less than outer_natural_waist_to_floor" in err
     assert "Traceback" not in err and err.count("\n") == 1
 
 
@@ -115,8 +116,8 @@ def test_exact_meets_every_real_person(spring_dir, mini_model_path, sex):
 
 
 def test_local_fields_move_their_own_measurement_and_stay_local(mini_model):
-    """Each field moves its own measurement by one unit at the template, and (but for height and weight) barely
-    moves the body far from its path."""
+    """Each field moves its own measurement by one unit at the template, and (but for height and weight) fades
+    away from its path: under 12 % of its largest move 15 cm from it, under 1 % at 30 cm (REACH is 3 cm)."""
     import jax
 
     from jaxbody.measurements.measure import measure, path_points
@@ -133,6 +134,7 @@ def test_local_fields_move_their_own_measurement_and_stay_local(mini_model):
         if name in ("height", "weight"):
             continue
         path = points[owner == i]
-        far = np.min(np.linalg.norm(template[:, None] - path[None], axis=-1), axis=1) > 0.15
+        distance = np.min(np.linalg.norm(template[:, None] - path[None], axis=-1), axis=1)
         move = np.linalg.norm(fields[i], axis=1)
-        assert move[far].max() <= 0.05 * move.max(), name
+        assert move[distance > 0.15].max() <= 0.12 * move.max(), name
+        assert move[distance > 0.30].max() <= 0.01 * move.max(), name

@@ -80,7 +80,7 @@ def test_derived_arrays_are_fields_built_once(mini_model):
                                    np.asarray(getattr(fresh, field)), rtol=1e-6, atol=1e-9)
     incident = incident_corners(np.asarray(m.definition.volume_faces), m.definition.n_vertices)
     space = build_exact_space(m.methods["rfe"], m.residual_modes, m.template, m.feature_mean, m.feature_std,
-                              m.definition, incident)
+                              m.definition, incident, m.local_fields)
     np.testing.assert_array_equal(np.asarray(space.segment_directions),
                                   np.asarray(m.exact_spaces["rfe"].segment_directions))
     for a in (m.imputer.mean, m.imputer.std, m.imputer.gram, m.imputer.inverses):

@@ -467,11 +467,15 @@ def test_model_file_round_trip_and_errors(mini_model_path, tmp_path):
 
 
 def test_default_model_missing(tmp_path, monkeypatch):
-    from jaxbody.model.file import load_model
+    """An empty cache falls back to the model the package ships; with neither, a FileNotFoundError that says
+    what to run."""
+    from jaxbody.model import file
 
     monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    assert file.model_path("male") == file.shipped_model_path("male") or not file.shipped_model_path("male").exists()
+    monkeypatch.setattr(file, "shipped_model_path", lambda sex: tmp_path / f"none-{sex}.npz")
     with pytest.raises(FileNotFoundError, match="jaxbody train"):
-        load_model()
+        file.load_model()
 
 
 _SHARD_SCRIPT = """

@@ -107,15 +107,17 @@ def test_plausibility_messages():
 def test_reshape_api(mini_model):
     truth = np.asarray(mini_model.test_measurements[0])
     given = {"height": float(truth[1]), "weight": float(truth[0]), "chest": float(truth[3])}
-    body = mini_model.reshape(given)
+    body = mini_model.reshape(given)  # exact by default: it measures the given values
     assert body.vertices.shape == (13718, 3) and body.faces.shape == (27420, 3)
     assert body.used["height"] == given["height"]
-    assert abs(body.measured["height"] - given["height"]) < 30
+    for k, v in given.items():
+        assert abs(body.measured[k] - v) <= (0.05 if k == "weight" else 0.5), k
     batch = mini_model.reshape({k: np.array([v, v]) for k, v in given.items()})
     assert batch.vertices.shape == (2, 13718, 3)
-    np.testing.assert_allclose(batch.vertices[0], body.vertices, atol=1e-6)
-    ref = mini_model.reshape(given, solver="reference")
-    assert np.abs(ref.vertices - body.vertices).max() < 1e-5
+    np.testing.assert_allclose(batch.vertices[0], body.vertices, atol=1e-4)
+    plain = mini_model.reshape(given, exact=False)  # the paper's mode: the maps' body, off by millimetres
+    ref = mini_model.reshape(given, solver="reference")  # the reference path is the paper's mode (never exact)
+    assert np.abs(ref.vertices - plain.vertices).max() < 1e-5
     full = {k: float(v) for k, v in zip(MEASUREMENT_NAMES, truth)}
     assert mini_model.reshape(full, impute=False).used == pytest.approx(full)
     with pytest.raises(ValueError, match="impute=False"):

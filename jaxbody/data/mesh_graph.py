@@ -8,6 +8,7 @@ vertices: vertex i stays vertex i.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.sparse as sp
@@ -88,7 +89,7 @@ def floor_shift(lo, hi):
     return xp.concatenate([(lo[..., :2] + hi[..., :2]) / 2, lo[..., 2:]], axis=-1)
 
 
-def place_on_floor(vertices: Float[np.ndarray, "*N V 3"]):
+def place_on_floor(vertices: Float[np.ndarray, "*N V 3"] | Float[jax.Array, "*N V 3"]):
     """Bodies translated so that min z = 0 and their x-y bounding box is centred at 0.
 
     numpy in, float32 numpy out; a JAX array in, a JAX array out (jit-able).

@@ -95,6 +95,10 @@ def measure(
         (19,) lengths in mm, weight in kg.
     """
     check_vertices(definition, vertices)
+    if isinstance(vertices, np.ndarray) and vertices.dtype == np.float64:
+        # Scanner coordinates (1e5 m out) lose millimetres in float32: centred on the host in float64 first
+        # (every measurement is translation-invariant).
+        vertices = vertices - vertices.mean(axis=0)
     vertices = jnp.asarray(vertices, dtype=jnp.float32)
     points = path_points(definition, vertices)
     lengths = _path_lengths(definition, points)

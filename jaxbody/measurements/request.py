@@ -150,6 +150,9 @@ def query_rows(known) -> tuple[np.ndarray, bool]:
     else:
         try:
             rows = np.asarray(known, np.float64)
+        except OverflowError:  # a Python int beyond float64 (10**400) in an object array or nested list
+            raise ValueError("the queries hold a number too large for a float: give values in mm, or kg for "
+                             "weight") from None
         except (TypeError, ValueError):
             raise TypeError(f"known must be a dict {{name: value}} or an (m, 19) array of numbers, got "
                             f"{type(known).__name__}") from None

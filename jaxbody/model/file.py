@@ -45,6 +45,7 @@ _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "featur
            "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
 _METHOD_FIELDS = ("w", "q0", "basis", "volume")  # volume: the measure basis's cubic form (the rest is derived)
 _REMEDY = "train it again with `jaxbody train`"
+WEIGHT_AGREEMENT = 0.05  # the mean body's weight against the training bodies' mean weight (see _check_consistent)
 #: Real people's mean measurements (mm, kg; the SPRING release's CAESAR-derived tables, MIT, (c) 2019 Yanhong
 #: Zeng, rounded): a model file's training bodies must be nearer those of its header's sex. Kept here so that
 #: loading a model reads no other file; tests/test_model_file.py checks them against the shipped statistics.
@@ -153,10 +154,30 @@ def _check_arrays(path, header, arrays) -> None:
     if arrays["test_ids"].dtype.kind != "U":
         raise refuse("test_ids must be strings")
     _check_sex(header["sex"], arrays["train_measurements"], refuse)
+    _check_consistent(header, arrays, refuse)
     if not (arrays["feature_std"] > 0).all() or not (arrays["imputer.std"] > 0).all():
         raise refuse("feature_std and imputer.std must be positive")
     if not (arrays["plausible_low"] < arrays["plausible_high"]).all():
         raise refuse("plausible_low must lie below plausible_high")
+
+
+def _check_consistent(header, arrays, refuse) -> None:
+    """Fields that must agree with each other, so that a well-formed lie (one field changed, the checksum
+    recomputed) is refused: the Imputer's Gram matrix holds its row count (the intercept's sum, and each
+    standardized column's sum of squares), and the definition's density gives the training bodies their weights
+    (the mean body weighs within WEIGHT_AGREEMENT of their mean; 1.3 % and 1.6 % on the default models)."""
+    n, gram = header["imputer_n"], arrays["imputer.gram"]
+    if not np.allclose(np.append(np.diag(gram)[:N_MEASUREMENTS], gram[-1, -1]), n, rtol=1e-6):
+        raise refuse(f"the Imputer's statistics are not of {n} rows (imputer_n and imputer.gram disagree)")
+    t = np.asarray(arrays["template"], np.float64)
+    f = np.asarray(arrays["definition.volume_faces"], np.int64)
+    train = np.asarray(arrays["train_measurements"], np.float64)
+    if len(train) and len(f) and f.min() >= 0 and f.max() < len(t):
+        weight = abs(np.einsum("ij,ij->i", t[f[:, 0]], np.cross(t[f[:, 1]], t[f[:, 2]])).sum() / 6.0) * float(
+            header["definition"].get("density", 0.0))
+        if not abs(weight / train[:, 0].mean() - 1.0) <= WEIGHT_AGREEMENT:
+            raise refuse(f"its mean body weighs {weight:.1f} kg by its definition's density, its training bodies "
+                         f"{train[:, 0].mean():.1f} kg on average: the density or the weights are not the model's")
 
 
 def _check_sex(sex, train, refuse) -> None:

@@ -46,6 +46,18 @@ MAX_DRAWS = 1000  # MICE needs tens of draws; more only costs memory
 MAX_DRAWN_ROWS = 2_000_000  # draws x queries in one call: 300 MB of float64 rows, tripled while running
 
 
+def _check_filled(imputer, filled: np.ndarray, missing: np.ndarray) -> None:
+    """The filled-in person judged as a whole (BMI, distance from the population): the request's own check sees
+    only the given values, and a lone weight of 3 kg fills in a person of BMI 1."""
+    check_imputed(filled, ~missing)
+    if missing.any():
+        try:
+            check_request(imputer, np.where(missing.any(1, keepdims=True), filled, np.nan))
+        except ValueError as e:
+            raise ValueError(f"the person these values fill in is not a human body: {e}. Give more of the "
+                             "measurements, or values nearer each other's") from None
+
+
 def as_table(table) -> np.ndarray:
     """An (n, 19) float64 array from an array in MEASUREMENT_NAMES order or a {name: column} mapping."""
     if isinstance(table, Mapping):
@@ -208,7 +220,7 @@ class Imputer(eqx.Module):
                 raise ConvergenceError("imputer", remaining, tol, f"{sweeps} Newton steps on the chained equations")
             result = np.where(missing, np.asarray(out) * std + mean, rows)
             if check:
-                check_imputed(result, ~missing)
+                _check_filled(self, result, missing)
             return Imputation(result, None, converged, float(remaining))
         # All m runs of all queries in one vmapped call (row i of draw k is query i).
         tiled_z, tiled_missing = np.tile(z, (draws, 1)), np.tile(missing, (draws, 1))
@@ -217,6 +229,6 @@ class Imputer(eqx.Module):
         vals = np.where(missing, np.asarray(outs) * std + mean, rows)
         est = vals.mean(0)
         if check:
-            check_imputed(est, ~missing)
+            _check_filled(self, est, missing)
         spread = np.sqrt((1 + 1 / draws) * vals.var(0, ddof=1))
         return Imputation(est, spread, True, 0.0)  # draws run a fixed 20 burn-in sweeps: nothing to miss

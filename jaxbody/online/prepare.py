@@ -74,6 +74,7 @@ def prepare(model: BodyModel, measurements, *, impute: bool = True, draws: int |
         imputed = model.imputer.impute(rows, check=False, draws=draws)  # checked above, with the model's own range
         rows, spread = imputed.values, imputed.spread
         check_imputed(rows, given)
+        check_answer(model, rows[~given.all(1)])  # the filled-in person as a whole (the app and impute use it)
         bad = ~given & ((rows < low) | (rows > high))
         if bad.any():
             r, i = (int(a[0]) for a in np.nonzero(bad))

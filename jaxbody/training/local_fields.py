@@ -10,9 +10,10 @@ that body is already right.
 
 Field i is measurement i's gradient on the template (the path's outward and
 along-path pulls, the volume's normals) smoothed by implicit diffusion over
-the mesh graph, (I + alpha L)^-2 (L the graph Laplacian, alpha = SMOOTHING
-edge lengths squared, so a field spreads over a band a few centimetres wide
-around its path instead of moving single vertices), scaled so that one unit
+the mesh, (I + REACH^2 L)^-2 (L the mesh graph's Laplacian with edges weighted
+by 1 / length^2, so REACH is a length in metres: a field spreads over a band a
+few centimetres wide around its path instead of moving single vertices, and
+fades beyond), scaled so that one unit
 of it moves its own measurement by one unit of the exact-mode residual (1 mm,
 0.1 kg). The height's field is a vertical stretch from the floor (moving the
 crown alone would make a cone of the head).
@@ -27,14 +28,14 @@ import scipy.sparse as sp
 from jaxtyping import Float, Int
 from scipy.sparse.linalg import splu
 
-from jaxbody.data.mesh_graph import laplacian
+from jaxbody.data.mesh_graph import edges, laplacian
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 
-__all__ = ["local_fields", "SMOOTHING", "FIELD_UNITS"]
+__all__ = ["local_fields", "REACH", "FIELD_UNITS"]
 
-SMOOTHING = 10.0  # alpha, in edge lengths squared: a field reaches about sqrt(alpha) edges (~2.5 cm on Anny) per pass
+REACH = 0.03  # metres: a field decays over about this far from its path (the diffusion's length, per pass)
 FIELD_UNITS = np.array([0.1] + [1.0] * (len(MEASUREMENT_NAMES) - 1))  # kg, then mm: one unit of a field
 _HEIGHT = MEASUREMENT_NAMES.index("height")
 
@@ -49,7 +50,11 @@ def local_fields(template: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3
     v = np.asarray(template, np.float64)
     n = len(v)
     grads = np.asarray(jax.jacrev(lambda x: measure(definition, x))(jnp.asarray(v, jnp.float32)), np.float64)
-    system = (sp.identity(n) + SMOOTHING * laplacian(np.asarray(faces), n)).tocsc()
+    e = edges(np.asarray(faces), n)
+    # Edges weighted by 1 / length^2, so the diffusion's length is metres whatever the triangles' sizes (Anny's
+    # legs have long thin ones: hop counts would reach three times as far there as on the face).
+    inverse_square = 1.0 / np.maximum(np.sum((v[e[:, 0]] - v[e[:, 1]]) ** 2, axis=1), 1e-12)
+    system = (sp.identity(n) + REACH**2 * laplacian(np.asarray(faces), n, inverse_square)).tocsc()
     lu = splu(system)
     flat = grads.transpose(1, 0, 2).reshape(n, -1)  # (V, 19 * 3): every field's coordinates as columns
     smooth = lu.solve(lu.solve(flat)).reshape(n, len(grads), 3).transpose(1, 0, 2)
