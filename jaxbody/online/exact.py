@@ -59,7 +59,7 @@ TOLERANCE = 0.5  # in UNITS: 0.5 mm and 0.05 kg
 # solved again with a fresh Jacobian every step (FALLBACK).
 SCHEDULE = (True, False, False, False)
 FALLBACK = (True, True, True, True, True, True)
-POLISH_STEPS = 8  # Gauss-Newton steps with the local fields, for what the body space leaves short (near-linear)
+POLISH_STEPS = 12  # Gauss-Newton steps with the local fields, for what the body space leaves short (near-linear)
 MAX_FIELD_STEP = 40.0  # units (mm, 0.1 kg): the most a local field moves in one of those steps
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
@@ -179,33 +179,36 @@ def _solve_one(space: ExactSpace, target, meet, schedule):
 
 def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
     """What the body space left short, closed with the measurements' local fields (Gauss-Newton, minimum-norm
-    in the fields' units, so each field moves as few millimetres as the request needs)."""
+    in the fields' units, so each field moves as few millimetres as the request needs). A step that does not
+    lower the largest miss is taken back and halved (the fields of paths that share vertices, such as the rise
+    and the back length through the crotch and seat, are nearly tied, and a full step can overshoot)."""
     units = jnp.asarray(UNITS)
     d = space.definition
     h = meet.astype(jnp.float32)
     free = jnp.diag(1.0 - h)
-    u = jnp.zeros(space.fields.shape[0], jnp.float32)
-    best_u, best_m, best = u, start.measured, start.residual
+    best_u = jnp.zeros(space.fields.shape[0], jnp.float32)
+    best_m, best = start.measured, start.residual
+    u, scale = best_u, jnp.float32(1.0)
 
     def body(u):
         return start.vertices + jnp.tensordot(u, space.fields, axes=1)
 
     for last in (False,) * POLISH_STEPS + (True,):
-        v = body(u)
-        measured = measure(d, v)
-        r = (measured - target) / units * h
-        worst = jnp.max(jnp.abs(r))
+        measured = measure(d, body(u))
+        worst = jnp.max(jnp.abs((measured - target) / units * h))
         better = worst < best
         best_u, best_m = jnp.where(better, u, best_u), jnp.where(better, measured, best_m)
         best = jnp.minimum(worst, best)
         if last:
             break
+        scale = jnp.where(better, jnp.minimum(2.0 * scale, 1.0), 0.5 * scale)
+        v = body(best_u)  # every step from the best body so far
         jac = _jacobian(d, v, space.fields, space.field_segments, space.incident, space.winding)
         jac = jac / units[:, None] * h[:, None]
-        du = jac.T @ jnp.linalg.solve(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=u.dtype), r)
-        # At most MAX_FIELD_STEP units of any field a step: overlapping paths (neck, back, arm) make near-tied
-        # fields, whose first-order step can be large and wrong; short steps stay where the linearization holds.
-        u = u - du * jnp.minimum(1.0, MAX_FIELD_STEP / jnp.maximum(jnp.max(jnp.abs(du)), 1e-12))
+        r = (best_m - target) / units * h
+        du = jac.T @ jnp.linalg.solve(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=best_u.dtype), r)
+        # At most MAX_FIELD_STEP units of any field a step: near-tied fields can ask for large, wrong steps.
+        u = best_u - scale * du * jnp.minimum(1.0, MAX_FIELD_STEP / jnp.maximum(jnp.max(jnp.abs(du)), 1e-12))
     return ExactResult(place_on_floor(body(best_u)), start.features, start.modes, best_u, best_m, best)
 
 
