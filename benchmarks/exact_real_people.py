@@ -36,6 +36,35 @@ def _people(sex: str) -> np.ndarray:
     return np.delete(t, tuning, axis=0)
 
 
+def _tuning_choice(model, sex, crease_scores, limit):
+    """On the tuning people: the local fields started from the body space's nearest miss (the first design) and
+    from the method's own body (the one kept), with their crease scores: the figures behind that choice."""
+    from jaxbody.online import exact
+
+    t = np.genfromtxt(SHARED / f"{sex}_measurements.csv", delimiter=",", skip_header=1)
+    rows = t[np.random.default_rng(0).choice(len(t), TUNING, replace=False)].astype(np.float32)
+    meet = np.ones_like(rows, bool)
+    space = model.exact_spaces["local_all"]
+    alone = exact.exact_vertices(model, rows, local=False, throw=False)
+    short = np.asarray(alone.residual) > exact.TOLERANCE
+    from_miss = exact._in_chunks(lambda s_, t_, m_: exact._polish(space, s_, t_, m_), jax_tree_take(alone, short),
+                                 rows[short], meet[short])
+    kept = exact.exact_vertices(model, rows, throw=False)
+    faces, reference = np.asarray(model.faces), np.asarray(model.template)
+    c_miss = crease_scores(np.asarray(from_miss.vertices), faces, reference)
+    c_kept = crease_scores(np.asarray(kept.vertices)[short], faces, reference)
+    return dict(n=int(short.sum()), miss_over=int((c_miss > limit).sum()), kept_over=int((c_kept > limit).sum()),
+                miss_p95=float(np.percentile(c_miss, 95)), kept_p95=float(np.percentile(c_kept, 95)),
+                miss_met=int((np.asarray(from_miss.residual) <= exact.TOLERANCE).sum()),
+                kept_met=int((np.asarray(kept.residual)[short] <= exact.TOLERANCE).sum()))
+
+
+def jax_tree_take(tree, rows):
+    import jax
+
+    return jax.tree_util.tree_map(lambda a: np.asarray(a)[rows], tree)
+
+
 def _timed(fn, repeat):
     best = np.inf
     for _ in range(repeat):
@@ -105,12 +134,13 @@ def main() -> None:
         exact_vertices(model, batch, throw=False)
         t_batch = _timed(lambda: exact_vertices(model, batch, throw=False), 2)
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
+        choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(
             sex=sex, n=n, met=int(met.sum()), alone=int(reached_alone.sum()), alone_seconds=t1 - t0,
             seconds=seconds, used_fields=int((local > 0).sum()), local_p50=float(np.median(local)),
             local_p95=float(np.percentile(local, 95)), local_max=float(local.max()), worst=float(worst.max()),
             sub_n=len(pick), sub_met=int(sub_met.sum()), crease_plain=crease_plain, crease_exact=crease_exact,
-            t_one=t_one, per_s=256 / t_batch))
+            t_one=t_one, per_s=256 / t_batch, choice=choice))
         print(sex, rows_out[-1]["met"], "/", n, f"({seconds:.0f} s)", flush=True)
     lines += ["## All 19 given", "",
               "| sex | people | met (0.5 mm, 0.05 kg) | by the body space alone | needed the local fields | "
@@ -136,7 +166,17 @@ def main() -> None:
         lines.append(f"| {r['sex']} | {np.median(cp):.1f} / {np.percentile(cp, 95):.1f} / {cp.max():.1f} | "
                      f"{np.median(ce):.1f} / {np.percentile(ce, 95):.1f} / {ce.max():.1f} | "
                      f"{int((ce > CREASE_LIMIT).sum())} of {len(ce)} |")
-    lines += ["", "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
+    lines += ["", "Where the fields start (chosen on the tuning people, not the people above): from the body "
+              "space's nearest miss, or from the method's own body. Of the tuning people the body space alone "
+              "left short:", "", "| sex | left short | met, from the miss / from the method's body | crease p95, "
+              "from the miss / from the method's body | over the limit, from the miss / from the method's body |",
+              "|---|---|---|---|---|"]
+    for r in rows_out:
+        c = r["choice"]
+        lines.append(f"| {r['sex']} | {c['n']} | {c['miss_met']} / {c['kept_met']} | {c['miss_p95']:.1f} / "
+                     f"{c['kept_p95']:.1f} | {c['miss_over']} / {c['kept_over']} |")
+    lines += ["", "The fields start from the method's own body (`jaxbody.online.exact`).", "",
+              "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
               "| sex | one person (ms) | a batch of 256 (bodies/s) | goals |", "|---|---|---|---|"]
     for r in rows_out:
         lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} | 20 ms: "

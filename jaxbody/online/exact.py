@@ -298,9 +298,13 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
         out = _replace(out, short, _in_chunks(lambda t, m: _solve(space, t, m, FALLBACK), targets[short],
                                               meets[short]))
     short = np.nonzero(out.residual > TOLERANCE)[0]
-    if len(short) and local:  # what the body space cannot reach: its measurements' local fields close it
-        start = jax.tree_util.tree_map(lambda a: a[short], out)
-        out = _replace(out, short, _in_chunks(lambda s, t, m: _polish(space, s, t, m), start, targets[short],
+    if len(short) and local:
+        # What the body space cannot reach: the measurements' local fields close it, from the method's own body
+        # (not from the body space's nearest miss, which for real people had gone far along the residual modes
+        # and folded: 18 of 100 real women over the crease limit, against none from the plain body; the
+        # choice and its figures are in docs/exact_real_people.md).
+        plain = _in_chunks(lambda t, m: _solve(space, t, m, ()), targets[short], meets[short])
+        out = _replace(out, short, _in_chunks(lambda s, t, m: _polish(space, s, t, m), plain, targets[short],
                                               meets[short]))
     out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)
     residual = np.asarray(out.residual).reshape(-1)
