@@ -110,6 +110,8 @@ STEPS = (
     Step("batch", "python benchmarks/batch_throughput.py --scans 6 --people 5000 --workers 2", ("docs/batch.md",),
          MODEL + (CALIBRATION,)),
     Step("reshape_speed", "python benchmarks/reshape_speed.py", ("docs/reshape_speed.md",), MODEL),
+    Step("exact_real_people", "python benchmarks/exact_real_people.py", ("docs/exact_real_people.md",),
+         MODEL + TABLES),
     Step("reliability", "python benchmarks/bad_input_probe.py", ("docs/reliability.md",),
          MODEL + (CALIBRATION, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
     Step("app", "python benchmarks/app_screenshot.py", ("docs/app.png",), MODEL),

@@ -23,7 +23,7 @@ import numpy as np
 
 from jaxbody.data.container import read_container, write_container
 from jaxbody.errors import FileFormatError
-from jaxbody.measurements.definition import ARRAY_FIELDS, definition_from_arrays, definition_header
+from jaxbody.measurements.definition import ARRAY_FIELDS, DENSITY_RANGE, definition_from_arrays, definition_header
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
 from jaxbody.model.body_model import BodyModel, assemble
 from jaxbody.model.compact import COMPACT_METHODS, compact_arrays
@@ -45,7 +45,6 @@ _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "featur
            "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
 _METHOD_FIELDS = ("w", "q0", "basis", "volume")  # volume: the measure basis's cubic form (the rest is derived)
 _REMEDY = "train it again with `jaxbody train`"
-WEIGHT_AGREEMENT = 0.05  # the mean body's weight against the training bodies' mean weight (see _check_consistent)
 #: Real people's mean measurements (mm, kg; the SPRING release's CAESAR-derived tables, MIT, (c) 2019 Yanhong
 #: Zeng, rounded): a model file's training bodies must be nearer those of its header's sex. Kept here so that
 #: loading a model reads no other file; tests/test_model_file.py checks them against the shipped statistics.
@@ -75,7 +74,10 @@ def save_model(model: BodyModel, path: str | Path, *, compact: bool = False) -> 
     header = dict(sex=model.sex, methods=list(model.methods), config=json.loads(model.config_json),
                   dataset_hash=model.dataset_hash, measurement_names=list(MEASUREMENT_NAMES),
                   definition=definition_header(model.definition), imputer_n=int(model.imputer.n),
-                  plausible_source=model.plausible_source, compact=bool(compact))
+                  plausible_source=model.plausible_source, compact=bool(compact),
+                  template_weight_kg=_template_weight(np.asarray(model.template),
+                                                      np.asarray(model.definition.volume_faces),
+                                                      model.definition.density))
     if compact:
         kept = tuple(m for m in COMPACT_METHODS if m in model.methods)
         if not kept:
@@ -161,23 +163,32 @@ def _check_arrays(path, header, arrays) -> None:
         raise refuse("plausible_low must lie below plausible_high")
 
 
+def _template_weight(template: np.ndarray, volume_faces: np.ndarray, density: float) -> float:
+    """kg: the template's enclosed volume on the definition's faces times its density (numpy, float64)."""
+    t, f = np.asarray(template, np.float64), np.asarray(volume_faces, np.int64)
+    return float(abs(np.einsum("ij,ij->i", t[f[:, 0]], np.cross(t[f[:, 1]], t[f[:, 2]])).sum() / 6.0) * density)
+
+
 def _check_consistent(header, arrays, refuse) -> None:
     """Fields that must agree with each other, so that a well-formed lie (one field changed, the checksum
     recomputed) is refused: the Imputer's Gram matrix holds its row count (the intercept's sum, and each
-    standardized column's sum of squares), and the definition's density gives the training bodies their weights
-    (the mean body weighs within WEIGHT_AGREEMENT of their mean; 1.3 % and 1.6 % on the default models)."""
+    standardized column's sum of squares), and the definition's density gives the template the weight the
+    header recorded when the model was written."""
     n, gram = header["imputer_n"], arrays["imputer.gram"]
     if not np.allclose(np.append(np.diag(gram)[:N_MEASUREMENTS], gram[-1, -1]), n, rtol=1e-6):
         raise refuse(f"the Imputer's statistics are not of {n} rows (imputer_n and imputer.gram disagree)")
-    t = np.asarray(arrays["template"], np.float64)
-    f = np.asarray(arrays["definition.volume_faces"], np.int64)
-    train = np.asarray(arrays["train_measurements"], np.float64)
-    if len(train) and len(f) and f.min() >= 0 and f.max() < len(t):
-        weight = abs(np.einsum("ij,ij->i", t[f[:, 0]], np.cross(t[f[:, 1]], t[f[:, 2]])).sum() / 6.0) * float(
-            header["definition"].get("density", 0.0))
-        if not abs(weight / train[:, 0].mean() - 1.0) <= WEIGHT_AGREEMENT:
-            raise refuse(f"its mean body weighs {weight:.1f} kg by its definition's density, its training bodies "
-                         f"{train[:, 0].mean():.1f} kg on average: the density or the weights are not the model's")
+    recorded, density = header.get("template_weight_kg"), header["definition"].get("density")
+    if not isinstance(recorded, float) or not recorded > 0:
+        raise refuse("the header does not record the template's weight (template_weight_kg)")
+    if not isinstance(density, (int, float)) or isinstance(density, bool) or not (
+            DENSITY_RANGE[0] <= density <= DENSITY_RANGE[1]):
+        return  # the definition's own check refuses it, with its message
+    f = np.asarray(arrays["definition.volume_faces"])
+    if f.ndim == 2 and f.shape[1] == 3 and len(f) and f.min() >= 0 and f.max() < len(arrays["template"]):
+        weight = _template_weight(arrays["template"], f, float(density))
+        if not abs(weight / recorded - 1.0) <= 1e-6:
+            raise refuse(f"its template weighs {weight:.3f} kg by its definition's density, not the "
+                         f"{recorded:.3f} kg recorded when it was written: the density is not the model's")
 
 
 def _check_sex(sex, train, refuse) -> None:
