@@ -40,6 +40,7 @@ def _tuning_choice(model, sex, crease_scores, limit):
     """On the tuning people: the local fields started from the body space's nearest miss (the first design) and
     from the method's own body (the one kept), with their crease scores: the figures behind that choice."""
     from jaxbody.online import exact
+    from jaxbody.online.chunks import in_chunks
 
     t = np.genfromtxt(SHARED / f"{sex}_measurements.csv", delimiter=",", skip_header=1)
     rows = t[np.random.default_rng(0).choice(len(t), TUNING, replace=False)].astype(np.float32)
@@ -47,7 +48,7 @@ def _tuning_choice(model, sex, crease_scores, limit):
     space = model.exact_spaces["local_all"]
     alone = exact.exact_vertices(model, rows, local=False, throw=False)
     short = np.asarray(alone.residual) > exact.TOLERANCE
-    from_miss = exact._in_chunks(lambda s_, t_, m_: exact._polish(space, s_, t_, m_), jax_tree_take(alone, short),
+    from_miss = in_chunks(lambda s_, t_, m_: exact._polish(space, s_, t_, m_), jax_tree_take(alone, short),
                                  rows[short], meet[short])
     kept = exact.exact_vertices(model, rows, throw=False)
     faces, reference = np.asarray(model.faces), np.asarray(model.template)

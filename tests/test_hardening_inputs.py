@@ -252,7 +252,9 @@ def test_a_body_in_scanner_coordinates_measures_as_at_home_once_centred(anny_bod
     got = np.asarray(jaxbody.measure(anny, moved), np.float64)
     np.testing.assert_allclose(got[1:], at_home[1:], rtol=0, atol=0.1)  # mm
     np.testing.assert_allclose(got[0], at_home[0], rtol=1e-4)  # kg
-    assert np.abs(np.asarray(jaxbody.measure(anny, far), np.float64)[1:] - at_home[1:]).max() > 10  # why it is needed
+    # jaxbody.measure centres a float64 body itself; the same body in float32 is where the millimetres go.
+    np.testing.assert_allclose(np.asarray(jaxbody.measure(anny, far), np.float64)[1:], at_home[1:], atol=0.1)
+    assert np.abs(np.asarray(jaxbody.measure(anny, far.astype(np.float32)), np.float64)[1:] - at_home[1:]).max() > 10
 
 
 def test_coordinates_too_large_for_float64_are_refused():

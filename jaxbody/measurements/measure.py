@@ -81,7 +81,7 @@ def enclosed_volume(faces: Int[Array, "F 3"], vertices: Float[Array, "V 3"]) -> 
 
 
 def measure(
-    definition: MeasurementDefinition, vertices: Float[Array, "V 3"], *, tape: bool = False
+    definition: MeasurementDefinition, vertices: Float[Array, "V 3"] | Float[np.ndarray, "V 3"], *, tape: bool = False
 ) -> Float[Array, "19"]:
     """The 19 measurements of one body, in MEASUREMENT_NAMES order.
 

@@ -49,6 +49,7 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
 from jaxbody.model.exact_space import ExactSpace
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
+from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
 
 __all__ = ["ExactResult", "exact_vertices", "padded_size", "TOLERANCE", "UNITS", "CHUNK"]
 
@@ -63,8 +64,6 @@ POLISH_STEPS = 12  # Gauss-Newton steps with the local fields, for what the body
 MAX_FIELD_STEP = 40.0  # units (mm, 0.1 kg): the most a local field moves in one of those steps
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
-CHUNK = 256  # requests solved together (memory: a few meshes each); a short chunk is padded to a power of two
-MIN_BATCH = 8  # the smallest padded batch of more than one request (2 to 8 requests share one compiled shape)
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
 
 
@@ -222,37 +221,6 @@ def _polish(space, start, targets, meet):
     return jax.vmap(lambda s, t, m: _polish_one(space, s, t, m))(start, targets, meet)
 
 
-def padded_size(n: int) -> int:
-    """The compiled batch size that holds n requests: 1, MIN_BATCH, the power of two at or above n, or CHUNK, so
-    that any batch size reuses one of a handful of compiled shapes (a new shape compiles for seconds)."""
-    if n <= 1:
-        return 1  # one person alone: the latency that matters most
-    return CHUNK if n >= CHUNK else max(MIN_BATCH, 1 << (n - 1).bit_length())
-
-
-def _in_chunks(solve, *batched):
-    """``solve(*chunk)`` over CHUNK requests at a time (each holds a few meshes in flight), joined; the last chunk
-    padded with copies of its last request (their answers are dropped), so any batch size reuses a few shapes.
-    Inputs and outputs are numpy: slicing and joining on the host compiles nothing."""
-    parts, n = [], len(jax.tree_util.tree_leaves(batched[0])[0])
-    for i in range(0, n, CHUNK):
-        chunk = jax.tree_util.tree_map(lambda a: a[i:i + CHUNK], batched)
-        size = len(jax.tree_util.tree_leaves(chunk[0])[0])
-        pad = padded_size(size) - size
-        chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[-1:], pad, 0)]), chunk)
-        parts.append(jax.tree_util.tree_map(lambda a: np.asarray(a)[:size], solve(*chunk)))
-    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
-
-
-def _replace(out, rows, new):
-    """``out`` with its rows ``rows`` replaced by ``new`` (numpy pytrees)."""
-    def put(a, b):
-        a = a.copy()
-        a[rows] = b
-        return a
-    return jax.tree_util.tree_map(put, out, new)
-
-
 def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
                    meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE, local: bool = True,
                    throw: bool = True) -> ExactResult:
@@ -292,10 +260,10 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
     flat_t, flat_m = t.reshape(-1, 19), mask.reshape(-1, 19)
     schedule = tuple(bool(b) for b in schedule)
     targets, meets = flat_t, flat_m
-    out = _in_chunks(lambda t, m: _solve(space, t, m, schedule), targets, meets)
+    out = in_chunks(lambda t, m: _solve(space, t, m, schedule), targets, meets)
     short = np.nonzero(out.residual > TOLERANCE)[0]
     if len(short) and schedule == SCHEDULE:
-        out = _replace(out, short, _in_chunks(lambda t, m: _solve(space, t, m, FALLBACK), targets[short],
+        out = replace_rows(out, short, in_chunks(lambda t, m: _solve(space, t, m, FALLBACK), targets[short],
                                               meets[short]))
     short = np.nonzero(out.residual > TOLERANCE)[0]
     if len(short) and local:
@@ -303,8 +271,8 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
         # (not from the body space's nearest miss, which for real people had gone far along the residual modes
         # and folded: 18 of 100 real women over the crease limit, against none from the plain body; the
         # choice and its figures are in docs/exact_real_people.md).
-        plain = _in_chunks(lambda t, m: _solve(space, t, m, ()), targets[short], meets[short])
-        out = _replace(out, short, _in_chunks(lambda s, t, m: _polish(space, s, t, m), plain, targets[short],
+        plain = in_chunks(lambda t, m: _solve(space, t, m, ()), targets[short], meets[short])
+        out = replace_rows(out, short, in_chunks(lambda s, t, m: _polish(space, s, t, m), plain, targets[short],
                                               meets[short]))
     out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)
     residual = np.asarray(out.residual).reshape(-1)
