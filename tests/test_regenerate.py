@@ -177,3 +177,16 @@ def test_a_run_headers_what_the_step_wrote_and_skips_what_depends_on_a_failure(r
 
 def _sha(path: Path) -> str:
     return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+
+
+def test_the_repository_reports_are_current():
+    """docs/ as committed knows what it was made from: no shipped data file, model or config changed since (run
+    ``python benchmarks/regenerate.py`` for the stale ones, or ``--only NAME``)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, str(root / "benchmarks" / "regenerate.py"), "--check"], capture_output=True,
+                         text=True, timeout=120, cwd=root)
+    assert out.returncode == 0, out.stdout + out.stderr
