@@ -51,6 +51,10 @@ def repo(tmp_path) -> Path:
     root = tmp_path / "repo"
     shutil.copytree(ROOT / "docs", root / "docs")
     (root / "docs" / ".generated.json").unlink(missing_ok=True)
+    for md in (root / "docs").rglob("*.md"):  # as before any stamp: the reports without their header line
+        lines = md.read_text().splitlines(keepends=True)
+        if lines and lines[0].startswith("<!-- "):
+            md.write_text("".join(lines[1:]))
     for step in _table().STEPS:
         for rel in step.reads + step.writes:
             src, dst = ROOT / rel, root / rel
