@@ -78,6 +78,12 @@ def test_imputer_compiles_once_across_tolerances():
     a, b = twice(lambda: imp.impute(q, tol=1e-5, check=False),
                  lambda: imp.impute(q + 1.0, tol=1e-6, max_iter=30, check=False))
     assert any("impute_batch" in n for n in a) and b == []
+    # Batches of 3, 5 and 7 queries share one padded shape: after the first, nothing compiles.
+    _, later = twice(lambda: imp.impute(np.repeat(q[:1], 3, 0), check=False),
+                     lambda: (imp.impute(np.repeat(q[:1], 5, 0), check=False),
+                              imp.impute(np.repeat(q[:1], 7, 0), check=False)))
+    assert later == [], later
+    assert imp.impute(q[:1], check=False, draws=np.int64(3)).spread.shape == (1, 19)  # any integer type
 
 
 def test_measure_batch_pads_its_last_chunk():

@@ -151,9 +151,9 @@ def _check_physical(rows: np.ndarray) -> None:
         v = rows[:, i]
         out = ~np.isnan(v) & ((v < low) | (v > high))
         if out.any():
-            x = float(v[np.argmax(out)])
-            raise ValueError(f"{name} = {x:g} {_unit(i)} is beyond any adult ever recorded ({low:g} to {high:g} "
-                             f"{_unit(i)}): check the value and its unit ({_unit(i)})")
+            r = int(np.argmax(out))
+            raise ValueError(f"{_which(r, rows)}{name} = {float(v[r]):g} {_unit(i)} is beyond any adult ever "
+                             f"recorded ({low:g} to {high:g} {_unit(i)}): check the value and its unit ({_unit(i)})")
 
 
 def check_imputed(rows: np.ndarray, given: np.ndarray) -> None:

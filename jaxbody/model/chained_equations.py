@@ -21,6 +21,7 @@ from jaxbody.precision import float64
 __all__ = ["solve_chained"]  # every function takes the Imputer (jaxbody.model.imputer) as its first argument
 
 D = 19  # measurements
+MIN_BATCH = 8  # the smallest padded batch of more than one query
 
 
 def _sweep(imputer: eqx.Module, z, missing, key):
@@ -114,13 +115,19 @@ def _training_sweep_jacobian(imputer: eqx.Module, missing):
 
 def solve_chained(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, int, float]:
     """Chained equations for (m, 19) standardized queries, in float64: (values, most steps, largest residual)."""
-    if len(z) == 0:
+    n = len(z)
+    if n == 0:
         return np.zeros((0, D)), 0, 0.0
+    # Padded with copies of the last query to one query, or a power of two from MIN_BATCH: a new batch size
+    # would compile for about 1.7 s (padding's answers are dropped; each query is solved on its own).
+    size = 1 if n == 1 else max(MIN_BATCH, 1 << (n - 1).bit_length())
+    z = np.concatenate([z, np.repeat(z[-1:], size - n, 0)])
+    missing = np.concatenate([missing, np.repeat(missing[-1:], size - n, 0)])
     with float64():
         # max_iter and tol as arrays: traced, so other values do not recompile.
         out, sweeps, remaining = _impute_batch(imputer, jnp.asarray(z, jnp.float64), jnp.asarray(missing), key,
                                                jnp.int32(max_iter), jnp.float64(tol))
-        return np.asarray(out), int(np.max(sweeps)), float(np.max(remaining))
+        return np.asarray(out)[:n], int(np.max(sweeps)), float(np.max(remaining))
 
 
 @eqx.filter_jit

@@ -23,6 +23,7 @@ variance (a single query's imputation has no within-draw variance).
 
 from __future__ import annotations
 
+import numbers
 import warnings
 from typing import Mapping
 
@@ -204,7 +205,8 @@ class Imputer(eqx.Module):
         :mod:`jaxbody.precision`): the measurements are highly correlated.
         """
         rows, _ = query_rows(known)
-        if draws is not None and not (isinstance(draws, int) and 2 <= draws <= MAX_DRAWS):
+        if draws is not None and not (isinstance(draws, numbers.Integral) and not isinstance(draws, bool)
+                                      and 2 <= draws <= MAX_DRAWS):
             raise ValueError(f"draws must be a whole number from 2 to {MAX_DRAWS} (Rubin's rules need 2), got {draws}")
         if draws is not None and draws * len(rows) > MAX_DRAWN_ROWS:
             raise ValueError(f"{draws} draws of {len(rows)} queries exceed {MAX_DRAWN_ROWS} rows: split the queries")
