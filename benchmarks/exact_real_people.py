@@ -66,16 +66,9 @@ def jax_tree_take(tree, rows):
     return jax.tree_util.tree_map(lambda a: np.asarray(a)[rows], tree)
 
 
-def _timed(fn, repeat):
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def main() -> None:
+    from reshape_speed import best_time  # the benchmarks' one timer (a script beside this one)
+
     from jaxbody.data.atomic import atomic_write_bytes
     from jaxbody.data.creases import CREASE_LIMIT, crease_scores
     from jaxbody.measurements.names import MEASUREMENT_NAMES
@@ -129,11 +122,9 @@ def main() -> None:
         crease_exact = crease_scores(np.asarray(out.vertices)[c], faces, reference)
         # Time: one person, and a batch of 256.
         one = people[:1]
-        exact_vertices(model, one, throw=False)
-        t_one = _timed(lambda: exact_vertices(model, one, throw=False), 10)
+        t_one = best_time(lambda: exact_vertices(model, one, throw=False), repeat=10)  # warm first, then best of
         batch = people[:256]
-        exact_vertices(model, batch, throw=False)
-        t_batch = _timed(lambda: exact_vertices(model, batch, throw=False), 2)
+        t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(
