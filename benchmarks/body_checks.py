@@ -3,15 +3,18 @@
     python benchmarks/body_checks.py [--per-group 20]
 
 For each sex, from the calibrated population (Anny's closest body to each real
-person, `jaxbody/measurements/real_people.npz`): the heaviest bodies, those
-whose weight slider goes furthest past Anny's end (extrapolated), the bodies
-whose local changes go furthest (sum of |change|), and a seeded random draw,
-beside the same number drawn from the synthetic distribution (config source
-`anny`). Each body is tested for parts sunk into other parts with the
-generalized winding number (`jaxbody.data.intersection`, every 8th vertex,
-2 mm outside it along its normal) and for creases (`jaxbody.data.creases`).
-Writes docs/body_checks.md and docs/heavy_bodies.png (the furthest
-extrapolated bodies of each sex, front and side, to look at).
+person, `jaxbody/measurements/real_people.npz`, moved by its correction toward
+its person: `jaxbody.training.correction`): the heaviest bodies, those whose
+weight slider goes furthest past Anny's end (extrapolated), the bodies whose
+local changes go furthest (sum of |change|), the most corrected ones, and a
+seeded random draw, beside the same random draw uncorrected and the same
+number drawn from the synthetic distribution (config source `anny`). Each
+body is tested for parts sunk into other parts with the generalized winding
+number (`jaxbody.data.intersection`, every 8th vertex, 2 mm outside it along
+its normal) and for creases (`jaxbody.data.creases`).
+Writes docs/body_checks.md, docs/heavy_bodies.png (the furthest
+extrapolated bodies of each sex, front and side, to look at) and
+docs/corrected_bodies.png (the most corrected bodies, before and after).
 """
 
 from __future__ import annotations
@@ -30,12 +33,14 @@ def main():
     from jaxbody.data.atomic import atomic_write_bytes
     from jaxbody.data.creases import CREASE_LIMIT, crease_scores
     from jaxbody.data.intersection import sunk_vertices
-    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize, synthesize_parameters
+    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize
     from jaxbody.evaluation.figures import png
     from jaxbody.evaluation.render import contact_sheet, render
     from jaxbody.measurements import load_definition
-    from jaxbody.measurements.real_people import real_parameters
+    from jaxbody.measurements.real_people import real_corrections, real_parameters
     from jaxbody.training.body_parts import PART_NAMES, anny_vertex_parts
+    from jaxbody.training.correction import correction_fields
+    from jaxbody.training.pipeline import real_population
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-group", type=int, default=10)
@@ -59,23 +64,37 @@ def main():
              "| sex | bodies | with a sunk vertex | sunk vertices per such body (median / max) | where (share of "
              "sunk vertices) | crease score (median / max) |", "|---|---|---|---|---|---|"]
     anny_f = anny_faces()
-    pictures = []
+    pictures, corrected_pictures, largest = [], [], {}
     t0 = time.perf_counter()
     for sex in ("female", "male"):
         pheno, local, fitted = real_parameters(sex)
         rng = np.random.default_rng(0)
+        amplitudes = real_corrections(sex)[0]
+        fields = correction_fields(sex, load_definition("anny"))
+        # Each body's largest vertex displacement by its correction (metres), chunked: (n, V, 3) at once is 250 MB.
+        moved = np.concatenate([np.linalg.norm(np.einsum("nk,kvd->nvd", amplitudes[i:i + 128], fields), axis=2).max(1)
+                                for i in range(0, len(amplitudes), 128)])
+        largest[sex] = (np.median(moved), np.percentile(moved, 95), moved.max())
         groups = {
             "heaviest": np.argsort(-fitted[:, 0])[:k],
+            "most corrected (largest displacement)": np.argsort(-moved)[:k],
             "weight slider furthest past Anny's end": np.argsort(-pheno[:, 3])[:k],
             "furthest local changes": np.argsort(-np.abs(local).sum(1))[:k],
             "random": rng.choice(len(pheno), k, replace=False),
         }
-        sets = {f"calibrated, {g}": synthesize_parameters(sex, pheno[r], local[r], progress=False).vertices
+        sets = {f"calibrated and corrected, {g}": real_population(sex, rows=np.sort(r), progress=False).vertices
                 for g, r in groups.items()}
+        sets["calibrated, uncorrected (Anny's closest bodies), random"] = real_population(
+            sex, rows=np.sort(groups["random"]), progress=False, corrected=False).vertices
+        worst = np.argsort(-moved)[:3]
+        before = real_population(sex, rows=worst, progress=False, corrected=False).vertices
+        after = real_population(sex, rows=worst, progress=False).vertices
+        corrected_pictures.append(contact_sheet([render(v, anny_f, height_px=360, azimuth_deg=a)
+                                                 for pair in zip(before, after) for v in pair for a in (0, 90)]))
         sets["synthetic distribution, random"] = synthesize(sex, k, seed=77, progress=False).vertices
         sets["Anny's own average body (all sliders 0.5, no local change)"] = mean_body(sex)[None]
         reference = mean_body(sex)
-        furthest = sets["calibrated, weight slider furthest past Anny's end"][:4]
+        furthest = sets["calibrated and corrected, weight slider furthest past Anny's end"][:4]
         pictures.append(contact_sheet([render(v, anny_f, height_px=360, azimuth_deg=a) for v in furthest
                                        for a in (0, 90)]))
         for label, bodies in sets.items():
@@ -103,7 +122,15 @@ def main():
               "skin more), which the limit does not touch.",
               "",
               "`heavy_bodies.png`: the four calibrated women, then the four men, whose weight slider goes furthest "
-              "past Anny's end, front and side.", ""]
+              "past Anny's end, front and side.", "",
+              "The correction (`jaxbody.training.correction`: a smooth displacement in the span of each "
+              "measurement's local fields, solved until the body measures its real person) moves a body's vertices "
+              "by at most (median / 95th percentile / largest over the population): "
+              + "; ".join(f"{sex} {1000 * a:.0f} / {1000 * b:.0f} / {1000 * c:.0f} mm"
+                          for sex, (a, b, c) in largest.items())
+              + ". Compare the corrected rows with the uncorrected random row (the same people) and with the "
+              "synthetic distribution's. `corrected_bodies.png`: the three most corrected women, then men, each "
+              "before (Anny's closest body) and after the correction, front and side.", ""]
     for sex in ("female", "male"):
         pheno = real_parameters(sex)[0]
         lines.append(f"- {sex}: weight slider above Anny's end (1) for {(pheno[:, 3] > 1).mean():.1%} of the "
@@ -112,6 +139,9 @@ def main():
     sheet = np.concatenate([np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255)
                             for p in pictures])  # women above, men below
     atomic_write_bytes(ROOT / "docs" / "heavy_bodies.png", png(sheet))
+    width = max(p.shape[1] for p in corrected_pictures)
+    atomic_write_bytes(ROOT / "docs" / "corrected_bodies.png", png(np.concatenate(
+        [np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255) for p in corrected_pictures])))
     (ROOT / "docs" / "body_checks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

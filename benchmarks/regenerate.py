@@ -89,7 +89,8 @@ STEPS = (
     Step("population", "python tools/derive_real_people.py", (REAL,), TABLES + (DEFINITION,)),
     Step("model", "python tools/derive_compact_models.py --retrain", MODEL[:2], TRAINING),
     Step("real_people", "python benchmarks/real_people.py", ("docs/real_people.md",), TABLES + (PAPER,) + TRAINING),
-    Step("body_checks", "python benchmarks/body_checks.py", ("docs/body_checks.md", "docs/heavy_bodies.png"),
+    Step("body_checks", "python benchmarks/body_checks.py", ("docs/body_checks.md", "docs/heavy_bodies.png",
+                                                              "docs/corrected_bodies.png"),
          (REAL, DEFINITION, PARTS)),
     Step("results", "python benchmarks/evaluate.py",
          ("docs/results.md", "docs/results/table2.csv", "docs/results/locality.csv")

@@ -269,6 +269,63 @@ def test_coordinates_too_large_for_float64_are_refused():
         centred(v[:, :2])
 
 
+@pytest.mark.parametrize("suffix", ["stl", "ply", "glb"])
+def test_a_file_of_float32_coordinates_far_out_is_refused_and_near_is_read(tmp_path, suffix):
+    import trimesh
+
+    from jaxbody.data.mesh_io import load_mesh, read_points
+
+    sphere = trimesh.creation.icosphere(2)
+    far, near = tmp_path / f"far.{suffix}", tmp_path / f"near.{suffix}"
+    # trimesh's exporters write float32 coordinates in all three: 1e5 m out they are 7.8 mm apart.
+    far.write_bytes(trimesh.Trimesh(sphere.vertices + 1e5, sphere.faces, process=False).export(file_type=suffix))
+    near.write_bytes(trimesh.Trimesh(sphere.vertices + 100, sphere.faces, process=False).export(file_type=suffix))
+    for read in (load_mesh, read_points):
+        with pytest.raises(ValueError, match=r"single precision \(float32\), which 1e\+05 m from the origin are "
+                                             r"7\.8 mm apart"):
+            read(far)
+    assert np.abs(np.asarray(read_points(near)) - 100).max() < 1.5
+
+
+def test_a_body_far_out_is_written_in_double_precision_or_refused_before_a_file_appears(tmp_path):
+    import trimesh
+
+    from jaxbody.data.mesh_io import load_mesh, save_mesh
+
+    sphere = trimesh.creation.icosphere(2)
+    v = sphere.vertices + np.array([1e5, -1e5, 3.0])
+    for suffix in ("ply", "obj", "off"):
+        got, f = load_mesh(save_mesh(tmp_path / f"far.{suffix}", v, sphere.faces))
+        assert np.abs(got - v).max() < 1e-6 and (f == sphere.faces).all(), suffix
+    assert b"property double x" in (tmp_path / "far.ply").read_bytes()[:300]
+    assert b"property float x" in save_mesh(tmp_path / "near.ply", sphere.vertices, sphere.faces).read_bytes()[:300]
+    for suffix, article in (("stl", "an STL"), ("glb", "a GLB")):
+        with pytest.raises(ValueError, match=f"{article} file stores float32 coordinates, 7.8 mm apart"):
+            save_mesh(tmp_path / f"far.{suffix}", v, sphere.faces)
+        assert not (tmp_path / f"far.{suffix}").exists()
+
+
+def test_a_batch_value_out_of_range_or_nan_names_its_row(mini_model):
+    from jaxbody.online.prepare import prepare
+
+    model = mini_model
+    with pytest.raises(ValueError, match=r"^request 2: chest = 300 mm is outside the plausible range"):
+        prepare(model, {"neck": [330, 330, 330], "chest": [900, 900, 300]})
+    with pytest.raises(ValueError, match=r"^request 1: neck = nan: a value the request gives must be a number"):
+        prepare(model, {"neck": [330, float("nan")], "chest": [900, 900]})
+    with pytest.raises(ValueError, match=r"^chest = 300 mm is outside"):  # one person: no row to name
+        prepare(model, {"chest": 300})
+
+
+def test_a_scan_too_large_for_a_body_says_it_may_hold_a_floor():
+    from jaxbody.inverse.scan import ScanError, check_scan
+
+    floor = np.random.default_rng(0).uniform([-2, -2, 0], [2, 2, 0.01], size=(5000, 3))
+    body = np.random.default_rng(1).normal([0, 0, 0.9], [0.15, 0.1, 0.4], size=(5000, 3))
+    with pytest.raises(ScanError, match="4.0 m across, too large for a body alone: if it holds a floor, a wall"):
+        check_scan(np.concatenate([floor, body]))
+
+
 # --- 6. a scan that holds more than the body ---------------------------------------------------------------------
 
 

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from jaxbody.measurements import MEASUREMENT_NAMES
-from jaxbody.measurements.real_people import MARGIN_STD, real_parameters, real_statistics, statistics_of
+from jaxbody.measurements.real_people import (
+    MARGIN_STD,
+    real_corrections,
+    real_parameters,
+    real_statistics,
+    statistics_of,
+)
 from jaxbody.measurements.units import check_plausible
 from jaxbody.model.imputer import Imputer
 from jaxbody.training.pipeline import imputer_for
@@ -123,10 +129,11 @@ def test_the_heaviest_calibrated_bodies_are_heavy_and_smooth():
 
     pheno, _, fitted = real_parameters("female")
     rows = np.argsort(-pheno[:, 3])[:3]  # the furthest extrapolated weight sliders
-    ds = real_population("female", rows=rows, progress=False)
-    assert (crease_scores(ds.vertices, anny_faces(), mean_body("female")) <= CREASE_LIMIT).all()
-    got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
-    np.testing.assert_allclose(got, fitted[rows], atol=0.5)
+    for corrected in (False, True):  # Anny's closest bodies, and the same corrected toward their people
+        ds = real_population("female", rows=rows, progress=False, corrected=corrected)
+        assert (crease_scores(ds.vertices, anny_faces(), mean_body("female")) <= CREASE_LIMIT).all()
+        got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
+        np.testing.assert_allclose(got, (real_corrections("female")[1] if corrected else fitted)[rows], atol=0.5)
 
 
 @pytest.mark.slow
@@ -153,7 +160,7 @@ def test_calibrated_bodies_measure_what_was_shipped():
     from jaxbody.measurements import load_definition, measure_batch
     from jaxbody.training.pipeline import real_population
 
-    ds = real_population("male", rows=[0, 5, 17], progress=False)
+    ds = real_population("male", rows=[0, 5, 17], progress=False, corrected=False)
     assert list(ds.ids) == ["real-male-00000", "real-male-00005", "real-male-00017"]
     got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
     np.testing.assert_allclose(got, real_parameters("male")[2][[0, 5, 17]], atol=0.5)

@@ -8,8 +8,10 @@ women; ``male_measurements.csv``, 1217 men; MIT, (c) 2019 Yanhong Zeng) from
 ``jaxbody/measurements/real_people.npz``: per sex the statistics of
 :mod:`jaxbody.measurements.real_people` and, row for row, the Anny parameters
 fitted by :func:`jaxbody.data.calibration.calibrate` with the shipped Anny
-definition (run ``tools/derive_anny_definition.py`` first) and what each
-fitted body measures. About 4 minutes on 2 cores.
+definition (run ``tools/derive_anny_definition.py`` first), what each
+fitted body measures, and each body's smooth correction toward its person's
+values (:mod:`jaxbody.training.correction`) with what the corrected body
+measures. About 10 minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -37,8 +39,15 @@ def read_table(path: Path) -> np.ndarray:
 def main():
     from jaxbody.data.calibration import calibrate
     from jaxbody.data.container import write_container
+    from jaxbody.data.synth import synthesize_parameters
     from jaxbody.measurements import load_definition, measure_batch
     from jaxbody.measurements import real_people as rp
+    from jaxbody.training.correction import (
+        CORRECTION_TOLERANCE,
+        apply_corrections,
+        correction_fields,
+        solve_corrections,
+    )
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
@@ -58,6 +67,17 @@ def main():
               f"largest crease score of those {pop.crease.max():.1f}")
         arrays.update({f"{sex}.phenotype": pop.phenotype.astype(np.float32), f"{sex}.local": pop.local.astype(
             np.float32), f"{sex}.fitted": pop.fitted.astype(np.float32)})
+        # The stored (float32) parameters, so the corrections are solved on the very bodies a user rebuilds.
+        bodies = synthesize_parameters(sex, pop.phenotype.astype(np.float32), pop.local.astype(np.float32),
+                                       progress=False).vertices
+        fields = correction_fields(sex, definition)
+        amplitudes, residual = solve_corrections(definition, bodies, fields, table)
+        corrected = measure_batch(definition, apply_corrections(bodies, fields, amplitudes))
+        print(sex, f"corrected: {np.mean(residual <= CORRECTION_TOLERANCE):.1%} within tolerance, largest residual "
+              f"{residual.max():.3f} (1 mm / 0.1 kg units)")
+        arrays.update({f"{sex}.correction": amplitudes.astype(np.float32),
+                       f"{sex}.corrected": np.asarray(corrected, np.float32)})
+        header[f"{sex}_corrected_within_tolerance"] = float(np.mean(residual <= CORRECTION_TOLERANCE))
         header[f"{sex}_misfit_by_round"] = [float(h) for h in pop.history]
         header[f"{sex}_largest_crease_score"] = float(pop.crease.max())
     write_container(args.out, rp.FORMAT, rp.FORMAT_VERSION, header, arrays, compress=True)

@@ -22,6 +22,40 @@ __all__ = ["load_mesh", "read_obj", "read_points", "read_scan", "save_mesh", "me
 MESH_FORMATS = ("obj", "ply", "glb", "stl", "off")
 MAX_FILE_BYTES = 2 * 2**30  # a mesh or scan file jaxbody reads (a 10-million-point binary PLY is 120 MB)
 MAX_SCAN_POINTS = 10_000_000  # points in a scan: 240 MB as float64
+# The coarsest coordinate spacing a file may have (metres): float32 numbers are 0.1 mm apart about 1 km from the
+# origin, 8 mm apart 1e5 m out (scanner and georeferenced frames), and what is lost there is lost in the file.
+PRECISION = 1e-4
+_SINGLE = ("stl", "glb")  # formats that store float32 coordinates whatever the body (a PLY says so in its header)
+
+
+def _stores_single(path: Path) -> bool:
+    """Whether a mesh or scan file stores its coordinates as float32."""
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix in _SINGLE:
+        return True
+    if suffix != "ply":
+        return False  # text formats (OBJ, OFF, XYZ) carry the digits written
+    with open(path, "rb") as fh:
+        head = fh.read(4096).split(b"end_header")[0].decode("ascii", "replace").split()
+    for i, word in enumerate(head[:-2]):
+        if word == "property" and head[i + 2] == "x":
+            return head[i + 1] in ("float", "float32")
+    return False
+
+
+def _spacing(vertices: np.ndarray) -> float:
+    """Metres between neighbouring float32 numbers at the coordinates' largest magnitude."""
+    largest = float(np.max(np.abs(vertices))) if len(vertices) else 0.0
+    return float(np.spacing(np.float32(min(largest, 3e38))))
+
+
+def _check_precision(path: Path, vertices: np.ndarray) -> None:
+    """Refuse a file whose float32 coordinates are too coarse to measure a body in."""
+    if len(vertices) and _stores_single(path) and _spacing(vertices) > PRECISION:
+        far = float(np.max(np.abs(vertices)))
+        raise ValueError(f"{path} stores its coordinates in single precision (float32), which {far:.3g} m from the "
+                         f"origin are {1000 * _spacing(vertices):.1f} mm apart: too coarse to measure. Export it in "
+                         "double precision (a PLY of doubles, or OBJ) or with the body moved near the origin")
 
 
 def read_obj(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -112,6 +146,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         rank = np.empty_like(order)
         rank[order] = np.arange(len(order))
         vertices, faces = vertices[order], rank[np.asarray(inverse).reshape(-1)][faces]
+    _check_precision(path, vertices)
     return vertices, faces.astype(np.int32)
 
 
@@ -142,6 +177,7 @@ def read_points(path: str | Path) -> np.ndarray:
     if len(points) > MAX_SCAN_POINTS:
         raise ValueError(f"{path} has {len(points)} points, more than {MAX_SCAN_POINTS}: downsample it first "
                          "(for example a voxel grid of 5 mm)")
+    _check_precision(path, points)
     return points
 
 
@@ -182,9 +218,29 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
 
     if file_type not in MESH_FORMATS:
         raise ValueError(f"cannot write a {file_type!r} mesh: use one of {', '.join(MESH_FORMATS)}")
-    mesh = trimesh.Trimesh(np.asarray(vertices, dtype=np.float64), np.asarray(faces), process=False)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if len(vertices) and _spacing(vertices) > PRECISION:  # float32 would lose millimetres this far out
+        if file_type == "ply":
+            return _ply_doubles(vertices, np.asarray(faces))
+        if file_type in _SINGLE:
+            article = "an" if file_type == "stl" else "a"
+            raise ValueError(f"{article} {file_type.upper()} file stores float32 coordinates, "
+                             f"{1000 * _spacing(vertices):.1f} mm apart {np.max(np.abs(vertices)):.3g} m from the "
+                             "origin: write a .obj or .ply (double precision) instead, or move the body near the "
+                             "origin")
+    mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()
+
+
+def _ply_doubles(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+    """A binary PLY with float64 coordinates (trimesh's exporter writes float32)."""
+    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {len(vertices)}\nproperty double x\n"
+            f"property double y\nproperty double z\nelement face {len(faces)}\n"
+            "property list uchar int vertex_indices\nend_header\n")
+    rows = np.zeros(len(faces), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    rows["n"], rows["i"] = 3, faces
+    return head.encode() + np.asarray(vertices, "<f8").tobytes() + rows.tobytes()
 
 
 def save_mesh(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> Path:

@@ -41,7 +41,8 @@ def check_scan(points: np.ndarray) -> None:
                 raise ScanError(f"the scan is {extent:.0f} units across: it looks like it is in {unit}. jaxbody "
                                 f"scans are in metres: scale it by 1/{factor:.0f} (CLI: --scan-units "
                                 f"{'mm' if factor == 1000 else 'cm'})")
-        raise ScanError(f"the scan is {extent:.1f} m across, too large for a body; check its units")
+        raise ScanError(f"the scan is {extent:.1f} m across, too large for a body alone: if it holds a floor, a wall "
+                        "or other objects, crop them away first; else check its units (metres)")
     if extent < 0.3:
         raise ScanError(f"the scan is only {extent:.2f} m across: too small for a body (wrong units?)")
 

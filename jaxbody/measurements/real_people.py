@@ -6,8 +6,10 @@ points, which jaxbody's Anny definition carries over
 (``tools/derive_anny_definition.py``). The raw tables are never shipped; what
 is derived from them is (``tools/derive_real_people.py`` writes
 ``real_people.npz``): per sex the count, mean, std, correlation matrix and
-per-measurement extremes of the 19 measurements (mm, kg), and the Anny
-parameters fitted to each person (:mod:`jaxbody.data.calibration`).
+per-measurement extremes of the 19 measurements (mm, kg), the Anny
+parameters fitted to each person (:mod:`jaxbody.data.calibration`) and the
+smooth correction that makes each fitted body measure its person
+(:mod:`jaxbody.training.correction`).
 
 The plausible range of a measurement is the real extremes widened by
 MARGIN_STD real standard deviations on each side: every person of the tables
@@ -26,11 +28,11 @@ import numpy as np
 
 from jaxbody.data.container import read_container
 
-__all__ = ["RealStatistics", "real_statistics", "real_parameters", "statistics_of", "shipped_path", "FORMAT",
-           "FORMAT_VERSION", "MARGIN_STD", "ATTRIBUTION"]
+__all__ = ["RealStatistics", "real_statistics", "real_parameters", "real_corrections", "statistics_of",
+           "shipped_path", "FORMAT", "FORMAT_VERSION", "MARGIN_STD", "ATTRIBUTION"]
 
 FORMAT = "jaxbody.RealPeople"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: each body's correction (the amplitudes of jaxbody.training.correction)
 MARGIN_STD = 3.0
 ATTRIBUTION = ("derived from the CAESAR-based measurement tables of the SPRING release of Zeng, Fu and Chao, "
                "3D Human Body Reshaping with Anthropometric Modeling (ICIMCS 2017); MIT, (c) 2019 Yanhong Zeng")
@@ -101,3 +103,17 @@ def real_parameters(sex: str, path: str | Path | None = None) -> tuple[np.ndarra
         raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
     _, a = _read(path)
     return a[f"{sex}.phenotype"], a[f"{sex}.local"], a[f"{sex}.fitted"]
+
+
+def real_corrections(sex: str, path: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each fitted body's correction toward its real person: ``(amplitudes (n, K), measured (n, 19))``.
+
+    The amplitudes of :func:`jaxbody.training.correction.correction_fields` (in
+    FIELD_UNITS, row i for the table's row i) and what the corrected body
+    measures (its person's values within 1 mm and 0.1 kg, where the
+    correction reached them).
+    """
+    if sex not in ("female", "male"):
+        raise ValueError(f"sex must be 'female' or 'male', got {sex!r}")
+    _, a = _read(path)
+    return a[f"{sex}.correction"], a[f"{sex}.corrected"]

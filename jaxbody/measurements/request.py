@@ -120,9 +120,11 @@ def request_rows(measurements) -> tuple[np.ndarray, bool]:
         if name in columns:  # two spellings of one name: which value was meant cannot be told
             raise ValueError(f"{name} is given twice (as {spelt[name]!r} and {k!r}): give each measurement once")
         columns[name], spelt[name] = _column(k, v), k
-        if np.isnan(columns[name][0]).any():  # NaN marks an unknown in an (m, 19) array, never in a request
-            raise ValueError(f"{k} = nan: a value the request gives must be a number; leave {name} out to have it "
-                             "imputed")
+        nan = np.isnan(columns[name][0])
+        if nan.any():  # NaN marks an unknown in an (m, 19) array, never in a request
+            where = f"request {int(np.argmax(nan))}: " if columns[name][1] else ""
+            raise ValueError(f"{where}{k} = nan: a value the request gives must be a number; leave {name} out to "
+                             "have it imputed")
     lengths = sorted({len(a) for a, _ in columns.values()})
     if len(lengths) > 1:
         raise ValueError(f"batched measurements must have equal lengths, got {lengths}")
@@ -151,8 +153,8 @@ def query_rows(known) -> tuple[np.ndarray, bool]:
         try:
             rows = np.asarray(known, np.float64)
         except OverflowError:  # a Python int beyond float64 (10**400) in an object array or nested list
-            raise ValueError("the queries hold a number too large for a float: give values in mm, or kg for "
-                             "weight") from None
+            raise ValueError("the queries hold a number that is not a finite number (too large for a float): "
+                             "give values in mm, or kg for weight") from None
         except (TypeError, ValueError):
             raise TypeError(f"known must be a dict {{name: value}} or an (m, 19) array of numbers, got "
                             f"{type(known).__name__}") from None

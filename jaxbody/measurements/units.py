@@ -72,12 +72,14 @@ def check_plausible(values: dict, low, high, *, what: str = "the model's plausib
         bad = ~np.isfinite(vals) | (vals <= 0) | (vals < lo) | (vals > hi)
         if not bad.any():
             continue
-        v = float(vals[np.argmax(bad)])
+        row = int(np.argmax(bad))
+        v = float(vals[row])
+        where = f"request {row}: " if np.ndim(values[spelt]) else ""  # a batch's message names its row
         if not np.isfinite(v):
-            raise ValueError(f"{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
+            raise ValueError(f"{where}{name} = {v} is not a number: give a finite value (mm, or kg for weight)")
         unit = unit_of(name)
         if v <= 0:
-            raise ValueError(f"{name} = {v:g} {unit}: a body's measurements are positive")
+            raise ValueError(f"{where}{name} = {v:g} {unit}: a body's measurements are positive")
         hint = ""
         for factor, unit_name in ((10, "cm"), (1000, "m"), (25.4, "inches"), (0.1, "tenths of a mm")):
             if name != "weight" and lo <= v * factor <= hi:
@@ -86,6 +88,6 @@ def check_plausible(values: dict, low, high, *, what: str = "the model's plausib
         if name == "weight" and lo <= v * 0.45359237 <= hi:
             hint = f" (is it in lb? {v} lb is {v * 0.45359237:.1f} kg)"
         raise ValueError(
-            f"{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
+            f"{where}{name} = {v:g} {unit} is outside the plausible range {lo:.0f} to {hi:.0f} {unit} "
             f"({what}){hint}"
         )

@@ -61,8 +61,9 @@ def prepare(model: BodyModel, measurements, *, impute: bool = True, draws: int |
     rows, batch = request_rows(measurements)
     given = ~np.isnan(rows)
     low, high, what = model.plausible_range
-    check_plausible({k: rows[given[:, i], i] for i, k in enumerate(MEASUREMENT_NAMES) if given[:, i].any()},
-                    low, high, what=what)
+    # A request gives a column for every row or for none (request_rows): a batch's messages name their row.
+    check_plausible({k: rows[:, i] if batch else rows[0, i] for i, k in enumerate(MEASUREMENT_NAMES)
+                     if given[:, i].any()}, low, high, what=what)
     warnings = check_request(model.imputer, rows)
     if not given.any():
         warnings.append(NOTHING_GIVEN)

@@ -41,8 +41,10 @@ _HEIGHT = MEASUREMENT_NAMES.index("height")
 
 
 def local_fields(template: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"],
-                 definition: MeasurementDefinition) -> np.ndarray:
+                 definition: MeasurementDefinition, *, reach: float = REACH) -> np.ndarray:
     """(19, V, 3) float32 metres: field i moves measurement i by one FIELD_UNITS on the template.
+
+    ``reach`` (metres) is the diffusion's length: how far from its path a field spreads.
 
     Raises:
         ValueError: a measurement the template's own geometry cannot move (a zero gradient).
@@ -54,7 +56,7 @@ def local_fields(template: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3
     # Edges weighted by 1 / length^2, so the diffusion's length is metres whatever the triangles' sizes (Anny's
     # legs have long thin ones: hop counts would reach three times as far there as on the face).
     inverse_square = 1.0 / np.maximum(np.sum((v[e[:, 0]] - v[e[:, 1]]) ** 2, axis=1), 1e-12)
-    system = (sp.identity(n) + REACH**2 * laplacian(np.asarray(faces), n, inverse_square)).tocsc()
+    system = (sp.identity(n) + reach**2 * laplacian(np.asarray(faces), n, inverse_square)).tocsc()
     lu = splu(system)
     flat = grads.transpose(1, 0, 2).reshape(n, -1)  # (V, 19 * 3): every field's coordinates as columns
     smooth = lu.solve(lu.solve(flat)).reshape(n, len(grads), 3).transpose(1, 0, 2)

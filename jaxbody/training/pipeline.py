@@ -187,14 +187,20 @@ def _resolve(cfg, key):
     return Path(cfg["data"][key]).expanduser()
 
 
-def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None, progress: bool = True):
-    """The calibrated population: Anny's closest body to each real person (:mod:`jaxbody.data.calibration`).
+def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None, progress: bool = True,
+                    corrected: bool = True):
+    """The calibrated population: Anny's closest body to each real person (:mod:`jaxbody.data.calibration`),
+    each moved by its smooth correction until it measures its person (:mod:`jaxbody.training.correction`;
+    ``corrected=False``: Anny's closest bodies as they are).
 
     All the shipped people of that sex, or ``rows`` of them, or a seeded
     random n of them.
     """
+    import dataclasses
+
     from jaxbody.data.synth import synthesize_parameters
-    from jaxbody.measurements.real_people import real_parameters
+    from jaxbody.measurements.real_people import real_corrections, real_parameters
+    from jaxbody.training.correction import apply_corrections, correction_fields
 
     pheno, local, _ = real_parameters(sex)
     if rows is None:
@@ -202,9 +208,13 @@ def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None,
         if n is not None and int(n) < len(rows):
             rows = np.sort(np.random.default_rng(seed).choice(len(rows), int(n), replace=False))
     rows = np.asarray(rows)
-    return synthesize_parameters(sex, pheno[rows], local[rows], ids=[f"real-{sex}-{i:05d}" for i in rows],
-                                 provenance=dict(calibrated_to="real people (jaxbody.measurements.real_people)",
-                                                 rows=rows.tolist()), progress=progress)
+    ds = synthesize_parameters(sex, pheno[rows], local[rows], ids=[f"real-{sex}-{i:05d}" for i in rows],
+                               provenance=dict(calibrated_to="real people (jaxbody.measurements.real_people)",
+                                               rows=rows.tolist(), corrected=bool(corrected)), progress=progress)
+    if not corrected:
+        return ds
+    fields = correction_fields(sex, load_definition("anny"))
+    return dataclasses.replace(ds, vertices=apply_corrections(ds.vertices, fields, real_corrections(sex)[0][rows]))
 
 
 def config_dataset(cfg: dict, sex: str, *, n_override: int | None = None, progress: bool = True):
