@@ -18,18 +18,23 @@ from __future__ import annotations
 import csv
 import glob
 import json
+import logging
+import re
 import sys
 import time
 from pathlib import Path
 
 from jaxbody.data.atomic import atomic_write_bytes
 from jaxbody.measurements.names import MEASUREMENT_NAMES
+from jaxbody.measurements.table import PeopleTable, read_people_table
 
-__all__ = ["scan_inputs", "table_rows", "run_scans", "run_table", "summary_line", "from_command_line", "table_command",
-           "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK"]
+__all__ = ["scan_inputs", "table_rows", "check_table", "run_scans", "run_table", "summary_line", "from_command_line",
+           "table_command", "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK", "MAX_LISTED", "PEOPLE_TABLE"]
 
 SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".xyz")
 ROWS_PER_TASK = 256  # people a task reshapes: Ray's per-task cost stays small beside theirs
+MAX_LISTED = 10  # bad rows a refused table's message lists
+PEOPLE_TABLE = "people.csv"  # a table batch's combined output: every row's measurements, warnings and mesh
 _MODELS: dict = {}  # per worker process: model path -> model, loaded once
 
 
@@ -54,41 +59,51 @@ def scan_inputs(spec: str) -> list[Path]:
     return found
 
 
-def table_rows(path: str | Path) -> list[tuple[str, dict]]:
-    """(id, {name: value}) of each row of a CSV (or Parquet) table of people in mm and kg; empty cells unknown."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no table at {path}")
-    if path.suffix.lower() == ".parquet":
+def table_rows(path: str | Path, *, units: tuple[str, ...] = ()) -> list[tuple[str, dict]]:
+    """(id, {name: value in mm and kg}) of each row of a CSV or Parquet table of people; empty cells unknown.
+
+    Columns as :func:`jaxbody.measurements.table.read_people_table` reads them (units in the names, aliases)."""
+    table = read_people_table(path, units=units)
+    return [(ident, {k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v})
+            for ident, row in zip(table.ids, table.rows)]
+
+
+def check_table(table: PeopleTable, models: dict) -> dict[int, str]:
+    """Each row a model would refuse, checked before any worker starts: {row index: why}.
+
+    models: {sex: BodyModel} for every sex the rows need.
+    """
+    from jaxbody.measurements.plausibility import check_geometry
+    from jaxbody.measurements.units import check_plausible
+
+    bad = {}
+    for i, row in enumerate(table.rows):
+        model = models[table.sexes[i] if table.sexes else next(iter(models))]
+        low, high, what = model.plausible_range
         try:
-            import pyarrow.parquet as pq
-        except ImportError as e:
-            raise ImportError("reading Parquet needs pyarrow (pip install pyarrow); or save the table as CSV") from e
-        records = pq.read_table(path).to_pylist()
-    else:
-        with open(path, newline="", errors="replace") as fh:
-            records = list(csv.DictReader(fh))
-    if not records:
-        raise ValueError(f"{path} has no rows")
-    unknown = sorted(set(records[0]) - set(MEASUREMENT_NAMES) - {"id"})
-    if unknown:
-        raise ValueError(f"{path}: unknown columns {unknown}; columns are 'id' and measurement names "
-                         f"({', '.join(MEASUREMENT_NAMES)}), in mm and kg")
-    rows = []
-    for i, rec in enumerate(records):
-        ident = str(rec.get("id") or f"row-{i + 1:06d}")
-        if not ident.replace("-", "").replace("_", "").replace(".", "").isalnum():
-            raise ValueError(f"{path}: row {i + 1}'s id {ident!r} cannot name a file (letters, digits, - _ .)")
-        values = {}
-        for k, v in rec.items():
-            if k == "id" or v is None or str(v).strip() == "":
-                continue
-            try:
-                values[k] = float(v)
-            except ValueError:
-                raise ValueError(f"{path}: row {i + 1}, {k} = {v!r} is not a number (mm, kg)") from None
-        rows.append((ident, values))
-    return rows
+            check_plausible({k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v}, low, high, what=what)
+            check_geometry(row[None])
+        except ValueError as e:
+            bad[i] = str(e)
+    return bad
+
+
+def refused_rows_message(table: PeopleTable, bad: dict[int, str], source: str) -> str:
+    """One message naming the refused rows (the first MAX_LISTED) and, where most look like another unit, which."""
+    hints = {}
+    for why in bad.values():
+        if m := re.search(r"\(is it in ([a-z ]+)\?", why):
+            hints[m.group(1)] = hints.get(m.group(1), 0) + 1
+    hint = ""
+    if hints:
+        unit, count = max(hints.items(), key=lambda t: t[1])
+        if count >= max(2, len(bad) // 2):
+            short = {"inches": "in"}.get(unit, unit)
+            hint = (f". Most of them look like {unit}: name the unit in the columns (height_{short}, "
+                    f"'chest ({short})') or give --units {short}")
+    listed = "; ".join(f"row {i + 1} ({table.ids[i]}): {why}" for i, why in list(bad.items())[:MAX_LISTED])
+    return (f"{source}: {len(bad)} of {len(table.ids)} rows refused: {listed}"
+            + ("; ..." if len(bad) > MAX_LISTED else "") + hint)
 
 
 def _model(path: str, sex: str):
@@ -149,19 +164,25 @@ def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, meth
     return results
 
 
-def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, address, workers, progress) -> dict:
-    """Submit ``jobs`` ((function, args) pairs) to Ray, collect results as they finish, write the summary."""
+def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, address, workers, progress,
+         refused: list | None = None) -> dict:
+    """Submit ``jobs`` ((function, args) pairs) to Ray, collect results as they finish, write the summary.
+
+    refused: inputs turned away before Ray started ({"input", "error"}), reported among the failures."""
+    refused = list(refused or ())
     import ray
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    # Ray's start-up INFO lines would bury the summary: warnings and errors only (log_to_driver: workers' output
+    # stays in Ray's session logs).
     ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-             log_to_driver=False, ignore_reinit_error=True)
+             log_to_driver=False, ignore_reinit_error=True, logging_level=logging.WARNING)
     try:
         remote = {fn: ray.remote(num_cpus=1)(fn) for fn in {fn for fn, _ in jobs}}
         refs = [remote[fn].remote(*args) for fn, args in jobs]
         results = []
-        with tqdm(total=total - skipped, disable=not progress, unit="item", desc=command) as bar:
+        with tqdm(total=total - skipped - len(refused), disable=not progress, unit="item", desc=command) as bar:
             while refs:
                 done, refs = ray.wait(refs, num_returns=1)
                 try:
@@ -175,12 +196,14 @@ def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, addr
     finally:
         ray.shutdown()
     seconds = time.perf_counter() - t0
-    failed = [r for r in results if "error" in r]
+    failed = refused + [r for r in results if "error" in r]
     item = [r["seconds"] for r in results if "seconds" in r]
-    summary = {"command": command, "total": total, "skipped": skipped, "succeeded": len(results) - len(failed),
+    summary = {"command": command, "total": total, "skipped": skipped,
+               "succeeded": len(results) + len(refused) - len(failed),
                "failed": failed, "seconds": round(seconds, 2), "cpus": cluster,
                "median_item_seconds": round(float(sorted(item)[len(item) // 2]), 2) if item else None,
-               "per_hour": round(3600 * (len(results) - len(failed)) / seconds, 1) if seconds > 0 else None}
+               "per_hour": round(3600 * (len(results) + len(refused) - len(failed)) / seconds, 1) if seconds > 0
+               else None}
     _write_json(out_dir / "summary.json", summary)
     return summary
 
@@ -197,25 +220,76 @@ def run_scans(spec: str, out_dir: str | Path, model_path: str | Path, *, sex: st
     return _run("fit-scan", jobs, len(scans), len(scans) - len(todo), out, address, workers, progress)
 
 
-def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path, *, kind: str, sex: str,
-              method: str = "local_all", exact: bool = True, address: str | None = None,
-              workers: int | None = None, progress: bool = True) -> dict:
+def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | None, *, kind: str, sex: str,
+              method: str = "local_all", exact: bool = True, units: tuple[str, ...] = (),
+              address: str | None = None, workers: int | None = None, progress: bool = True) -> dict:
     """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary.
 
+    The table is read (:func:`jaxbody.measurements.table.read_people_table`: units in the column names or
+    ``units``, aliases, a ``sex`` column) and every row checked against its model before Ray starts. A row's sex
+    is its ``sex`` cell, else ``sex``; ``model_path`` is the model of one sex (None: each sex's default model).
     exact: reshaped bodies measure the row's given values (the default, as ``jaxbody reshape``); False for the
-    paper's mode."""
+    paper's mode. Besides one JSON (and OBJ) per row, writes PEOPLE_TABLE: every row's measurements, warnings,
+    mesh file and error.
+    """
+    from jaxbody.model.file import load_model
+    from jaxbody.model.file import model_path as default_path
+
     if kind not in ("reshape", "impute"):
         raise ValueError(f"kind must be 'reshape' or 'impute', got {kind!r}")
-    rows, out = table_rows(table), Path(out_dir)
-    idents = [i for i, _ in rows]
-    if len(set(idents)) != len(idents):
-        raise ValueError(f"{table}: ids repeat: their outputs would overwrite each other")
+    people, out = read_people_table(table, units=units), Path(out_dir)
+    sexes = people.sexes or (sex,) * len(people.ids)
+    paths = {}
+    for s in sorted(set(sexes)):
+        paths[s] = str(model_path) if model_path is not None else str(default_path(s))
+    models = {s: load_model(p, sex=s) for s, p in paths.items()}
+    for s, m in models.items():
+        if m.sex != s:
+            raise ValueError(f"{table}: rows of sex {s} need a {s} model; {paths[s]} is {m.sex}'s (leave --model "
+                             "out to use each sex's default model)")
+    # Every row checked before Ray starts: a table in the wrong unit is told so at once, not row by row from the
+    # workers; the good rows of a table with a few bad ones still run.
+    bad = check_table(people, models)
+    if bad:
+        message = refused_rows_message(people, bad, str(table))
+        if len(bad) == len(people.ids):
+            raise ValueError(message + "; nothing was run")
+        print(f"warning: {message}", file=sys.stderr)
+    rows = [(ident, s, {k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v})
+            for ident, s, row in zip(people.ids, sexes, people.rows)]
     out.mkdir(parents=True, exist_ok=True)
-    todo = [r for r in rows if not ((out / f"{r[0]}.json").exists() and (kind == "impute" or
-                                                                          (out / f"{r[0]}.obj").exists()))]
-    blocks = [todo[i:i + ROWS_PER_TASK] for i in range(0, len(todo), ROWS_PER_TASK)]
-    jobs = [(_people, (b, str(out), str(model_path), sex, kind, method, bool(exact))) for b in blocks]
-    return _run(kind, jobs, len(rows), len(rows) - len(todo), out, address, workers, progress)
+    todo = [r for i, r in enumerate(rows) if i not in bad and not (
+        (out / f"{r[0]}.json").exists() and (kind == "impute" or (out / f"{r[0]}.obj").exists()))]
+    jobs = []
+    for s in sorted(set(sexes)):
+        mine = [(ident, values) for ident, row_sex, values in todo if row_sex == s]
+        jobs += [(_people, (mine[i:i + ROWS_PER_TASK], str(out), paths[s], s, kind, method, bool(exact)))
+                 for i in range(0, len(mine), ROWS_PER_TASK)]
+    summary = _run(kind, jobs, len(rows), len(rows) - len(todo) - len(bad), out, address, workers, progress,
+                   refused=[{"input": people.ids[i], "error": f"ValueError: {why}"} for i, why in bad.items()])
+    _write_people_table(out, rows, kind, summary)
+    return summary
+
+
+def _write_people_table(out: Path, rows: list, kind: str, summary: dict) -> None:
+    """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values, warnings, error."""
+    import io
+
+    failed = {f["input"]: f["error"] for f in summary["failed"]}
+    key = "measured" if kind == "reshape" else "imputed"
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["id", "sex", "mesh", *(f"{k}_{'kg' if k == 'weight' else 'mm'}" for k in MEASUREMENT_NAMES),
+                "warnings", "error"])
+    for ident, s, _ in rows:
+        record = {}
+        if ident not in failed and (out / f"{ident}.json").exists():
+            record = json.loads((out / f"{ident}.json").read_text())
+        values = record.get(key) or {}
+        mesh = f"{ident}.obj" if kind == "reshape" and record else ""
+        w.writerow([ident, s, mesh, *(f"{values[k]:.2f}" if k in values else "" for k in MEASUREMENT_NAMES),
+                    "; ".join(record.get("warnings") or ()), failed.get(ident, "")])
+    atomic_write_bytes(out / PEOPLE_TABLE, buf.getvalue().encode())
 
 
 def summary_line(summary: dict) -> str:
@@ -266,6 +340,6 @@ def table_command(args) -> int | None:
     from jaxbody.model.methods import DEFAULT_METHOD
 
     return from_command_line(args, lambda model: run_table(
-        args.table, args.out_dir, model, kind=args.command, sex=args.sex,
-        method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True), address=args.address,
-        workers=args.workers))
+        args.table, args.out_dir, args.model, kind=args.command, sex=args.sex,
+        method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True),
+        units=tuple(args.units or ()), address=args.address, workers=args.workers))

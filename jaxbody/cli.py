@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -18,7 +19,7 @@ from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.errors import ConvergenceError, FileFormatError, ScanError
 from jaxbody.model.methods import DEFAULT_METHOD, METHODS
 
-MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl")
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".stl", ".off")
 MESH_BYTES = 2 * 2**20  # about what one written body takes (an OBJ of Anny's 13 718 vertices is 1 MB)
 BODY_BYTES = 165_000  # one body's float32 vertices in a dataset
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}  # --scan-units
@@ -61,23 +62,60 @@ def _cmd_measure(args) -> int:
     return 0
 
 
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Every option's default in its help (where it has one its help does not already state); descriptions and
+    epilogs keep their line breaks."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in text or action.option_strings == []:
+            return text
+        return f"{text} (default: {action.default})"
+
+
+class _CommandParser(argparse.ArgumentParser):
+    """A command's parser: its help shows every option's default."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
+
+def _measurement_list() -> str:
+    from jaxbody.measurements.names import MEASUREMENT_NAMES, unit_of
+
+    rows = [f"  {k:30s} {unit_of(k)}" for k in MEASUREMENT_NAMES]
+    return ("the 19 measurements (NAME=VALUE; give any of them, the rest are imputed;\n"
+            "a length in mm, cm, m or in, the weight in kg or lb):\n" + "\n".join(rows))
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"jaxbody {version('jaxbody')}"
+    except PackageNotFoundError:  # a source tree run without installing
+        return "jaxbody (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jaxbody", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+    p = argparse.ArgumentParser(prog="jaxbody", description=__doc__, formatter_class=_Help)
+    p.add_argument("--version", action="version", version=_version())
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_CommandParser)
 
     s = sub.add_parser("synth", help="synthesize a population of Anny bodies to a .npz dataset")
-    s.add_argument("--sex", choices=["female", "male"], required=True)
-    s.add_argument("--n", type=int, default=1500)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("-o", "--output", required=True)
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--sex", choices=["female", "male"], required=True, help="the bodies' sex")
+    s.add_argument("--n", type=int, default=1500, help="how many bodies")
+    s.add_argument("--seed", type=int, default=0, help="the random draw's seed (the same seed, the same bodies)")
+    s.add_argument("-o", "--output", required=True, help="the dataset file to write (.npz)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_synth)
 
     m = sub.add_parser("measure", help="print the 19 measurements of a mesh (mm, kg)")
-    m.add_argument("mesh")
+    m.add_argument("mesh", help="a body mesh (.obj, .ply, .stl, .off, .glb) in metres, of the definition's topology")
     m.add_argument("--definition", default="anny", help="'anny' or a SPRING control-point file")
     m.add_argument("--tape", action="store_true", help="circumferences as a tape measure (convex hull)")
-    m.add_argument("--json", action="store_true")
+    m.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
     m.set_defaults(func=_cmd_measure)
 
     for register in _EXTRA_COMMANDS:
@@ -100,7 +138,7 @@ def _register_train(sub):
                    help="a shipped config (default, quick, spring) or the path of a TOML config")
     t.add_argument("--out-dir", default=None, help="folder for model-<sex>.npz (default: the cache, ~/.cache/jaxbody)")
     t.add_argument("--n", type=int, default=None, help="override the number of bodies per sex")
-    t.add_argument("--quiet", action="store_true")
+    t.add_argument("--quiet", action="store_true", help="no progress bars")
     t.set_defaults(func=_cmd_train)
 
 
@@ -162,26 +200,36 @@ def _cmd_demo(args) -> int:
 def _register_online(sub):
     for name, func, text in (("impute", _cmd_impute, "fill in the missing measurements (MICE)"),
                              ("reshape", _cmd_reshape, "build a body from measurements")):
-        c = sub.add_parser(name, help=text)
+        c = sub.add_parser(name, help=text, epilog=_measurement_list())
         c.add_argument("values", nargs="*", help="NAME=VALUE with units: height=170cm weight=65kg chest=36in")
-        c.add_argument("--table", default=None, help="batch on Ray: a CSV or Parquet table of people (columns: id "
-                                                     "and measurement names, mm and kg), one output per row")
+        c.add_argument("--table", default=None,
+                       help="batch on Ray: a CSV or Parquet table of people, one output per row and one combined "
+                            "people.csv; columns id, sex and measurement names or aliases (waist, hip, inseam, "
+                            "...), a unit in the name (height_cm, 'weight (lb)') or from --units")
+        c.add_argument("--units", nargs="+", default=None, metavar="UNIT",
+                       help="--table: the units of columns that name none, a length unit (mm, cm, m, in) and/or a "
+                            "weight unit (kg, lb) (default: mm and kg)")
         add_batch_options(c)
-        c.add_argument("--sex", choices=["female", "male"], default="female")
-        c.add_argument("--model", default=None, help="model file (default: the cached default model)")
-        c.add_argument("--json", action="store_true")
+        c.add_argument("--sex", choices=["female", "male"], default="female", help="the person's sex (which model)")
+        c.add_argument("--model", default=None, help="model file (default: the trained model in the cache, else "
+                                                     "the one shipped for --sex)")
+        c.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
         c.set_defaults(func=func)
         if name == "impute":
             c.add_argument("--draws", type=int, default=None,
                            help="stochastic imputations for a spread (at least 2; default: none, no spread)")
         else:
-            c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD)
+            c.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
+                           help="the body map: local_all (ours, no selection), rfe (the paper's), spring (16 body "
+                                "parts), global and global_raw (one PCA of the whole body)")
             c.add_argument("--exact", action=argparse.BooleanOptionalAction, default=True,
                            help="the body measures the given values (0.5 mm, 0.05 kg): the default; --no-exact is "
                                 "the paper's mode, the method's body as its maps give it")
-            c.add_argument("-o", "--output", default=None)
+            c.add_argument("-o", "--output", default=None,
+                           help="write the body: .obj, .ply, .stl, .off (metres, Z up) or .glb (Y up as glTF "
+                                "viewers expect, with normals and a material); the format from the suffix")
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
-    d.add_argument("--out-dir", default="demo_output")
+    d.add_argument("--out-dir", default="demo_output", help="the folder for the bodies and the contact sheet")
     d.add_argument("--config", default="default",
                    help="the config trained when the cache has no model: a shipped name (default, quick) or a path")
     d.set_defaults(func=_cmd_demo)
@@ -225,14 +273,17 @@ def _register_inverse(sub):
     f = sub.add_parser("fit-scan", help="measurements and a complete body from a scan or partial mesh")
     f.add_argument("scan", help="a .ply, .obj, .stl, .off or .xyz file (any topology, points in metres); a folder, "
                                 "a .txt list or a quoted glob of them runs as a batch on Ray (--out-dir)")
-    f.add_argument("--sex", choices=["female", "male"], default="female")
-    f.add_argument("--model", default=None)
-    f.add_argument("--method", choices=list(METHODS), default="rfe")
+    f.add_argument("--sex", choices=["female", "male"], default="female", help="the person's sex (which model)")
+    f.add_argument("--model", default=None, help="model file (default: the trained model in the cache, else the "
+                                                 "one shipped for --sex)")
+    f.add_argument("--method", choices=list(METHODS), default="rfe",
+                   help="the body map fitted (rfe: the one the fit's uncertainty is calibrated for, "
+                        "jaxbody/inverse/calibration.npz)")
     f.add_argument("--scan-units", choices=["m", "cm", "mm"], default="m", help="units of the scan's coordinates")
     f.add_argument("--no-conform", action="store_true",
                    help="measure the fitted model body as it is, without conforming it to the scan surface")
-    f.add_argument("--json", action="store_true")
-    f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl)")
+    f.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
+    f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl, .off)")
     add_batch_options(f)
     f.set_defaults(func=_cmd_fit_scan)
 
@@ -263,7 +314,7 @@ def _register_app(sub):
     a = sub.add_parser("app", help="the interactive reshaping app in the browser (viser)")
     a.add_argument("--model", default=None, help="one model file (default: the cached default models)")
     a.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
-    a.add_argument("--port", type=int, default=8080)
+    a.add_argument("--port", type=int, default=8080, help="the port to serve on")
     a.add_argument("--any-port", action="store_true", help="if --port is busy, take the next free one")
     a.add_argument("--allow-origin", action="append", default=[], metavar="URL",
                    help="a page address other than the app's own that may connect (a reverse proxy's, e.g. "
@@ -280,11 +331,21 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     enable()
+    try:
+        return _run(args)
+    except BrokenPipeError:  # `jaxbody ... | head`: the reader went away; nothing left to say or flush
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+def _run(args) -> int:
     # Only the documented failures become one line on stderr (jaxbody.errors): a solve or fit that fell short
     # (3); bad input, a damaged or missing file, an optional extra not installed (2). Anything else is a bug and
     # keeps its traceback.
     try:
         return args.func(args)
+    except BrokenPipeError:
+        raise  # an OSError, but not the user's input: main() ends quietly
     except (ConvergenceError, ScanError) as e:
         print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
         return 3

@@ -1,5 +1,6 @@
 """Batch jobs on a local Ray cluster (jaxbody.batch): scans and tables of people, resumable, failures listed."""
 
+import csv
 import json
 
 import numpy as np
@@ -30,7 +31,7 @@ def test_table_rows(tmp_path):
     (tmp_path / "p.csv").write_text("id,height,weight,chest\nanna,1650,60,\n,1700,,950\n")
     assert table_rows(tmp_path / "p.csv") == [("anna", {"height": 1650.0, "weight": 60.0}),
                                                ("row-000002", {"height": 1700.0, "chest": 950.0})]
-    for text, message in (("id,hat\nx,3\n", "unknown columns"), ("height\nabc\n", "not a number"),
+    for text, message in (("id,hat\nx,3\n", "unknown measurement 'hat'"), ("height\nabc\n", "not a number"),
                           ("id,height\n../x,1650\n", "cannot name a file"), ("height\n", "no rows")):
         (tmp_path / "bad.csv").write_text(text)
         with pytest.raises(ValueError, match=message):
@@ -92,6 +93,14 @@ def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["succeeded"] == 3 and [f["input"] for f in summary["failed"]] == ["bad"]
     assert "positive" in summary["failed"][0]["error"]
+    # Refused before Ray started, said once on stderr; the good rows ran.
+    assert "1 of 4 rows refused: row 3 (bad): weight = -10 kg" in capsys.readouterr().err
+    with open(out / "people.csv", newline="") as fh:
+        combined = list(csv.DictReader(fh))
+    assert [r["id"] for r in combined] == ["ann", "bea", "bad", "cid"]
+    assert combined[0]["mesh"] == "ann.obj" and float(combined[0]["height_mm"]) == pytest.approx(
+        ann_height := json.loads((out / "ann.json").read_text())["measured"]["height"], abs=0.01)
+    assert ann_height > 0 and combined[2]["mesh"] == "" and "positive" in combined[2]["error"]
     ann = json.loads((out / "ann.json").read_text())
     want = mini_model.reshape({"height": 1600.0, "weight": 55.0})
     assert ann["measured"]["height"] == pytest.approx(want.measured["height"], abs=1e-3)
@@ -102,3 +111,21 @@ def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
     cid = json.loads((imputed / "cid.json").read_text())
     assert cid["imputed"]["height"] == 1750.0 and cid["imputed"]["weight"] > 0
     capsys.readouterr()
+
+
+def test_a_table_in_another_unit_is_refused_before_ray_starts_naming_its_rows_and_the_unit(tmp_path, mini_model_path,
+                                                                                           capsys):
+    table = tmp_path / "cm.csv"
+    table.write_text("id,height,weight,chest\n" + "".join(f"p{i},{160 + i},{60 + i},{90 + i}\n" for i in range(12)))
+    out = tmp_path / "never"
+    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "12 of 12 rows refused: row 1 (p0): height = 160 mm is outside the plausible range" in err
+    assert "; ..." in err and "row 11" not in err  # the first ten listed
+    assert "Most of them look like cm: name the unit in the columns (height_cm, 'chest (cm)') or give --units cm" in err
+    assert "nothing was run" in err and not out.exists()
+    # The same table with its unit named: read in cm (checked, not run here: the units reach the rows).
+    from jaxbody.batch import table_rows
+
+    assert table_rows(table, units=("cm",))[0] == ("p0", {"height": 1600.0, "weight": 60.0, "chest": 900.0})

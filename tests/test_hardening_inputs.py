@@ -284,7 +284,9 @@ def test_a_file_of_float32_coordinates_far_out_is_refused_and_near_is_read(tmp_p
         with pytest.raises(ValueError, match=r"single precision \(float32\), which 1e\+05 m from the origin are "
                                              r"7\.8 mm apart"):
             read(far)
-    assert np.abs(np.asarray(read_points(near)) - 100).max() < 1.5
+    # A glTF is Y-up (read back Z-up: (X, Y, Z) -> (-X, Z, Y)); the others keep their frame.
+    home = np.array([-100.0, 100.0, 100.0]) if suffix == "glb" else 100.0
+    assert np.abs(np.asarray(read_points(near)) - home).max() < 1.5
 
 
 def test_a_body_far_out_is_written_in_double_precision_or_refused_before_a_file_appears(tmp_path):

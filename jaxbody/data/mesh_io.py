@@ -26,6 +26,16 @@ MAX_SCAN_POINTS = 10_000_000  # points in a scan: 240 MB as float64
 # origin, 8 mm apart 1e5 m out (scanner and georeferenced frames), and what is lost there is lost in the file.
 PRECISION = 1e-4
 _SINGLE = ("stl", "glb")  # formats that store float32 coordinates whatever the body (a PLY says so in its header)
+# glTF is Y-up with the asset's front toward +Z by its specification (viewers, Blender's importer, three.js and
+# Unity stand a body up by it); every other format here keeps jaxbody's Z-up, front toward +Y. A rotation:
+# (x, y, z) -> (-x, z, y) on writing a GLB, the inverse (the same matrix, its transpose) on reading one.
+_Y_UP = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+SKIN = (0.87, 0.72, 0.62, 1.0)  # a GLB's plain material: linear RGBA, a light skin tone, not metallic
+
+
+def _z_up(path: Path, vertices: np.ndarray) -> np.ndarray:
+    """A file's coordinates in jaxbody's frame: a glTF's Y-up turned to Z-up, any other format's as written."""
+    return vertices @ _Y_UP if path.suffix.lower() in (".glb", ".gltf") else vertices
 
 
 def _stores_single(path: Path) -> bool:
@@ -135,7 +145,7 @@ def load_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
     mesh = _trimesh_load(path, "mesh", force="mesh")
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
-    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64)
+    vertices = _z_up(path, np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64))
     if not isinstance(mesh, trimesh.Trimesh) or len(vertices) == 0:
         raise ValueError(f"{path}: no mesh found (0 vertices): is it really a {path.suffix} mesh file?")
     if faces.ndim != 2 or (faces.size and faces.shape[1] != 3):
@@ -171,7 +181,7 @@ def read_points(path: str | Path) -> np.ndarray:
         loaded = _trimesh_load(path, "scan")
         if isinstance(loaded, trimesh.Scene):
             loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
-        points = np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+        points = _z_up(path, np.asarray(getattr(loaded, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3))
     if len(points) == 0:
         raise ValueError(f"{path}: no points found: is it really a {suffix or 'scan'} scan file?")
     if len(points) > MAX_SCAN_POINTS:
@@ -197,7 +207,7 @@ def read_scan(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     if isinstance(loaded, trimesh.Scene):
         loaded = loaded.to_geometry() if hasattr(loaded, "to_geometry") else loaded.dump(concatenate=True)
     faces = np.asarray(getattr(loaded, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
-    vertices = np.asarray(getattr(loaded, "vertices", points), np.float64).reshape(-1, 3)
+    vertices = _z_up(Path(path), np.asarray(getattr(loaded, "vertices", points), np.float64).reshape(-1, 3))
     if len(faces) == 0:
         return points, None
     return vertices, faces
@@ -213,7 +223,11 @@ def read_obj_points(path: Path) -> np.ndarray:
 
 
 def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes:
-    """A mesh encoded as one of MESH_FORMATS (trimesh's exporters), vertex order kept."""
+    """A mesh encoded as one of MESH_FORMATS (trimesh's exporters), vertex order kept.
+
+    Vertices in metres, Z up; a GLB is written Y-up (glTF's convention) with vertex normals and a plain
+    skin-tone material, and read back Z-up by :func:`load_mesh`.
+    """
     import trimesh
 
     if file_type not in MESH_FORMATS:
@@ -228,6 +242,14 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
                              f"{1000 * _spacing(vertices):.1f} mm apart {np.max(np.abs(vertices)):.3g} m from the "
                              "origin: write a .obj or .ply (double precision) instead, or move the body near the "
                              "origin")
+    if file_type == "glb":  # as viewers expect a glTF: Y-up, vertex normals, a plain material
+        from trimesh.visual import TextureVisuals
+        from trimesh.visual.material import PBRMaterial
+
+        mesh = trimesh.Trimesh(vertices @ _Y_UP.T, np.asarray(faces), process=False)
+        mesh.visual = TextureVisuals(material=PBRMaterial(name="skin", baseColorFactor=SKIN, metallicFactor=0.0,
+                                                          roughnessFactor=0.8, doubleSided=False))
+        return mesh.export(file_type="glb", include_normals=True)
     mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()

@@ -189,9 +189,20 @@ def sample_parameters(sex: str, n: int, seed: int, dist: PopulationDistribution 
     return pheno, np.clip(local, -1.0, 1.0)
 
 
+def _quiet_warp() -> None:
+    """Keep Warp (Anny's skinning) from printing its start-up banner and kernel loads to stdout, where a
+    command's ``--json`` goes: only its warnings and errors are left (they go to stderr)."""
+    try:
+        import warp
+    except ImportError:
+        return
+    warp.config.log_level = max(warp.config.log_level, warp.LOG_WARNING)
+
+
 @functools.lru_cache(maxsize=1)
 def anny_model():
     """The Anny model with the local changes jaxbody samples (built once, then cached)."""
+    _quiet_warp()
     try:
         import anny
     except ImportError as e:
