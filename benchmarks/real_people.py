@@ -63,13 +63,14 @@ SUBSETS = 3  # random subsets tried per person for the acceptance check
 RIDGES = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)
 K_SWEEP = (5, 9, 13, 17)
 VALIDATION_FRACTION = 0.2
+SPLITS = 20  # random half splits of each table: the plausible range's margin against people it was not built on
 
 
 def main():
     from derive_real_people import read_table
 
     from jaxbody.measurements import LENGTH_NAMES, MEASUREMENT_NAMES, measure_batch
-    from jaxbody.measurements.real_people import real_parameters, real_statistics
+    from jaxbody.measurements.real_people import real_parameters, real_statistics, statistics_of
     from jaxbody.measurements.units import check_plausible
     from jaxbody.model.imputer import Imputer
     from jaxbody.model.maps import DEFAULT_METHOD
@@ -174,6 +175,17 @@ def main():
         filled = shipped.impute(queries, throw=False)
         bad_fill = int((~np.isfinite(filled)).any(1).sum() + ((filled < st_all.low) | (filled > st_all.high)).any(
             1).sum())
+        # The margin against people the range was not built from: random half splits.
+        need, floor, refused_split = np.zeros(19), np.inf, 0
+        for k in range(SPLITS):
+            o = np.random.default_rng(100 + k).permutation(len(table))
+            a, b = table[o[: len(table) // 2]], table[o[len(table) // 2:]]
+            need = np.maximum(need, np.maximum(a.min(0) - b.min(0), b.max(0) - a.max(0)) / a.std(0))
+            floor = min(floor, float((b.min(0) / a.min(0)).min()))
+            half = statistics_of(a)
+            refused_split += int(((b < half.low) | (b > half.high)).any(1).sum())
+        splits = dict(std=float(need.max()), where=MEASUREMENT_NAMES[int(np.argmax(need))], floor=floor,
+                      refused=refused_split, people=SPLITS * (len(table) - len(table) // 2))
 
         # ---- population -------------------------------------------------------
         pheno_all, local_all, fitted_all = real_parameters(sex)
@@ -228,9 +240,9 @@ def main():
             c_rows[f"{method} exact"] = protocol_c_exact(model_real, real_test, method)
         iso = {"19 given (Table 2 protocol), plain": errors_c(model_real, real_test, DEFAULT_METHOD), **iso}
         refit = np.abs(np.asarray(measure_batch(definition, ds.vertices)) - table[tr]).mean(0)
-        summary[sex] = dict(refused=refused_all, bad_fill=bad_fill, queries=len(queries), n=len(table), a=a_rows,
-                            b=b_rows, b_floor=b_floor, c=c_rows, mean_z=mean_z, ratio=ratio, corr=corr_mad,
-                            local=local_all,
+        summary[sex] = dict(refused=refused_all, splits=splits, bad_fill=bad_fill, queries=len(queries),
+                            n=len(table), a=a_rows, b=b_rows, b_floor=b_floor, c=c_rows, mean_z=mean_z,
+                            ratio=ratio, corr=corr_mad, local=local_all,
                             refit=refit, seconds=time.perf_counter() - t0, n_test=len(te), iso=iso,
                             uncorrected=np.abs(fitted_all[tr] - table[tr]).mean(0),
                             bias=(fitted_all - table).mean(0),
@@ -309,6 +321,7 @@ def _iso_section(summary, lengths) -> list[str]:
 
 def _write(out, summary, paper, paper_cols, idx, lengths, path):
     from jaxbody.measurements import MEASUREMENT_NAMES
+    from jaxbody.measurements.real_people import MARGIN_FLOOR, MARGIN_STD
     from jaxbody.model.maps import METHOD_LABELS
 
     names = MEASUREMENT_NAMES
@@ -317,9 +330,18 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
                 f"{s['refused']} of {s['n']}" for s in summary.values()) + " |",
             f"| random subsets ({SUBSETS} per person, 1 to 19 given): imputation non-finite or outside the range | "
             + " | ".join(f"{s['bad_fill']} of {s['queries']}" for s in summary.values()) + " |", "",
-            "The plausible range is each measurement's real extremes widened by 3 real std "
-            "(`jaxbody.measurements.real_people`): a height of 170 (cm for mm) or a chest of 99 is still refused, "
-            "with the unit hint.", "",
+            f"The plausible range is each measurement's real extremes widened by {MARGIN_STD:g} real std, its low "
+            f"end at least {MARGIN_FLOOR:g} of the smallest real value (`jaxbody.measurements.real_people`): a "
+            "height of 170 (cm for mm) or a chest of 30 is still refused, with the unit hint. The margin is set on "
+            f"people the range was not built from: on {SPLITS} random half splits of each table, the range built "
+            "from one half (the same rule) refuses "
+            + ", ".join(f"{s['splits']['refused']} of the other half's {s['splits']['people']} {sex} people-splits"
+                        for sex, s in summary.items())
+            + "; the held-out halves pass the built half's extremes by at most "
+            + ", ".join(f"{s['splits']['std']:.1f} std ({sex}, {s['splits']['where']})" for sex, s in summary.items())
+            + " and fall to at least "
+            + ", ".join(f"{s['splits']['floor']:.2f} of its smallest value ({sex})" for sex, s in summary.items())
+            + ".", "",
             "## The calibrated population", "",
             "Anny's closest body to each real person, fitted on Anny's sliders and local changes (quasi-Newton with "
             "Broyden updates and a Huber loss, weight and height held tighter: `jaxbody.data.calibration`), "

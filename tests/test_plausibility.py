@@ -62,26 +62,41 @@ def test_body_mass_index_limits(imputer):
         check_request(imp, row(height=1000, weight=150))
 
 
-def test_every_real_person_is_accepted(spring_dir):
+def test_the_refusal_distance_set_on_half_the_people_accepts_the_other_half(spring_dir):
+    """REFUSE_DISTANCE against people it was not set on: an Imputer built from one half of each table must accept
+    every person of the other half, with all 19 given and with random subsets; and a person pushed past the
+    distance is refused (so the check does something)."""
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
     from derive_real_people import read_table
 
-    from jaxbody.measurements.real_people import real_statistics
+    from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
+    from jaxbody.measurements.real_people import statistics_of
 
     rng = np.random.default_rng(3)
     for sex in ("female", "male"):
-        st = real_statistics(sex)
-        imp = Imputer.from_statistics(st.mean, st.std, st.corr, st.n)
         table = read_table(spring_dir / f"{sex}_measurements.csv")
-        check_request(imp, table)  # all 19 given: never refused
+        order = rng.permutation(len(table))
+        fit, held = table[order[: len(table) // 2]], table[order[len(table) // 2:]]
+        st = statistics_of(fit)
+        imp = Imputer.from_statistics(st.mean, st.std, st.corr, st.n)
+        far = max(distance(imp, row)[0] for row in held)
+        assert far < REFUSE_DISTANCE, (sex, far)  # the held-out half's farthest person (about 20 std)
+        check_request(imp, held)  # all 19 given: none refused
         for _ in range(5):
             cols = rng.choice(19, rng.integers(2, 8), replace=False)
-            sub = np.full_like(table, np.nan)
-            sub[:, cols] = table[:, cols]
+            sub = np.full_like(held, np.nan)
+            sub[:, cols] = held[:, cols]
             check_request(imp, sub)
+        # The farthest held-out person (weight left out: the BMI rule would answer first), moved further out along
+        # its own direction until just past the distance, is refused by it.
+        worst = held[int(np.argmax([distance(imp, row)[0] for row in held]))].copy()
+        worst[MEASUREMENT_NAMES.index("weight")] = np.nan
+        pushed = st.mean + (worst - st.mean) * (1.05 * REFUSE_DISTANCE / distance(imp, worst)[0])
+        with pytest.raises(ValueError, match="no person has this combination"):
+            check_request(imp, pushed[None])
 
 
 def test_geometry_rules_refuse_what_no_body_has_and_hold_for_real_people(spring_dir):

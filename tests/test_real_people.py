@@ -7,6 +7,7 @@ import pytest
 
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.real_people import (
+    MARGIN_FLOOR,
     MARGIN_STD,
     real_corrections,
     real_parameters,
@@ -38,7 +39,7 @@ def test_statistics_of_a_known_table():
     np.testing.assert_allclose(st.mean, t.mean(0))
     np.testing.assert_allclose(st.std, t.std(0))
     np.testing.assert_allclose(st.corr, np.corrcoef(t, rowvar=False))
-    np.testing.assert_allclose(st.low, np.maximum(t.min(0) - MARGIN_STD * t.std(0), 0))
+    np.testing.assert_allclose(st.low, np.maximum(t.min(0) - MARGIN_STD * t.std(0), MARGIN_FLOOR * t.min(0)))
     np.testing.assert_allclose(st.high, t.max(0) + MARGIN_STD * t.std(0))
     with pytest.raises(ValueError, match="table"):
         statistics_of(t[:, :5])
@@ -83,18 +84,25 @@ def test_implausible_values_are_still_refused_with_the_unit_hint():
         check_plausible({"weight": 0.0}, st.low, st.high)
 
 
-def test_every_real_person_is_accepted_with_all_or_some_measurements(spring_dir):
+def test_the_plausible_range_set_on_half_the_people_accepts_the_other_half(spring_dir):
+    """The plausible range (extremes widened by MARGIN_STD std) built from one half of each table accepts every
+    person of the other half, all 19 given and random subsets imputed inside it; a value just past it is refused."""
     rng = np.random.default_rng(0)
     for sex in ("female", "male"):
         t = _real(spring_dir, sex)
-        st = real_statistics(sex)
-        check_plausible({k: t[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}, st.low, st.high)
-        q = np.where(rng.random(t.shape) < rng.uniform(0.1, 0.9, (len(t), 1)), t, np.nan)
-        q[:, 1] = t[:, 1]  # height, always, so that every row has something
+        order = rng.permutation(len(t))
+        fit, held = t[order[: len(t) // 2]], t[order[len(t) // 2:]]
+        st = statistics_of(fit)
+        check_plausible({k: held[:, i] for i, k in enumerate(MEASUREMENT_NAMES)}, st.low, st.high)
+        # How much room the held-out half leaves, in fit std: the margin is not all used up.
+        room = np.minimum((held.min(0) - st.low) / st.std, (st.high - held.max(0)) / st.std)
+        assert room.min() > 0.5, (sex, room.min())
+        q = np.where(rng.random(held.shape) < rng.uniform(0.1, 0.9, (len(held), 1)), held, np.nan)
+        q[:, 1] = held[:, 1]  # height, always, so that every row has something
         filled = Imputer.from_statistics(st.mean, st.std, st.corr, st.n).impute(q).values
-        assert np.isfinite(filled).all()
-        given = ~np.isnan(q)
-        np.testing.assert_allclose(filled[given], q[given])
+        assert np.isfinite(filled).all() and ((filled >= st.low) & (filled <= st.high)).all()
+        with pytest.raises(ValueError, match="outside the plausible range"):
+            check_plausible({"chest": float(st.high[MEASUREMENT_NAMES.index("chest")]) * 1.01}, st.low, st.high)
 
 
 def test_the_calibrated_population_stays_near_the_real_statistics():

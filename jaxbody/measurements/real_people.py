@@ -12,9 +12,16 @@ smooth correction that makes each fitted body measure its person
 (:mod:`jaxbody.training.correction`).
 
 The plausible range of a measurement is the real extremes widened by
-MARGIN_STD real standard deviations on each side: every person of the tables
-lies inside it, and a value given in the wrong unit (a height of 170, in cm)
-lies outside.
+MARGIN_STD real standard deviations on each side, its low end never below
+MARGIN_FLOOR of the smallest real value: every person of the tables lies inside
+it, and a value given in the wrong unit (a height of 170, in cm; a chest of
+30, in cm) lies outside. MARGIN_STD is set on people the range was not built
+from: on 20 random half splits of each table, the held-out half's values pass
+the other half's extremes by at most 6.4 std (the men's knee; 4.6 the women's
+crotch-knee-floor) and never fall below 0.73 of its smallest value, so a range
+built on all the people keeps room for people not in the tables
+(``benchmarks/real_people.py`` reports the splits; a test checks a half-built
+range on the other half).
 """
 
 from __future__ import annotations
@@ -29,11 +36,12 @@ import numpy as np
 from jaxbody.data.container import read_container
 
 __all__ = ["RealStatistics", "real_statistics", "real_parameters", "real_corrections", "statistics_of",
-           "shipped_path", "FORMAT", "FORMAT_VERSION", "MARGIN_STD", "ATTRIBUTION"]
+           "shipped_path", "FORMAT", "FORMAT_VERSION", "MARGIN_STD", "MARGIN_FLOOR", "ATTRIBUTION"]
 
 FORMAT = "jaxbody.RealPeople"
 FORMAT_VERSION = 2  # 2: each body's correction (the amplitudes of jaxbody.training.correction)
-MARGIN_STD = 3.0
+MARGIN_STD = 8.0  # std beyond the real extremes (the splits above need up to 6.4)
+MARGIN_FLOOR = 0.5  # the low end at least this share of the smallest real value (the splits need down to 0.73)
 ATTRIBUTION = ("derived from the CAESAR-based measurement tables of the SPRING release of Zeng, Fu and Chao, "
                "3D Human Body Reshaping with Anthropometric Modeling (ICIMCS 2017); MIT, (c) 2019 Yanhong Zeng")
 
@@ -45,7 +53,8 @@ class RealStatistics(NamedTuple):
         n: people in the table.
         mean, std: (19,) per measurement (population std, ddof 0).
         corr: (19, 19) correlation matrix.
-        low, high: (19,) the plausible range (extremes widened by MARGIN_STD std).
+        low, high: (19,) the plausible range (extremes widened by MARGIN_STD std, the low end at least
+            MARGIN_FLOOR of the smallest value).
     """
 
     n: int
@@ -63,7 +72,7 @@ def statistics_of(table: np.ndarray) -> RealStatistics:
         raise ValueError(f"expected a finite (n >= 21, 19) table, got shape {t.shape}")
     mean, std = t.mean(0), t.std(0)
     return RealStatistics(len(t), mean, std, np.corrcoef(t, rowvar=False),
-                          np.maximum(t.min(0) - MARGIN_STD * std, 0.0), t.max(0) + MARGIN_STD * std)
+                          np.maximum(t.min(0) - MARGIN_STD * std, MARGIN_FLOOR * t.min(0)), t.max(0) + MARGIN_STD * std)
 
 
 def shipped_path() -> Path:

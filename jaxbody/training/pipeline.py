@@ -26,7 +26,7 @@ from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.features import standardize, transform
 from jaxbody.measurements.loading import load_definition
 from jaxbody.measurements.measure import measure_batch
-from jaxbody.measurements.real_people import MARGIN_STD, real_statistics
+from jaxbody.measurements.real_people import MARGIN_FLOOR, MARGIN_STD, real_statistics
 from jaxbody.model.body_model import PLAUSIBLE_STD, BodyModel, assemble
 from jaxbody.model.file import default_model_path, save_model
 from jaxbody.model.imputer import Imputer
@@ -69,7 +69,7 @@ def imputer_for(train_config: dict, sex: str, train_measurements) -> tuple[Imput
     if source == "real":
         st = real_statistics(sex)
         return (Imputer.from_statistics(st.mean, st.std, st.corr, st.n), np.asarray(st.low), np.asarray(st.high),
-                f"real people's extremes +- {MARGIN_STD:g} std")
+                f"real people's extremes +- {MARGIN_STD:g} std, at least {MARGIN_FLOOR:g} x the smallest")
     if source != "population":
         raise ValueError(f"[train] imputer must be 'real' or 'population', got {source!r}")
     imputer = Imputer.fit(np.asarray(train_measurements))
