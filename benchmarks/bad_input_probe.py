@@ -1380,7 +1380,7 @@ def facts(model) -> dict[str, str]:
     )
     from jaxbody.inverse.scan import check_scan
     from jaxbody.measurements.plausibility import BMI_LIMITS, HUMAN_LIMITS, REFUSE_DISTANCE, WARN_SHARE, distance
-    from jaxbody.measurements.real_people import MARGIN_STD, real_parameters, real_statistics
+    from jaxbody.measurements.real_people import MARGIN_FLOOR, MARGIN_STD, real_parameters, real_statistics
     from jaxbody.measurements.request import MAX_BATCH
     from jaxbody.model.imputer import MAX_DRAWN_ROWS, MAX_DRAWS
 
@@ -1395,7 +1395,7 @@ def facts(model) -> dict[str, str]:
         far += [distance(gaussian, row)[0] for row in real_parameters(sex)[2]]
         people += st.n
     out["PEOPLE"], out["FARTHEST_FITTED"] = n(people), f"{max(far):.1f}"
-    out["MAX_BATCH"], out["MARGIN_STD"] = n(MAX_BATCH), f"{MARGIN_STD:g}"
+    out["MAX_BATCH"], out["MARGIN_STD"], out["MARGIN_FLOOR"] = n(MAX_BATCH), f"{MARGIN_STD:g}", f"{MARGIN_FLOOR:g}"
     (hl, hh), (wl, wh) = HUMAN_LIMITS["height"], HUMAN_LIMITS["weight"]
     out["HEIGHT_LIMITS"], out["WEIGHT_LIMITS"] = f"{hl:g} to {hh:g} mm", f"{wl:g} to {wh:g} kg"
     out["BMI_LIMITS"], out["REFUSE"] = f"{BMI_LIMITS[0]:g} to {BMI_LIMITS[1]:g}", f"{REFUSE_DISTANCE:g}"
@@ -1544,7 +1544,8 @@ Cases not answered cleanly:
   weight within {{WEIGHT_LIMITS}} (the adult records: Chandra Bahadur Dangi,
   Robert Wadlow, Lucia Zarate, Jon Brower Minnoch; Guinness World Records);
   each value within the model's plausible range (real people's extremes +-
-  {{MARGIN_STD}} std for the default models); the body mass index within
+  {{MARGIN_STD}} std for the default models, the low end at least
+  {{MARGIN_FLOOR}} of the smallest); the body mass index within
   {{BMI_LIMITS}} kg/m^2.
 - The given values judged together: their Mahalanobis distance under the
   real people's Gaussian (the Imputer's) is refused beyond {{REFUSE}} std and

@@ -64,7 +64,7 @@ def main():
              "| sex | bodies | with a sunk vertex | sunk vertices per such body (median / max) | where (share of "
              "sunk vertices) | crease score (median / max) |", "|---|---|---|---|---|---|"]
     anny_f = anny_faces()
-    pictures, corrected_pictures, largest = [], [], {}
+    pictures, corrected_pictures, largest, scores = [], [], {}, {}
     t0 = time.perf_counter()
     for sex in ("female", "male"):
         pheno, local, fitted = real_parameters(sex)
@@ -106,6 +106,7 @@ def main():
                 if share >= 0.05) or "-"
             med = f"{np.median(counts[hit]):.0f} / {counts.max()}" if hit.any() else "-"
             crease = crease_scores(bodies, anny_f, reference)
+            scores[(sex, label)] = crease
             lines.append(f"| {sex} | {label}: {len(bodies)} | {hit.sum()} | {med} | {where} | "
                          f"{np.median(crease):.1f} / {crease.max():.1f} |")
             print(lines[-1])
@@ -114,12 +115,15 @@ def main():
               "in Anny's template itself (folds of the ears, lips and toes), not made by the calibration; a body "
               "the calibration deformed into itself shows more, or in other places (thighs pressed into each other, "
               "an arm into the torso).", "",
-              "The heaviest bodies show a few more sunk vertices than Anny's average body, on the inner thighs and "
-              "the upper arms: a heavy body in A-pose presses its thighs together and its arms against the torso, "
-              "where a real body's soft tissue gives and a mesh passes into itself. Anny's skinning has no contact "
-              "model, so this is where its bodies are least real. Every extrapolated body stays within the crease "
-              "limit; the men's in-range bodies score higher than the women's (Anny's own male local changes fold the "
-              "skin more), which the limit does not touch.",
+              "Where a heavy body passes into itself: a heavy body in A-pose presses its thighs together and its "
+              "arms against the torso, where a real body's soft tissue gives and a mesh passes into itself (Anny's "
+              "skinning has no contact model); the rows' 'where' column says which parts.", "",
+              "Creases against the limit (" + f"{CREASE_LIMIT:.0f}): "
+              + "; ".join(f"{sex}, {label}: {int((c > CREASE_LIMIT).sum())} of {len(c)} over"
+                          for (sex, label), c in scores.items() if label.startswith("calibrated"))
+              + ". Anny's own synthetic bodies for comparison, largest score: "
+              + "; ".join(f"{sex} {c.max():.1f}" for (sex, label), c in scores.items()
+                          if label.startswith("synthetic")) + ".",
               "",
               "`heavy_bodies.png`: the four calibrated women, then the four men, whose weight slider goes furthest "
               "past Anny's end, front and side.", "",

@@ -76,7 +76,8 @@ def main():
              "as 30000 points evenly over its surface, turned and moved, then fitted by `fit_scan` with the "
              "default female model (trained on Anny bodies in Anny's A-pose).", "",
              f"Fit: residual {fit.residual_mm:.2f} mm over the inlier points, {100 * fit.inlier_fraction:.1f} % of "
-             f"points within 3 cm, converged, {seconds:.0f} s.", "",
+             f"points within 3 cm, {'converged' if fit.converged else 'not converged'}, "
+             f"{seconds:.0f} s.", "",
              "Distance from the completed body's vertices to the SPRING surface, by region (mm):", "",
              "| region | vertices | mean | p95 |", "|---|---|---|---|"]
     region_mean = {}
@@ -104,9 +105,10 @@ def main():
     lines += ["", f"For height and the girths (chest, both hips, knee, thigh) the "
               f"recovered values are within {worst:.0f} mm of the SPRING mesh's; the waist girths are within "
               f"{waists:.0f} mm. The definitions being the same there, these differences are the fit's.", "",
-              "What this shows: the torso and legs, whose shape the model spans, lie within a few millimetres of "
-              "the SPRING surface. The SPRING mesh holds its arms at another angle than Anny's A-pose; the fit "
-              "turns each arm about its shoulder (`jaxbody.deformation.articulation`), and the arms then lie "
+              f"What this shows: the torso and legs lie {region_mean['torso']:.1f} and "
+              f"{region_mean['thighs and calves']:.1f} mm from the SPRING surface on average. The SPRING mesh holds "
+              "its arms at another angle than Anny's A-pose; the fit turns each arm about its shoulder "
+              "(`jaxbody.deformation.articulation`), and the arms then lie "
               f"{region_mean['upper arms and forearms']:.1f} mm from the scan on average, the hands "
               f"{region_mean['hands']:.1f} mm (the fit cannot bend wrists or fingers). The sleeve lengths differ "
               f"by {diff('neck_shoulder_elbow_wrist'):+.0f} mm (neck-shoulder-elbow-wrist) and "

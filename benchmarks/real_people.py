@@ -395,10 +395,13 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
     for k_in in INPUTS:
         out.append(f"| {k_in} | " + " | ".join(f"{f['a'][k_in][lab]:.1f} / {m['a'][k_in][lab]:.1f}"
                                              for lab in labels) + " |")
-    ratio_a = max(s["a"][k]["real statistics of the training rows only"] / s["a"][k]["fitted on the real training rows"]
-                  for s in summary.values() for k in INPUTS)
-    out += ["", f"Largest ratio of the statistics-built Imputer's MAE to the directly fitted one: {ratio_a:.3f} "
-            f"(goal: within 5 %, {'met' if ratio_a <= 1.05 else 'missed'})."]
+    gap = max(abs(s["a"][k]["real statistics of the training rows only"]
+                  - s["a"][k]["fitted on the real training rows"]) for s in summary.values() for k in INPUTS)
+    out += ["", "The Imputer built from the training rows' statistics and the one fitted on those rows are the same "
+            "computation (the chained equations need only the rows' mean, std and correlations; "
+            f"`tests/test_real_people.py` checks them equal): their MAEs differ by at most {gap:.2g} mm here. What "
+            "the shipped Imputer gains from having seen the held-out people is the first column against the "
+            "third."]
     out += ["", "## (b) End to end on held-out people", "",
             "Inputs -> Imputer (real statistics of the training rows) -> body (default method) -> the body's "
             "own measurements, MAE against the person's real values.", "",

@@ -61,6 +61,10 @@ def test_upright_rotations():
     assert sorted(heads) == [-1.0, 1.0]
 
 
+SCAN_TURN = np.array([[np.cos(1.1), -np.sin(1.1), 0], [np.sin(1.1), np.cos(1.1), 0], [0, 0, 1]])
+SCAN_SHIFT = np.array([0.3, -1.2, 0.05])
+
+
 @pytest.fixture(scope="module")
 def scanned(mini_model_path):
     from jaxbody.evaluation.experiments import test_split
@@ -71,9 +75,7 @@ def scanned(mini_model_path):
     model = load_model(mini_model_path)
     test = test_split(model, quick_dataset("female"))
     v = test.vertices[0].astype(np.float64)
-    a = 1.1
-    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-    t = np.array([0.3, -1.2, 0.05])
+    r, t = SCAN_TURN, SCAN_SHIFT
     scan = v @ r.T + t + np.random.default_rng(0).normal(size=v.shape) * 0.002
     return model, scan, v @ r.T + t, measure_batch(model.definition, test.vertices[:1])[0]
 
@@ -83,14 +85,19 @@ def test_fit_scan_end_to_end(scanned):
     model, scan, placed, truth = scanned
     fit = fit_scan(model, scan)
     est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
-    assert fit.converged and fit.residual_mm < 6.0
-    assert np.abs(est - truth)[1:].mean() < 25.0 and abs(est[0] - truth[0]) < 3.0
-    assert np.abs(est[1] - truth[1]) < 15.0  # height
+    # Tolerances about 1.5-2x what the fit reaches here (length MAE 3.6 mm, height 0.3 mm, weight 0.3 kg, the
+    # completed body 1.1 mm from the truth on average, 2.1 mm residual: 2 mm of scanner noise).
+    assert fit.converged and fit.residual_mm < 3.0
+    assert np.abs(est - truth)[1:].mean() < 6.0 and abs(est[0] - truth[0]) < 1.0
+    assert np.abs(est[1] - truth[1]) < 2.0  # height
     d = np.linalg.norm(fit.vertices - placed, axis=1) * 1000  # completion, in the scan's frame
-    assert d.mean() < 25.0
+    assert d.mean() < 2.5
     assert all(np.isfinite(v) and v >= 0 for v in fit.uncertainty.values())
-    # The rotation found undoes the scan's placement (about the vertical).
-    assert np.allclose(fit.rotation @ fit.rotation.T, np.eye(3), atol=1e-5)
+    # The placement found undoes the scan's: its rotation is r's inverse, its horizontal shift -r^T t (the height
+    # differs by where the model puts the floor).
+    r, t = SCAN_TURN, SCAN_SHIFT
+    np.testing.assert_allclose(fit.rotation @ r, np.eye(3), atol=0.01)
+    np.testing.assert_allclose(fit.translation[:2], (-r.T @ t)[:2], atol=0.01)
     # Conforming to the (2 mm noisy) scan surface does not take the completed body
     # away from the truth: where the model body already lies within about a
     # millimetre of it (as on this population) it stays there, within 0.25 mm.

@@ -31,14 +31,24 @@ def test_every_kind_crops_what_it_says(body):
     model, v = body
     faces, shares = np.asarray(model.faces), np.asarray(model.arm_shares)
     rng = np.random.default_rng(0)
-    tree = cKDTree(v)
+    from trimesh.triangles import closest_point
+
+    triangles = np.asarray(v, np.float64)[faces]
+
+    def off_surface(points):
+        """Each point's exact distance to the surface: against every triangle (trimesh's point-triangle distance)."""
+        pairs = np.repeat(points, len(triangles), axis=0)
+        near = closest_point(np.tile(triangles, (len(points), 1, 1)), pairs)
+        return np.linalg.norm(near - pairs, axis=1).reshape(len(points), -1).min(axis=1)
+
     height = np.ptp(v[:, 2])
     for kind in KINDS:
         scan = scan_body(v, faces, kind, rng, arm_shares=shares, n=8000, noise_mm=0.0)
         p = _unmoved(scan)
         assert np.allclose(scan["rotation"] @ scan["rotation"].T, np.eye(3))
-        # Every point lies on the body (within a triangle's size of a vertex): the motion undoes exactly.
-        assert tree.query(p)[0].max() < 0.05, kind
+        assert np.linalg.det(scan["rotation"]) == pytest.approx(1.0)
+        # Every noiseless point lies on the body's surface once the scan's motion is undone, to float32 precision
+        assert off_surface(p[:: len(p) // 40]).max() < 1e-4, kind  # 0.1 mm: float32 points
         if kind == "whole":
             assert scan["share"] == 1.0 and len(p) == 8000
         if kind == "back half removed":
