@@ -8,6 +8,7 @@ import io
 import json
 import os
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -302,9 +303,14 @@ def test_outputs_are_checked_before_work(tmp_path, mini_model_path, capsys):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
-    if not os.access(ro, os.W_OK):  # root may write anywhere
+    # CI runs as root, who may write anywhere: the check asks os.access, so a folder it says no to stands in.
+    import jaxbody.data.atomic as atomic
+
+    real_access = os.access
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(atomic.os, "access", lambda p, mode: False if Path(p) == ro else real_access(p, mode))
         rc, _, err = cli(capsys, "reshape", "height=165cm", *model, "-o", ro / "x.obj")
-        assert rc == 2 and "no permission" in err
+    assert rc == 2 and f"no permission to write in {ro}" in err and not (ro / "x.obj").exists()
     rc, _, err = cli(capsys, "synth", "--sex", "female", "--n", "100000000", "-o", tmp_path / "x.npz")
     assert rc == 2 and "--n must be from 1 to 50000" in err
     rc, _, err = cli(capsys, "synth", "--sex", "female", "--n", "0", "-o", tmp_path / "x.npz")

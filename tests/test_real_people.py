@@ -105,8 +105,9 @@ def test_the_plausible_range_set_on_half_the_people_accepts_the_other_half(sprin
             check_plausible({"chest": float(st.high[MEASUREMENT_NAMES.index("chest")]) * 1.01}, st.low, st.high)
 
 
-def test_the_calibrated_population_stays_near_the_real_statistics():
-    """Figures of the shipped fit (docs/real_people.md has them all): a regression guard on the issue's targets."""
+def test_snapshot_the_calibrated_population_stays_near_the_real_statistics():
+    """A regression snapshot of the shipped fit (docs/real_people.md has its figures), not the targets: some
+    measurements miss them (the std ratio target is 0.85; gluteal hip reads 0.79), so the guards sit below."""
     from jaxbody.data.synth import WEIGHT_LIMIT
 
     for sex in ("female", "male"):
