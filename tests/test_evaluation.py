@@ -87,3 +87,8 @@ def test_notebook_runs(mini_model_path, monkeypatch):
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
     assert sum("image/png" in o.get("data", {}) for o in outputs) == 2
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    # What it teaches: exact bodies, a file read back, a table read in its units, a scan measured, warnings.
+    assert "exact body  1650.0" in text and "measured again from the GLB: 1650.0 mm tall" in text
+    assert "'waist_in': ('natural_waist', 'in')" in text and "from the scan" in text
+    assert "-> refused: height = 165 mm" in text and "warnings: far outside the population" in text
