@@ -165,6 +165,17 @@ def test_the_weight_slider_extrapolates_linearly_and_is_bounded():
 
 
 @pytest.mark.slow
+def test_the_ring_making_local_changes_are_left_out_of_the_fit():
+    from jaxbody.data.calibration import FIXED_CHANGES
+    from jaxbody.data.synth import LOCAL_CHANGES
+
+    for sex in ("female", "male"):
+        local = real_parameters(sex)[1]
+        assert not local[:, [LOCAL_CHANGES.index(n) for n in FIXED_CHANGES]].any(), sex
+        assert np.abs(local).max() > 0.5  # the others are used
+
+
+@pytest.mark.slow
 def test_calibrated_bodies_measure_what_was_shipped():
     from jaxbody.measurements import load_definition, measure_batch
     from jaxbody.training.pipeline import real_population

@@ -31,6 +31,14 @@ a body crumples, so every body above 1 is checked each round with
 a creased body cuts its slider's excess over 1 (to SHRINK of it) as that
 person's cap from then on, and a last pass cuts it until the body is smooth.
 
+Three of Anny's local changes are left out of the fit (FIXED_CHANGES, held at
+0): pushed to their bounds by it (the waist-to-hip distance on 40 % of the
+men), they make a sharp step ring round the lower abdomen, just above the
+crotch, and jagged thigh outlines that Anny's own bodies do not have
+(``../shared/pictures/local_changes_off.png``: the ring goes with the local
+changes). What Anny cannot then reach is the training bodies' correction's
+(:mod:`jaxbody.training.correction`), a smooth displacement that adds no step.
+
 Why per person, not sampled from the real distribution: the bodies then
 carry the real people's joint distribution as it is (skewed weights, the
 correlations of the table) rather than a Gaussian fitted to it, and each body
@@ -46,12 +54,15 @@ import numpy as np
 from jaxbody.data import synth
 from jaxbody.data.creases import CREASE_LIMIT, crease_scores
 
-__all__ = ["CalibratedPopulation", "calibrate", "PRIOR", "LOCAL_LIMIT", "ROUNDS", "REPAIRS", "SHRINK"]
+__all__ = ["CalibratedPopulation", "calibrate", "PRIOR", "LOCAL_LIMIT", "ROUNDS", "REPAIRS", "SHRINK",
+           "FIXED_CHANGES"]
 
 SHRINK = 0.8  # a creased body's weight-slider excess over 1 is cut to this share
 REPAIRS = 12  # cuts in the last pass (0.8^12 = 7 % of the excess left); then the slider is 1
 PRIOR = 0.005  # weight of the parameter prior, per parameter, against one std of misfit per measurement
 LOCAL_LIMIT = 1.0  # local changes stay within Anny's own range
+# Held at 0 (the module docstring): with them at their bounds the body grows a step ring above the crotch.
+FIXED_CHANGES = ("measure-waisttohip-dist-incr", "stomach-pregnant-incr", "measure-upperleg-height-incr")
 ROUNDS = 10
 HUBER = 0.5  # real std: the misfit beyond which a measurement's pull stops growing
 # Weight and height are what every user gives (and the paper's first two rows): they are held tighter.
@@ -108,6 +119,9 @@ def calibrate(sex: str, targets: np.ndarray, measure_bodies: Callable[[np.ndarra
     high = np.concatenate([np.ones(5), LOCAL_LIMIT * np.ones(len(synth.LOCAL_CHANGES))])
     w = synth.PHENOTYPES.index("weight") - 1  # theta leaves the gender slider out
     high[w] = synth.WEIGHT_LIMIT
+    fixed = [5 + synth.LOCAL_CHANGES.index(name) for name in FIXED_CHANGES]
+    low[fixed] = high[fixed] = 0.0
+    centre[fixed] = 0.0
     high = np.tile(high, (len(targets), 1))  # per person: a creased body lowers its own weight cap
     gender = np.full((len(targets), 1), synth.FEMALE if sex == "female" else synth.MALE)
     faces, reference = synth.anny_faces(), synth.mean_body(sex)

@@ -26,7 +26,7 @@ def run_demo(out_dir: str | Path = "demo_output", config: str = "default") -> Pa
     from jaxbody.data.atomic import atomic_write_bytes
     from jaxbody.data.mesh_io import save_mesh
     from jaxbody.errors import FileFormatError
-    from jaxbody.evaluation.render import contact_sheet, render
+    from jaxbody.evaluation.render import contact_sheet, labelled, render
     from jaxbody.model.file import default_model_path, load_model, shipped_model_path
     from jaxbody.training import pipeline
 
@@ -53,7 +53,12 @@ def run_demo(out_dir: str | Path = "demo_output", config: str = "default") -> Pa
         body = load_model(sex=sex).reshape(values)
         name = f"body{i}_{sex}.obj"
         save_mesh(out / name, body.vertices, body.faces)
-        images.append(render(body.vertices, body.faces, height_px=400, extent=(-0.6, 0.6, -0.05, 2.0)))
+        # One scale for every body (their heights compare), wide enough for a tall man's hands; front and side.
+        views = [render(body.vertices, body.faces, height_px=400, azimuth_deg=a, extent=extent)
+                 for a, extent in ((0, (-0.9, 0.9, -0.05, 2.05)), (90, (-0.4, 0.4, -0.05, 2.05)))]
+        m = body.measured
+        images.append(labelled(contact_sheet(views), f"{name}\n{m['height'] / 10:.0f} cm, {m['weight']:.0f} kg, "
+                                                     f"chest {m['chest'] / 10:.0f} cm"))
         print(f"{name}: " + ", ".join(f"{k}={v:g}" for k, v in values.items()))
     buf = io.BytesIO()
     Image.fromarray(contact_sheet(images)).save(buf, format="PNG")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float, Int
 
-__all__ = ["render", "contact_sheet"]
+__all__ = ["labelled", "render", "contact_sheet"]
 
 
 def _view_matrix(azimuth_deg: float) -> np.ndarray:
@@ -102,3 +102,14 @@ def contact_sheet(images: list[np.ndarray], background: tuple[int, int, int] = (
         top[:] = background
         padded.append(np.concatenate([top, im], axis=0))
     return np.concatenate(padded, axis=1)
+
+
+def labelled(image: np.ndarray, text: str, background: tuple[int, int, int] = (255, 255, 255)) -> np.ndarray:
+    """The image with ``text`` written in a strip below it (PIL's default font), (H + strip, W, 3) uint8."""
+    from PIL import Image, ImageDraw
+
+    strip = 16 * (text.count("\n") + 1) + 8
+    canvas = Image.new("RGB", (image.shape[1], image.shape[0] + strip), background)
+    canvas.paste(Image.fromarray(image), (0, 0))
+    ImageDraw.Draw(canvas).multiline_text((4, image.shape[0] + 4), text, fill=(40, 40, 40), spacing=4)
+    return np.asarray(canvas)
