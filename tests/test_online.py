@@ -177,7 +177,15 @@ def test_demo(mini_model_path, tmp_path, monkeypatch, capsys):
     objs = sorted((tmp_path / "demo").glob("*.obj"))
     assert len(objs) == 5
     sheet = np.asarray(Image.open(tmp_path / "demo" / "contact_sheet.png"))
-    assert sheet.shape[0] == 400 and (sheet < 250).mean() > 0.05  # bodies drawn, not a blank sheet
+    assert (sheet[:400] < 250).mean() > 0.03  # bodies drawn, not a blank sheet
+    # Each body front and side at one scale (1.8 m and 0.8 m wide views), a label under each, and nothing cut at
+    # the views' edges (a tall man's hands fit).
+    view = 400 / 2.1  # pixels per metre
+    assert sheet.shape[1] == 5 * (round(1.8 * view) + round(0.8 * view))
+    assert sheet.shape[0] > 400 and (sheet[400:] < 128).any()
+    ends = np.cumsum([round(1.8 * view), round(0.8 * view)] * 5)  # each view's right end
+    for first, last in zip(np.concatenate([[0], ends[:-1]]), ends - 1):
+        assert (sheet[:400, first] > 250).all() and (sheet[:400, last] > 250).all()
 
 
 @pytest.mark.slow
