@@ -14,7 +14,9 @@ number (`jaxbody.data.intersection`, every 8th vertex, 2 mm outside it along
 its normal) and for creases (`jaxbody.data.creases`).
 Writes docs/body_checks.md, docs/heavy_bodies.png (the furthest
 extrapolated bodies of each sex, front and side, to look at) and
-docs/corrected_bodies.png (the most corrected bodies, before and after).
+docs/corrected_bodies.png (the most corrected bodies, before and after) and
+docs/ordinary_bodies.png (the default models' mean body and a typical request
+beside Anny's own bodies).
 """
 
 from __future__ import annotations
@@ -146,8 +148,45 @@ def main():
     width = max(p.shape[1] for p in corrected_pictures)
     atomic_write_bytes(ROOT / "docs" / "corrected_bodies.png", png(np.concatenate(
         [np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255) for p in corrected_pictures])))
+    atomic_write_bytes(ROOT / "docs" / "ordinary_bodies.png", png(ordinary_bodies()))
+    lines += ["", "`ordinary_bodies.png`: per sex (women above), the shipped default model's mean body (its training "
+              "people's mean measurements) and a typical request (" + ", ".join(
+                  f"{sex} {r['height'] / 10:.0f} cm, {r['weight']:.0f} kg" for sex, r in TYPICAL.items())
+              + "), then two of Anny's own bodies (`jaxbody.synthesize(sex, 2, seed=3)`); each whole, front and "
+              "side, and its torso close up, where a step ring above the crotch would show."]
     (ROOT / "docs" / "body_checks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+TYPICAL = {"female": {"height": 1650.0, "weight": 60.0}, "male": {"height": 1780.0, "weight": 78.0}}
+
+
+def ordinary_bodies() -> np.ndarray:
+    """The default models' mean body and a typical request beside Anny's own bodies: (H, W, 3) uint8."""
+    from jaxbody.data.synth import synthesize
+    from jaxbody.evaluation.render import contact_sheet, labelled, render
+    from jaxbody.measurements import MEASUREMENT_NAMES
+    from jaxbody.model.file import load_model, shipped_model_path
+
+    rows = []
+    for sex in ("female", "male"):
+        model = load_model(shipped_model_path(sex))
+        mean = dict(zip(MEASUREMENT_NAMES, np.asarray(model.train_measurements, np.float64).mean(0).tolist()))
+        bodies = [("model's mean body", model.reshape(mean).vertices),
+                  (f"reshape({', '.join(f'{k}={v:g}' for k, v in TYPICAL[sex].items())})",
+                   model.reshape(TYPICAL[sex]).vertices)]
+        bodies += [(f"Anny's own ({sex}, seed 3, #{i})", v) for i, v in
+                   enumerate(synthesize(sex, 2, seed=3, progress=False).vertices)]
+        faces = np.asarray(model.faces)
+        cells = []
+        for label, v in bodies:
+            views = [render(v, faces, height_px=360, azimuth_deg=a, extent=e) for a, e in
+                     ((0, (-0.9, 0.9, -0.05, 2.05)), (90, (-0.4, 0.4, -0.05, 2.05)))]
+            close = [render(v, faces, height_px=360, azimuth_deg=a, extent=(-0.3, 0.3, 0.6, 1.35)) for a in (0, 90)]
+            cells.append(labelled(contact_sheet(views + close), label))
+        rows.append(contact_sheet(cells))
+    width = max(r.shape[1] for r in rows)
+    return np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows])
 
 
 if __name__ == "__main__":

@@ -90,8 +90,8 @@ STEPS = (
     Step("model", "python tools/derive_compact_models.py --retrain", MODEL[:2], TRAINING),
     Step("real_people", "python benchmarks/real_people.py", ("docs/real_people.md",), TABLES + (PAPER,) + TRAINING),
     Step("body_checks", "python benchmarks/body_checks.py", ("docs/body_checks.md", "docs/heavy_bodies.png",
-                                                              "docs/corrected_bodies.png"),
-         (REAL, DEFINITION, PARTS)),
+                                                              "docs/corrected_bodies.png", "docs/ordinary_bodies.png"),
+         (REAL, DEFINITION, PARTS) + MODEL),
     Step("results", "python benchmarks/evaluate.py",
          ("docs/results.md", "docs/results/table2.csv", "docs/results/locality.csv")
          + _figures("locality_", ("chest", "gluteal_hip")) + _figures("teaser", ("",)), MODEL + (PAPER,)),
