@@ -61,6 +61,7 @@ ISO_CLASS_OF = {
 EXACT_LABELS = {"local_all exact": "local, all 19, exact (ours)", "rfe exact": "RFE-local, exact (ours)"}
 SUBSETS = 3  # random subsets tried per person for the acceptance check
 RIDGES = (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)
+RIDGE_SLACK = 0.02  # a ridge within 2 % of the best validation score counts as tied with it
 K_SWEEP = (5, 9, 13, 17)
 VALIDATION_FRACTION = 0.2
 SPLITS = 20  # random half splits of each table: the plausible range's margin against people it was not built on
@@ -144,7 +145,10 @@ def main():
         for r in RIDGES:
             selection[r] = validation_scores(DEFAULT_METHOD, ridge=r)
             print("ridge", r, "validation length averages", np.round(selection[r], 2))
-        ridge = min(selection, key=lambda r: np.mean(selection[r]))
+        # The largest ridge within RIDGE_SLACK of the best score: where they tie on the validation people, the
+        # more regularized maps extrapolate more calmly off the population (a one-standard-error rule).
+        best = min(np.mean(v) for v in selection.values())
+        ridge = max(r for r, v in selection.items() if np.mean(v) <= best * (1 + RIDGE_SLACK))
     else:
         ridge = args.ridge
     # How many measurements RFE keeps per facet, on the same validation people: reported, not chosen
@@ -254,7 +258,8 @@ def main():
         out += ["## The per-facet maps' ridge", "",
                 f"Chosen on a validation split of the training people ({100 * VALIDATION_FRACTION:.0f} %, never the "
                 "held-out ones): the default method's Table 2 length average (mm) there, per ridge "
-                "(scale-free: added to X^T X / N):", "", "| ridge | " + " | ".join(sexes) + " |",
+                f"(scale-free: added to X^T X / N); the largest ridge within {100 * RIDGE_SLACK:.0f} % of the best "
+                "mean is chosen (the more regularized of tied maps):", "", "| ridge | " + " | ".join(sexes) + " |",
                 "|---|" + "---|" * len(sexes)]
         out += [f"| {r:g} | " + " | ".join(f"{v:.2f}" for v in sc) + " |" for r, sc in selection.items()]
         out += ["", f"Chosen: {ridge:g}; the default config has {train_cfg['ridge']:g}"
