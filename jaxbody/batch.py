@@ -19,21 +19,20 @@ import csv
 import glob
 import json
 import logging
-import re
 import sys
 import time
 from pathlib import Path
 
 from jaxbody.data.atomic import atomic_write_bytes
 from jaxbody.measurements.names import MEASUREMENT_NAMES
-from jaxbody.measurements.table import PeopleTable, read_people_table
+from jaxbody.measurements.table import read_people_table
+from jaxbody.online.table_check import check_table, refused_rows_message
 
-__all__ = ["scan_inputs", "table_rows", "check_table", "run_scans", "run_table", "summary_line", "from_command_line",
-           "table_command", "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK", "MAX_LISTED", "PEOPLE_TABLE"]
+__all__ = ["scan_inputs", "table_rows", "run_scans", "run_table", "summary_line", "from_command_line",
+           "table_command", "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK", "PEOPLE_TABLE"]
 
 SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".xyz")
 ROWS_PER_TASK = 256  # people a task reshapes: Ray's per-task cost stays small beside theirs
-MAX_LISTED = 10  # bad rows a refused table's message lists
 PEOPLE_TABLE = "people.csv"  # a table batch's combined output: every row's measurements, warnings and mesh
 _MODELS: dict = {}  # per worker process: model path -> model, loaded once
 
@@ -66,44 +65,6 @@ def table_rows(path: str | Path, *, units: tuple[str, ...] = ()) -> list[tuple[s
     table = read_people_table(path, units=units)
     return [(ident, {k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v})
             for ident, row in zip(table.ids, table.rows)]
-
-
-def check_table(table: PeopleTable, models: dict) -> dict[int, str]:
-    """Each row a model would refuse, checked before any worker starts: {row index: why}.
-
-    models: {sex: BodyModel} for every sex the rows need.
-    """
-    from jaxbody.measurements.plausibility import check_geometry
-    from jaxbody.measurements.units import check_plausible
-
-    bad = {}
-    for i, row in enumerate(table.rows):
-        model = models[table.sexes[i] if table.sexes else next(iter(models))]
-        low, high, what = model.plausible_range
-        try:
-            check_plausible({k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v}, low, high, what=what)
-            check_geometry(row[None])
-        except ValueError as e:
-            bad[i] = str(e)
-    return bad
-
-
-def refused_rows_message(table: PeopleTable, bad: dict[int, str], source: str) -> str:
-    """One message naming the refused rows (the first MAX_LISTED) and, where most look like another unit, which."""
-    hints = {}
-    for why in bad.values():
-        if m := re.search(r"\(is it in ([a-z ]+)\?", why):
-            hints[m.group(1)] = hints.get(m.group(1), 0) + 1
-    hint = ""
-    if hints:
-        unit, count = max(hints.items(), key=lambda t: t[1])
-        if count >= max(2, len(bad) // 2):
-            short = {"inches": "in"}.get(unit, unit)
-            hint = (f". Most of them look like {unit}: name the unit in the columns (height_{short}, "
-                    f"'chest ({short})') or give --units {short}")
-    listed = "; ".join(f"row {i + 1} ({table.ids[i]}): {why}" for i, why in list(bad.items())[:MAX_LISTED])
-    return (f"{source}: {len(bad)} of {len(table.ids)} rows refused: {listed}"
-            + ("; ..." if len(bad) > MAX_LISTED else "") + hint)
 
 
 def _model(path: str, sex: str):

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from jaxbody.batch import add_batch_options, table_command
+from jaxbody.cli_help import CommandParser, HelpFormatter, measurement_list, version_line
 from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.errors import ConvergenceError, FileFormatError, ScanError
 from jaxbody.model.methods import DEFAULT_METHOD, METHODS
@@ -62,46 +63,10 @@ def _cmd_measure(args) -> int:
     return 0
 
 
-class _Help(argparse.RawDescriptionHelpFormatter):
-    """Every option's default in its help (where it has one its help does not already state); descriptions and
-    epilogs keep their line breaks."""
-
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if action.default in (None, False, argparse.SUPPRESS) or "default" in text or action.option_strings == []:
-            return text
-        return f"{text} (default: {action.default})"
-
-
-class _CommandParser(argparse.ArgumentParser):
-    """A command's parser: its help shows every option's default."""
-
-    def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", _Help)
-        super().__init__(*args, **kwargs)
-
-
-def _measurement_list() -> str:
-    from jaxbody.measurements.names import MEASUREMENT_NAMES, unit_of
-
-    rows = [f"  {k:30s} {unit_of(k)}" for k in MEASUREMENT_NAMES]
-    return ("the 19 measurements (NAME=VALUE; give any of them, the rest are imputed;\n"
-            "a length in mm, cm, m or in, the weight in kg or lb):\n" + "\n".join(rows))
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return f"jaxbody {version('jaxbody')}"
-    except PackageNotFoundError:  # a source tree run without installing
-        return "jaxbody (not installed)"
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jaxbody", description=__doc__, formatter_class=_Help)
-    p.add_argument("--version", action="version", version=_version())
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_CommandParser)
+    p = argparse.ArgumentParser(prog="jaxbody", description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--version", action="version", version=version_line())
+    sub = p.add_subparsers(dest="command", required=True, parser_class=CommandParser)
 
     s = sub.add_parser("synth", help="synthesize a population of Anny bodies to a .npz dataset")
     s.add_argument("--sex", choices=["female", "male"], required=True, help="the bodies' sex")
@@ -200,7 +165,7 @@ def _cmd_demo(args) -> int:
 def _register_online(sub):
     for name, func, text in (("impute", _cmd_impute, "fill in the missing measurements (MICE)"),
                              ("reshape", _cmd_reshape, "build a body from measurements")):
-        c = sub.add_parser(name, help=text, epilog=_measurement_list())
+        c = sub.add_parser(name, help=text, epilog=measurement_list())
         c.add_argument("values", nargs="*", help="NAME=VALUE with units: height=170cm weight=65kg chest=36in")
         c.add_argument("--table", default=None,
                        help="batch on Ray: a CSV or Parquet table of people, one output per row and one combined "
@@ -331,21 +296,14 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     enable()
-    try:
-        return _run(args)
-    except BrokenPipeError:  # `jaxbody ... | head`: the reader went away; nothing left to say or flush
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
-
-
-def _run(args) -> int:
     # Only the documented failures become one line on stderr (jaxbody.errors): a solve or fit that fell short
     # (3); bad input, a damaged or missing file, an optional extra not installed (2). Anything else is a bug and
     # keeps its traceback.
     try:
         return args.func(args)
-    except BrokenPipeError:
-        raise  # an OSError, but not the user's input: main() ends quietly
+    except BrokenPipeError:  # `jaxbody ... | head`: the reader went away; nothing left to say or flush
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except (ConvergenceError, ScanError) as e:
         print(f"jaxbody {args.command}: error: {e}", file=sys.stderr)
         return 3

@@ -83,7 +83,7 @@ def test_every_module_is_documented_and_short():
 
 def test_runtime_dependencies_are_what_the_package_imports():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    dist = {"sklearn": "scikit-learn", "PIL": "pillow"}
+    dist = {"sklearn": "scikit-learn", "PIL": "pillow", "warp": "warp-lang"}
 
     def req_name(r):
         for sep in "<>=!~[; ":
@@ -107,7 +107,7 @@ def test_runtime_dependencies_are_what_the_package_imports():
 #: higher rank, and training and online never import each other; function-level imports count too.
 RANK = {"errors": 0, "precision": 0, "memory": 0, "lazy": 0, "configs": 0, "data": 1, "measurements": 2,
         "deformation": 3, "model": 4, "training": 5, "online": 5, "inverse": 6, "evaluation": 7, "app": 7,
-        "batch": 8, "compilation_cache": 8, "cli": 9}
+        "batch": 8, "compilation_cache": 8, "cli": 9, "cli_help": 9}
 #: The one sanctioned way up: the model's convenience method ``BodyModel.reshape`` calls the public API through
 #: the package's top level (``import jaxbody``), so the model layer names nothing of the online stage.
 FACADE = {("jaxbody.model.body_model", "jaxbody")}
