@@ -94,7 +94,7 @@ def main():
         methods = {
             "mean": lambda: np.where(known, queries, mu),
             "knn": lambda: knn.transform((queries - mu) / sd) * sd + mu,
-            "mice (jaxbody)": lambda: mice.impute(queries),
+            "mice (jaxbody)": lambda: mice.impute(queries).values,
             "IterativeImputer": lambda: IterativeImputer(max_iter=30, random_state=0, tol=1e-4).fit_transform(
                 np.vstack([train, queries]))[len(train):],
             "conditional Gaussian": lambda: conditional_gaussian(train, test, known),

@@ -95,7 +95,7 @@ def main():
         lines.append(f"| {k} | {est:.1f} | {own_value:.1f} | {est - own_value:+.1f} |")
     comparable = ("height", "chest", "gluteal_hip", "maximum_hip", "knee", "maximum_thigh")
     own_of = dict(zip(MEASUREMENT_NAMES, own))
-    expected = model.imputer.impute({k: float(own_of[k]) for k in comparable + ("natural_waist",)})["weight"]
+    expected = model.imputer.impute({k: float(own_of[k]) for k in comparable + ("natural_waist",)}).as_dict()["weight"]
 
     def diff(name):
         return fit.measurements[name] - own_of[name]

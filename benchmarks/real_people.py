@@ -176,7 +176,7 @@ def main():
         keep[np.arange(len(keep)), rng.integers(0, 19, len(keep))] = True  # at least one given
         queries = np.where(keep, queries, np.nan)
         shipped = Imputer.from_statistics(st_all.mean, st_all.std, st_all.corr, st_all.n)
-        filled = shipped.impute(queries, throw=False)
+        filled = shipped.impute(queries, throw=False, check=False).values  # checked above, row by row
         bad_fill = int((~np.isfinite(filled)).any(1).sum() + ((filled < st_all.low) | (filled > st_all.high)).any(
             1).sum())
         # The margin against people the range was not built from: random half splits.
@@ -217,7 +217,7 @@ def main():
             q = np.full_like(real_test, np.nan)
             q[:, given] = real_test[:, given]
             miss = [j for j in lengths if j not in given]
-            a_rows[k_in] = {label: float(np.abs(imp.impute(q)[:, miss] - real_test[:, miss]).mean())
+            a_rows[k_in] = {label: float(np.abs(imp.impute(q, check=False).values[:, miss] - real_test[:, miss]).mean())
                             for label, imp in imputers.items()}
         # (b) end to end with the real-statistics Imputer of the training rows
         model_real = _with_imputer(model, imputers["real statistics of the training rows only"])
@@ -231,7 +231,7 @@ def main():
             if k_in != 19:  # a body that met the given and the imputed values exactly would still read this
                 q = np.full_like(real_test, np.nan)
                 q[:, [idx[k] for k in names]] = real_test[:, [idx[k] for k in names]]
-                filled = imputers["real statistics of the training rows only"].impute(q, check=False)
+                filled = imputers["real statistics of the training rows only"].impute(q, check=False).values
                 b_floor[k_in] = float(np.abs(filled - real_test)[:, lengths].mean())
                 met = exact_vertices(model_real, filled, DEFAULT_METHOD, meet=~np.isnan(q), throw=False)
                 b_rows[f"{k_in} exact"] = np.abs(np.asarray(met.measured) - real_test).mean(0)
