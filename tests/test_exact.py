@@ -60,9 +60,11 @@ def test_unreachable_request_raises_with_what_was_reached(mini_model, mini_model
     from jaxbody.cli import main
 
     far = np.asarray(mini_model.test_measurements)[0].copy()
-    far[MEASUREMENT_NAMES.index("neck_shoulder_elbow_wrist")] += 150  # the arm longer, the hand-to-shoulder not
+    # The arm 30 cm longer, the hand-to-shoulder not (the body space, trained on bodies that measure real people,
+    # reaches 15 cm and most single far values).
+    far[MEASUREMENT_NAMES.index("neck_shoulder_elbow_wrist")] += 300
     # The body space alone cannot reach it, and says what it reached.
-    with pytest.raises(ConvergenceError, match="neck_shoulder_elbow_wrist asked"):
+    with pytest.raises(ConvergenceError, match=r"could not be met in the body space: [a-z_]+ asked [0-9.]+, reached"):
         exact_vertices(mini_model, far, local=False)
     out = exact_vertices(mini_model, far, throw=False, local=False)
     assert float(out.residual) > TOLERANCE and not bool(out.reached) and not np.asarray(out.local).any()
@@ -97,9 +99,9 @@ def _real_rows(spring_dir, sex, n, seed=0):
 @pytest.mark.parametrize("sex", ["female", "male"])
 def test_exact_meets_every_real_person(spring_dir, mini_model_path, sex):
     """Real people of the release's tables, all 19 given and 5 given: with the default model (the compact one the
-    package ships) every one is met to 0.5 mm / 0.05 kg, most only thanks to the local fields; where the body
-    space reached alone, no field was added. The 40-body mini model, whose body space is far poorer, still meets
-    nine in ten (the rest need corrections of 10 to 15 cm, where a path folds)."""
+    package ships) every one is met to 0.5 mm / 0.05 kg; where the body space reached alone (trained on bodies
+    that measure real people, it now reaches most), no local field was added. The 40-body mini model, whose body
+    space is far poorer, still meets nine in ten."""
     from jaxbody.model.file import load_model, shipped_model_path
 
     rows = _real_rows(spring_dir, sex, 40, seed=3).astype(np.float32)
@@ -110,8 +112,7 @@ def test_exact_meets_every_real_person(spring_dir, mini_model_path, sex):
     model = load_model(shipped_model_path(sex))
     alone = exact_vertices(model, rows, local=False, throw=False)
     out = exact_vertices(model, rows)  # raises if any is not met
-    assert (np.asarray(alone.residual) > TOLERANCE).sum() >= 10  # the body space alone falls short ...
-    assert (np.abs(np.asarray(out.measured) - rows) / UNITS).max() <= TOLERANCE  # ... the fields close it
+    assert (np.abs(np.asarray(out.measured) - rows) / UNITS).max() <= TOLERANCE  # measured again: every one met
     met = np.asarray(alone.residual) <= TOLERANCE
     assert not np.asarray(out.local)[met].any()  # where the body space reached, no field was added
     five = ["height", "weight", "chest", "natural_waist", "maximum_hip"]

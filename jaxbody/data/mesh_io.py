@@ -22,9 +22,10 @@ __all__ = ["load_mesh", "read_obj", "read_points", "read_scan", "save_mesh", "me
 MESH_FORMATS = ("obj", "ply", "glb", "stl", "off")
 MAX_FILE_BYTES = 2 * 2**30  # a mesh or scan file jaxbody reads (a 10-million-point binary PLY is 120 MB)
 MAX_SCAN_POINTS = 10_000_000  # points in a scan: 240 MB as float64
-# The coarsest coordinate spacing a file may have (metres): float32 numbers are 0.1 mm apart about 1 km from the
-# origin, 8 mm apart 1e5 m out (scanner and georeferenced frames), and what is lost there is lost in the file.
-PRECISION = 1e-4
+# The coarsest float32 coordinate spacing a file may have, as a share of the body's size: 0.1 mm on a 2 m body.
+# float32 numbers are 8 mm apart 1e5 m from the origin (scanner and georeferenced frames), and what is lost there
+# is lost in the file; relative, so a body written in millimetres (coordinates in the thousands) still reads.
+PRECISION = 5e-5
 _SINGLE = ("stl", "glb")  # formats that store float32 coordinates whatever the body (a PLY says so in its header)
 # glTF is Y-up with the asset's front toward +Z by its specification (viewers, Blender's importer, three.js and
 # Unity stand a body up by it); every other format here keeps jaxbody's Z-up, front toward +Y. A rotation:
@@ -59,9 +60,14 @@ def _spacing(vertices: np.ndarray) -> float:
     return float(np.spacing(np.float32(min(largest, 3e38))))
 
 
+def _too_coarse(vertices: np.ndarray) -> bool:
+    """Whether float32 coordinates this far out are too coarse for the body's size (PRECISION of it)."""
+    return bool(len(vertices)) and _spacing(vertices) > PRECISION * max(float(np.ptp(vertices, axis=0).max()), 1e-9)
+
+
 def _check_precision(path: Path, vertices: np.ndarray) -> None:
     """Refuse a file whose float32 coordinates are too coarse to measure a body in."""
-    if len(vertices) and _stores_single(path) and _spacing(vertices) > PRECISION:
+    if _stores_single(path) and _too_coarse(vertices):
         far = float(np.max(np.abs(vertices)))
         raise ValueError(f"{path} stores its coordinates in single precision (float32), which {far:.3g} m from the "
                          f"origin are {1000 * _spacing(vertices):.1f} mm apart: too coarse to measure. Export it in "
@@ -233,7 +239,7 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
     if file_type not in MESH_FORMATS:
         raise ValueError(f"cannot write a {file_type!r} mesh: use one of {', '.join(MESH_FORMATS)}")
     vertices = np.asarray(vertices, dtype=np.float64)
-    if len(vertices) and _spacing(vertices) > PRECISION:  # float32 would lose millimetres this far out
+    if _too_coarse(vertices):  # float32 would lose millimetres this far out
         if file_type == "ply":
             return _ply_doubles(vertices, np.asarray(faces))
         if file_type in _SINGLE:
