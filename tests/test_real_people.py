@@ -106,24 +106,32 @@ def test_the_plausible_range_set_on_half_the_people_accepts_the_other_half(sprin
 
 
 def test_snapshot_the_calibrated_population_stays_near_the_real_statistics():
-    """A regression snapshot of the shipped fit (docs/real_people.md has its figures), not the targets: some
-    measurements miss them (the std ratio target is 0.85; gluteal hip reads 0.79), so the guards sit below."""
+    """The population the maps learn from (Anny's closest bodies, corrected) carries the real statistics, and a
+    regression snapshot of Anny's closest bodies alone (docs/real_people.md has the figures; with the three
+    ring-making local changes held at 0 they miss the documented targets, which the correction closes)."""
     from jaxbody.data.synth import WEIGHT_LIMIT
 
     for sex in ("female", "male"):
         st = real_statistics(sex)
         pheno, local, fitted = real_parameters(sex)
-        assert len(pheno) == len(local) == len(fitted) == st.n
+        corrected = real_corrections(sex)[1]
+        assert len(pheno) == len(local) == len(fitted) == len(corrected) == st.n
         weight = pheno[:, 3]
         others = np.delete(pheno, 3, axis=1)
         assert (others >= 0).all() and (others <= 1).all() and (np.abs(local) <= 1).all()
         assert (weight >= 0).all() and (weight <= WEIGHT_LIMIT).all()
+        # The corrected population: the issue's targets (mean within 0.25 std, std ratio 0.85-1.15, correlations
+        # within 0.05), met with room.
+        z = (corrected.mean(0) - st.mean) / st.std
+        ratio = corrected.std(0) / st.std
+        corr = np.abs(np.corrcoef(corrected, rowvar=False) - st.corr)[np.triu_indices(19, 1)].mean()
+        assert np.abs(z).max() < 0.01 and np.abs(ratio - 1).max() < 0.01 and corr < 0.005
+        # Anny's closest bodies, the snapshot: mean |z| 0.22 women, 0.34 men; std ratio from 0.55 / 0.52;
+        # correlations 0.045 / 0.075.
         z = (fitted.mean(0) - st.mean) / st.std
-        assert np.abs(z).mean() < 0.2  # the shipped fit: 0.08 women, 0.14 men
         ratio = fitted.std(0) / st.std
-        assert ratio.min() > 0.65 and ratio.max() < 1.15  # the shipped fit: women 0.79-1.00, men 0.67-0.99
         corr = np.abs(np.corrcoef(fitted, rowvar=False) - st.corr)[np.triu_indices(19, 1)].mean()
-        assert corr < 0.05  # the issue's goal; the shipped fit: 0.029 women, 0.035 men
+        assert np.abs(z).mean() < 0.4 and ratio.min() > 0.45 and ratio.max() < 1.15 and corr < 0.09
     # Anny's weight slider alone tops out near 71 kg at average height: the heaviest women need more.
     pheno = real_parameters("female")[0]
     assert (pheno[:, 3] > 1).mean() > 0.2
