@@ -48,6 +48,9 @@ def _tuning_choice(model, sex, crease_scores, limit):
     space = model.exact_spaces["local_all"]
     alone = exact.exact_vertices(model, rows, local=False, throw=False)
     short = np.asarray(alone.residual) > exact.TOLERANCE
+    if not short.any():  # the body space alone met every tuning person: nothing to compare
+        return dict(n=0, miss_over=0, kept_over=0, miss_p95=float("nan"), kept_p95=float("nan"), miss_met=0,
+                    kept_met=0)
     from_miss = in_chunks(lambda s_, t_, m_: exact._polish(space, s_, t_, m_), jax_tree_take(alone, short),
                                  rows[short], meet[short])
     kept = exact.exact_vertices(model, rows, throw=False)
