@@ -971,7 +971,9 @@ def probe_scanner(p, model, model_path, work):
     # Files that hold float32 coordinates: 1e5 m out they are 8 mm apart, lost before jaxbody reads them.
     for kind, suffix in (("an STL", "stl"), ("a PLY of floats", "ply")):
         path = work / f"far32_{suffix}.{suffix}"
-        save_mesh(path, _moved(v, (1e5, 1e5, 0)), f)  # trimesh writes float32 coordinates in both
+        # Written by another tool (trimesh's exporters, float32 coordinates in both): jaxbody's own writer refuses
+        # an STL this far out and writes a PLY of doubles.
+        path.write_bytes(trimesh.Trimesh(_moved(v, (1e5, 1e5, 0)), f, process=False).export(file_type=suffix))
         p.cli(C, f"measure a body moved by (1e5, 1e5, 0) m in {kind} (float32 coordinates)",
               ["measure", path, "--json"], ("float32", "precision", "single"), check=measured_as_home,
               may_refuse=True)
