@@ -41,8 +41,7 @@ def main():
     from jaxbody.measurements import load_definition
     from jaxbody.measurements.real_people import real_corrections, real_parameters
     from jaxbody.training.body_parts import PART_NAMES, anny_vertex_parts
-    from jaxbody.training.correction import correction_fields
-    from jaxbody.training.pipeline import real_population
+    from jaxbody.training.pipeline import anny_correction_fields, real_population
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--per-group", type=int, default=10)
@@ -72,7 +71,7 @@ def main():
         pheno, local, fitted = real_parameters(sex)
         rng = np.random.default_rng(0)
         amplitudes = real_corrections(sex)[0]
-        fields = correction_fields(sex, load_definition("anny"))
+        fields = anny_correction_fields(sex)
         # Each body's largest vertex displacement by its correction (metres), chunked: (n, V, 3) at once is 250 MB.
         moved = np.concatenate([np.linalg.norm(np.einsum("nk,kvd->nvd", amplitudes[i:i + 128], fields), axis=2).max(1)
                                 for i in range(0, len(amplitudes), 128)])

@@ -16,12 +16,12 @@ MARGIN_STD real standard deviations on each side, its low end never below
 MARGIN_FLOOR of the smallest real value: every person of the tables lies inside
 it, and a value given in the wrong unit (a height of 170, in cm; a chest of
 30, in cm) lies outside. MARGIN_STD is set on people the range was not built
-from: on 20 random half splits of each table, the held-out half's values pass
-the other half's extremes by at most 6.4 std (the men's knee; 4.6 the women's
-crotch-knee-floor) and never fall below 0.73 of its smallest value, so a range
-built on all the people keeps room for people not in the tables
-(``benchmarks/real_people.py`` reports the splits; a test checks a half-built
-range on the other half).
+from: on random half splits of each table the held-out half's values pass the
+other half's extremes by up to about 6 std (the men's knee) and stay above
+0.89 of its smallest value (docs/real_people.md, from
+``benchmarks/real_people.py``), so a range built on all the people keeps room
+for people not in the tables (a test checks a half-built range on the other
+half).
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ __all__ = ["RealStatistics", "real_statistics", "real_parameters", "real_correct
 
 FORMAT = "jaxbody.RealPeople"
 FORMAT_VERSION = 2  # 2: each body's correction (the amplitudes of jaxbody.training.correction)
-MARGIN_STD = 8.0  # std beyond the real extremes (the splits above need up to 6.4)
-MARGIN_FLOOR = 0.5  # the low end at least this share of the smallest real value (the splits need down to 0.73)
+MARGIN_STD = 8.0  # std beyond the real extremes (the half splits need up to about 6)
+MARGIN_FLOOR = 0.5  # the low end at least this share of the smallest real value (the splits need down to 0.89)
 ATTRIBUTION = ("derived from the CAESAR-based measurement tables of the SPRING release of Zeng, Fu and Chao, "
                "3D Human Body Reshaping with Anthropometric Modeling (ICIMCS 2017); MIT, (c) 2019 Yanhong Zeng")
 

@@ -80,8 +80,12 @@ def _solve_block(definition, fields, vertices, targets):
         def measured(a):
             return measure(definition, v + jnp.tensordot(a, fields, axes=1))
 
+        def with_value(a):
+            m = measured(a)
+            return m, m
+
         def step(a, _):
-            m, jac = measured(a), jax.jacfwd(measured)(a)
+            jac, m = jax.jacfwd(with_value, has_aux=True)(a)  # the Jacobian and the value from one pass
             r = (target - m) / units
             j = jac / units[:, None]
             da = j.T @ jnp.linalg.solve(j @ j.T + _DAMPING * jnp.eye(len(r)), r)  # the minimum-norm step

@@ -9,6 +9,7 @@ the settings) names the run; the shipped ones are package data
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 import tomllib
@@ -187,6 +188,17 @@ def _resolve(cfg, key):
     return Path(cfg["data"][key]).expanduser()
 
 
+@functools.lru_cache(maxsize=2)
+def anny_correction_fields(sex: str) -> np.ndarray:
+    """The correction fields of the shipped Anny definition for one sex (read-only; built once a process: a
+    benchmark that rebuilds the population per split would otherwise rebuild them every time)."""
+    from jaxbody.training.correction import correction_fields
+
+    fields = correction_fields(sex, load_definition("anny"))
+    fields.setflags(write=False)
+    return fields
+
+
 def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None, progress: bool = True,
                     corrected: bool = True):
     """The calibrated population: Anny's closest body to each real person (:mod:`jaxbody.data.calibration`),
@@ -200,7 +212,7 @@ def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None,
 
     from jaxbody.data.synth import synthesize_parameters
     from jaxbody.measurements.real_people import real_corrections, real_parameters
-    from jaxbody.training.correction import apply_corrections, correction_fields
+    from jaxbody.training.correction import apply_corrections
 
     pheno, local, _ = real_parameters(sex)
     if rows is None:
@@ -213,7 +225,7 @@ def real_population(sex: str, n: int | None = None, seed: int = 0, *, rows=None,
                                                rows=rows.tolist(), corrected=bool(corrected)), progress=progress)
     if not corrected:
         return ds
-    fields = correction_fields(sex, load_definition("anny"))
+    fields = anny_correction_fields(sex)
     return dataclasses.replace(ds, vertices=apply_corrections(ds.vertices, fields, real_corrections(sex)[0][rows]))
 
 
