@@ -214,7 +214,8 @@ def _outside_rows(outside):
              "evaluation bodies posed by Anny's skeleton (`jaxbody.evaluation.poses`: arms raised 20 degrees, "
              "elbows bent 30 degrees, legs 8 degrees apart), scanned whole and by one camera; the truth is the "
              "body's measurements in the standard pose (a tailor's), the vertex error is against the posed body. "
-             "The fit turns each arm about its shoulder but bends no elbow and spreads no leg. *SPRING mean "
+             "The fit turns each arm about its shoulder and each leg about its hip, but bends no elbow or knee. "
+             "*SPRING mean "
              "female*: the release's mean mesh (another body model, its own topology and arm pose, read from "
              "`../shared/spring`), truth its own control-point values; lengths compared: all but "
              + ", ".join(NOT_CARRIED) + " (not carried onto Anny, so their paths differ); vertex error: distance "
@@ -299,24 +300,27 @@ def _report(results, kinds, args, outside):
               "even started from the true turn, and the surface the fitted body shared with the scan did not tell "
               "them apart, so the fit now refuses any scan that shows less than 20 % of the fitted body "
               "(`jaxbody.inverse.is_body.check_seen`) instead of answering with a wrong body. *Other poses*: the "
-              "model's pose freedom is one rigid turn per arm about its shoulder; Anny's skinning also moves the "
-              "shoulder's surface when it raises an arm, and the fit has no elbow or hip joint, so the measurements "
-              "whose paths cross those regions (across the back, the sleeves, the thigh, the crotch) carry the "
-              "difference. *Uncertainty*: the calibration is one floor and one unseen term per measurement, shared "
-              "by every scan kind; a kind whose errors are smaller or larger than the pooled ones lands above or "
-              "below 95 %."]
+              "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
+              "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "
+              "or knee, so the measurements whose paths cross those regions (across the back, the sleeves, the "
+              "thigh, the crotch) carry the difference. *Uncertainty*: the calibration is one floor and one unseen "
+              "term per measurement, shared by every scan kind; a kind whose errors are smaller or larger than the "
+              "pooled ones lands above or below 95 %."]
     lines += ["", "How the fit works: `jaxbody/inverse/fit.py`'s docstring. The scan is thinned evenly (a voxel "
               "grid), stood up both ways, placed by a batched rigid search of the mean body (`jaxbody.inverse."
               "placement`: 12 turns, 5 horizontal offsets), the three best distinct placements fitted briefly with "
               "shape and the best kept, then an ICP loop of Optimistix Levenberg-Marquardt solves over pose, the 19 "
-              "features, the population's residual modes and each arm's rotation about its shoulder (a stiff "
-              "prior holds an arm the scan has no points of), and the body is conformed to the scan along its "
-              "normals before it is measured. The uncertainty is a Laplace posterior over the body (unseen parts "
-              "keep the population's spread) plus per-measurement floors; kappa and floors are fitted on other "
+              "features, the population's residual modes and each limb's rotation about its joint (a stiff "
+              "prior holds a limb the scan has no points of), and the body is conformed to the scan along its "
+              "normals; each measurement is then taken on the scan where it shows the path "
+              "(`jaxbody.inverse.on_scan`), the body bridging the rest. The uncertainty is a Laplace posterior "
+              "over the body (unseen parts keep the population's spread; it counts for the share of each path the "
+              "scan does not show) plus per-measurement floors; kappa and floors are fitted on other "
               "held-out bodies than these (`--calibrate`).", "",
               "These bodies are held out but drawn from the model's own population, whose shape space the "
               "residual modes span almost entirely; a real scan lies partly outside it (docs/inverse_spring.md "
-              "fits the SPRING mean female, another body model). The figures are a best case for real scans."]
+              "fits the SPRING means and warps of them, another body model). The figures are a best case for real "
+              "scans."]
     (ROOT / "docs" / "inverse.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -1,18 +1,29 @@
-"""Inverse mode on a body from outside the training population: the SPRING mean female.
+"""Inverse mode on bodies from outside the model: the SPRING means and smooth warps of them, both sexes.
 
-The default female model is trained on Anny bodies in Anny's A-pose; the SPRING
-release's mean female (read from ../shared/spring, never copied) is another
-body model's mesh, of another topology, in its own pose. Its surface is sampled
-evenly (as a scanner would), turned and moved, and fitted by `fit_scan`. There
-is no ground truth on the Anny topology, so the report is how close the
-completed body lies to the SPRING surface, region by region, and the recovered
-measurements beside the SPRING mesh's own (measured with the release's control
-points, which the Anny definition carries over, but for the wrist and the
-sleeves; see docs/definition_transfer.md). The fit turns each arm about
-its shoulder, which is what lets it follow the SPRING mesh's arm pose. Writes
-docs/inverse_spring.md.
+The default models are trained on Anny bodies in Anny's A-pose; the SPRING
+release's mean female and male (read from ../shared/spring, never copied) are
+another body model's meshes, of another topology, in their own pose. Each is
+warped smoothly as people differ (WARPS: taller and slimmer, a fuller belly, a
+fuller seat, fuller all round), scanned as jaxbody.evaluation.scans scans (whole
+at 200000 points, back half removed, one depth camera, two facing cameras; 2 mm
+noise, a random turn and shift) and fitted by `fit_scan`. The truth is the
+release's own control points measured on the warped mesh.
 
-    python benchmarks/inverse_spring.py [--spring-dir ../shared/spring]
+Three figures per row: the error of the measurements taken on the scan
+(`ScanFit.measurements`, jaxbody.inverse.on_scan), of the fitted body's own
+(`model_measurements`), and of the change: the recovered values of a warped
+body less those of its unwarped mean, against the truth's change (what is left
+once a constant offset between the release's paths on SPRING and the carried
+paths on Anny cancels). The wrist and the two sleeve lengths are Anny's own
+paths, not the release's carried (docs/definition_transfer.md): they are
+shown but left out of the averages. Warp amplitudes are drawn with --seed.
+
+--calibrate first fits the uncertainty's mismatch terms (jaxbody.inverse.uncertainty: error per mm of the
+fit's residual beyond what the model's own bodies leave) on other warps of the two means (drawn with
+--calibration-seed; the unwarped means, which the report holds, are not used) and writes
+jaxbody/inverse/mismatch.npz; the report then uses them. Nothing else is chosen on these bodies.
+
+    python benchmarks/inverse_spring.py [--spring-dir ../shared/spring] [--seed 0] [--calibrate]
 """
 
 from __future__ import annotations
@@ -24,112 +35,190 @@ from pathlib import Path
 import numpy as np
 
 from jaxbody.data.mesh_io import read_obj
+from jaxbody.errors import ConvergenceError, ScanError
+from jaxbody.evaluation.scans import scan_body
 from jaxbody.inverse.fit import fit_scan
+from jaxbody.inverse.uncertainty import MISMATCH_FILE, calibration, measurement_std
 from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure
 from jaxbody.model.file import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
-# Anny facet parts (jaxbody.training.body_parts.anny_facet_parts) grouped into regions.
-REGIONS = {"head": (0,), "torso": (1, 2, 3), "upper arms and forearms": (4, 5, 6, 7), "hands": (8, 9),
-           "thighs and calves": (10, 11, 12, 13), "feet": (14, 15)}
+KINDS = ("whole", "back half removed", "single view", "two views")
+NOT_CARRIED = ("wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")
+LARGE_GIRTHS = ("chest", "belly_button_waist", "gluteal_hip", "natural_waist", "maximum_hip")
+WARPS = ("taller and slimmer", "fuller belly", "fuller seat", "fuller all round")
+USED = [i for i, k in enumerate(MEASUREMENT_NAMES) if k not in NOT_CARRIED and k != "weight"]
+
+
+def warp(v: np.ndarray, name: str, rng: np.random.Generator) -> np.ndarray:
+    """A smooth, body-like change of a standing mesh (V, 3) metres, z up; amplitudes drawn from rng."""
+    z0, z1 = v[:, 2].min(), v[:, 2].max()
+    h = (v[:, 2] - z0) / (z1 - z0)
+    torso = (h > 0.45) & (h < 0.75)
+    axis = v[torso, :2].mean(0)
+    front = _front(v, h)
+    out = v.copy()
+    if name == "taller and slimmer":
+        s = rng.uniform(1.02, 1.05)
+        out[:, 2] = z0 + (v[:, 2] - z0) * s
+        out[:, :2] = axis + (v[:, :2] - axis) / np.sqrt(s)
+        return out
+    radial = v[:, :2] - axis
+    if name == "fuller all round":
+        return np.column_stack([axis + radial * rng.uniform(1.04, 1.08), v[:, 2]])
+    centre, amplitude = (0.58, rng.uniform(0.02, 0.04)) if name == "fuller belly" else (0.49, rng.uniform(0.015, 0.03))
+    side = 1.0 if name == "fuller belly" else -1.0
+    facing = np.clip(side * radial @ front / (np.linalg.norm(radial, axis=1) + 1e-9), 0.0, None)
+    near_trunk = np.exp(-0.5 * (radial @ np.array([-front[1], front[0]]) / 0.12) ** 2)
+    bump = amplitude * np.exp(-0.5 * ((h - centre) / 0.06) ** 2) * facing**2 * near_trunk
+    out[:, :2] += bump[:, None] * side * front
+    return out
+
+
+def _front(v, h):
+    """The horizontal unit direction the body faces: from the heels' side of the feet to the toes'."""
+    feet = v[h < 0.04, :2]
+    shins = v[(h > 0.1) & (h < 0.2), :2]
+    d = feet.mean(0) - shins.mean(0)
+    return d / np.linalg.norm(d)
+
+
+def fit_one(model, body, faces, kind, rng):
+    scan = scan_body(body, faces, kind, rng, arm_shares=np.zeros((2, len(body))),
+                     n=200_000 if kind in ("whole", "back half removed") else 30_000)
+    t0 = time.perf_counter()
+    try:
+        fit = fit_scan(model, scan["points"])
+    except (ScanError, ConvergenceError) as e:
+        return {"refused": str(e)}
+    return {"seconds": time.perf_counter() - t0, "terms": fit.posterior_terms,
+            **{k: np.array([getattr(fit, k)[n] for n in MEASUREMENT_NAMES])
+               for k in ("measurements", "model_measurements", "uncertainty", "shown")}}
+
+
+def calibrate(spring, seed):
+    """{sex: (19,) mismatch terms}: the smallest that cover each measurement's error on warps drawn with seed."""
+    import io
+
+    from jaxbody.data.atomic import atomic_write_bytes
+
+    rng, arrays = np.random.default_rng(seed), {}
+    for sex in ("female", "male"):
+        v, f = read_obj(spring / f"{sex}_mean.obj")
+        v, f = np.asarray(v, np.float64), np.asarray(f)
+        definition = load_definition(spring / "body_control_points.txt", mesh=(v, f))
+        model = load_model(sex=sex)
+        extra, excess = [], []
+        for w in WARPS:
+            body = warp(v, w, rng)
+            truth = np.asarray(measure(definition, body.astype(np.float32)))
+            for kind in KINDS:
+                r = fit_one(model, body, f, kind, rng)
+                if "refused" in r or r["terms"][5] <= 0:
+                    continue
+                std = measurement_std(r["terms"], *calibration(sex))  # without the mismatch term
+                extra.append(np.maximum((r["measurements"] - truth) ** 2 - std**2, 0.0))
+                excess.append(r["terms"][5])
+        # Per measurement: the mean extra variance per squared mm of excess residual, as an std per mm.
+        arrays[f"mismatch_{sex}"] = np.sqrt(np.sum(extra, axis=0) / np.sum(np.square(excess)))
+        print(f"  {sex}: {len(excess)} calibration fits, excess residual {np.mean(excess):.1f} mm; mismatch "
+              f"{np.round(arrays[f'mismatch_{sex}'], 1).tolist()}")
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(MISMATCH_FILE, buffer.getvalue())
 
 
 def main():
-    import trimesh
-    from scipy.spatial import cKDTree
-
-    from jaxbody.data.synth import anny_model
-    from jaxbody.training.body_parts import anny_facet_parts
-
     ap = argparse.ArgumentParser()
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--calibrate", action="store_true")
+    ap.add_argument("--calibration-seed", type=int, default=100)
     args = ap.parse_args()
-    path = Path(args.spring_dir) / "female_mean.obj"
-    if not path.exists():
-        raise SystemExit(f"no SPRING mean female at {path}: pass --spring-dir")
-    v, f = read_obj(path)
-    v = np.asarray(v, np.float64)
-    own = np.asarray(measure(load_definition(Path(args.spring_dir) / "body_control_points.txt", mesh=(v, f)),
-                             v.astype(np.float32)))
-    model = load_model(sex="female")
-    surface = trimesh.Trimesh(v, f, process=False)
-    pts = trimesh.sample.sample_surface(surface, 30000, seed=0)[0]
-    a = 0.8
-    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-    t = np.array([0.4, -0.3, 0.1])
-    t0 = time.perf_counter()
-    fit = fit_scan(model, pts @ r.T + t)
-    seconds = time.perf_counter() - t0
-    done = (fit.vertices - t) @ r  # back in the SPRING mesh's frame
-    dense = trimesh.sample.sample_surface(surface, 400000, seed=1)[0]
-    dist = cKDTree(dense).query(done)[0] * 1000
-
-    m = anny_model()
-    faces = np.asarray(model.faces)
-    parts = anny_facet_parts(faces, list(m.bone_labels), m.vertex_bone_indices.numpy(), m.vertex_bone_weights.numpy())
-    vertex_part = np.full(len(done), -1)
-    vertex_part[faces.ravel()] = np.repeat(parts, 3)
-
-    lines = ["# Inverse mode on a body from outside the training population", "",
-             "Generated by `python benchmarks/inverse_spring.py`: the SPRING release's mean female "
-             f"({len(v)} vertices, another body model's topology and pose, read from `../shared/spring`) sampled "
-             "as 30000 points evenly over its surface, turned and moved, then fitted by `fit_scan` with the "
-             "default female model (trained on Anny bodies in Anny's A-pose).", "",
-             f"Fit: residual {fit.residual_mm:.2f} mm over the inlier points, {100 * fit.inlier_fraction:.1f} % of "
-             f"points within 3 cm, {'converged' if fit.converged else 'not converged'}, "
-             f"{seconds:.0f} s.", "",
-             "Distance from the completed body's vertices to the SPRING surface, by region (mm):", "",
-             "| region | vertices | mean | p95 |", "|---|---|---|---|"]
-    region_mean = {}
-    for name, ids in REGIONS.items():
-        sel = np.isin(vertex_part, ids)
-        region_mean[name] = dist[sel].mean()
-        lines.append(f"| {name} | {sel.sum()} | {dist[sel].mean():.1f} | {np.percentile(dist[sel], 95):.1f} |")
-    lines += ["", "Recovered measurements beside the SPRING mesh's own (mm, kg). The SPRING column uses the "
-              "release's control-point paths, the fitted column jaxbody's Anny definition, which is those "
-              "paths carried onto Anny (`docs/definition_transfer.md`) but for the wrist loop and the two sleeve "
-              "lengths, Anny's own: where those three differ, part of the difference is the definitions'.", "",
-              "| measurement | fitted | SPRING mesh, its own paths | difference |", "|---|---|---|---|"]
-    for k, own_value in zip(MEASUREMENT_NAMES, own):
-        est = fit.measurements[k]
-        lines.append(f"| {k} | {est:.1f} | {own_value:.1f} | {est - own_value:+.1f} |")
-    comparable = ("height", "chest", "gluteal_hip", "maximum_hip", "knee", "maximum_thigh")
-    own_of = dict(zip(MEASUREMENT_NAMES, own))
-    expected = model.imputer.impute({k: float(own_of[k]) for k in comparable + ("natural_waist",)}).as_dict()["weight"]
-
-    def diff(name):
-        return fit.measurements[name] - own_of[name]
-
-    worst = max(abs(diff(k)) for k in comparable)
-    waists = max(abs(diff(k)) for k in ("natural_waist", "belly_button_waist"))
-    lines += ["", f"For height and the girths (chest, both hips, knee, thigh) the "
-              f"recovered values are within {worst:.0f} mm of the SPRING mesh's; the waist girths are within "
-              f"{waists:.0f} mm. The definitions being the same there, these differences are the fit's.", "",
-              f"What this shows: the torso and legs lie {region_mean['torso']:.1f} and "
-              f"{region_mean['thighs and calves']:.1f} mm from the SPRING surface on average. The SPRING mesh holds "
-              "its arms at another angle than Anny's A-pose; the fit turns each arm about its shoulder "
-              "(`jaxbody.deformation.articulation`), and the arms then lie "
-              f"{region_mean['upper arms and forearms']:.1f} mm from the scan on average, the hands "
-              f"{region_mean['hands']:.1f} mm (the fit cannot bend wrists or fingers). The sleeve lengths differ "
-              f"by {diff('neck_shoulder_elbow_wrist'):+.0f} mm (neck-shoulder-elbow-wrist) and "
-              f"{diff('shoulder_to_midhand'):+.0f} mm (shoulder to midhand), "
-              f"{_agreement(diff('neck_shoulder_elbow_wrist'), diff('shoulder_to_midhand'))}; the upper-arm girth "
-              f"by {diff('upper_arm'):+.0f} mm, {_agreement(diff('upper_arm'))} (the same loop in both: "
-              "what differs is the fitted arm). The weight "
-              f"is {diff('weight'):+.1f} kg off the SPRING mesh's own (volume x 1026 "
-              "kg/m^3 in both); given only the SPRING mesh's height and girths, the model's imputer (real "
-              f"people's statistics) would expect {expected:.1f} kg."]
+    spring = Path(args.spring_dir)
+    if not (spring / "male_mean.obj").exists():
+        raise SystemExit(f"no SPRING means at {spring}: pass --spring-dir")
+    if args.calibrate:
+        calibrate(spring, args.calibration_seed)
+    rng = np.random.default_rng(args.seed)
+    lines = ["# Inverse mode on bodies from outside the model", "",
+             f"Generated by `python benchmarks/inverse_spring.py --seed {args.seed}"
+             f"{f' --calibrate --calibration-seed {args.calibration_seed}' if args.calibrate else ''}` (one run, "
+             "this 2-core CPU): "
+             "the SPRING release's mean female and male (another body model's topology and pose, read from "
+             "`../shared/spring`) and smooth warps of each (" + ", ".join(WARPS) + "), scanned (whole: 200000 "
+             "points; back half removed; one depth camera; two facing cameras; 2 mm noise, a random turn and "
+             "shift) and fitted by `fit_scan` with the default model of the sex. Truth: the release's control "
+             "points on the warped mesh. *on scan*: `ScanFit.measurements` (each measurement taken on the scan "
+             "where it shows the path); *body*: the fitted body's own (`model_measurements`); *change*: a warped "
+             "body's values less its unwarped mean's, against the truth's change, which cancels what the carried "
+             "definitions and the release's paths differ by on the two body models. Length-average MAE (mm) over "
+             f"the {len(USED)} lengths the release's paths carry (the wrist and the sleeves, Anny's own paths, "
+             "left out); largest large-girth error (chest, waists, hips); share of all 19 within 2 std of the "
+             "uncertainty (with the mismatch terms of `jaxbody/inverse/mismatch.npz`, fitted on other warps: "
+             "`--calibrate`); the paths' share shown by the scan. Goals (issue 28): at most 5 mm whole, 8 mm single "
+             "view; every large girth within 9 mm whole; 90-98 % within 2 std. This is a best case in one way "
+             "(the warps are of our own making) and a hard one in another (the truth is another body model's "
+             "paths).", ""]
+    summary = []
+    for sex in ("female", "male"):
+        v, f = read_obj(spring / f"{sex}_mean.obj")
+        v, f = np.asarray(v, np.float64), np.asarray(f)
+        definition = load_definition(spring / "body_control_points.txt", mesh=(v, f))
+        model = load_model(sex=sex)
+        bodies = {"mean": v, **{w: warp(v, w, rng) for w in WARPS}}
+        truth = {b: np.asarray(measure(definition, x.astype(np.float32))) for b, x in bodies.items()}
+        rows = {(b, k): fit_one(model, x, f, k, rng) for b, x in bodies.items() for k in KINDS}
+        lines += [f"## {sex}", "", "| body | scan | fitted | on scan | body | change, on scan | change, body | "
+                  "largest large girth, on scan | within 2 std (%) | shown (%) | s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for (b, k), r in rows.items():
+            if "refused" in r:
+                lines.append(f"| {b} | {k} | refused: {r['refused'][:90]} | | | | | | | | |")
+                continue
+            err = r["measurements"] - truth[b]
+            base = rows[("mean", k)]
+            changes = ["-", "-"] if b == "mean" or "refused" in base else [
+                f"{np.abs(r[key] - truth[b] - (base[key] - truth['mean']))[USED].mean():.1f}"
+                for key in ("measurements", "model_measurements")]
+            girth = max(abs(err[MEASUREMENT_NAMES.index(g)]) for g in LARGE_GIRTHS)
+            within = 100 * np.mean(np.abs(err) <= 2 * r["uncertainty"])
+            lines.append(f"| {b} | {k} | yes | {np.abs(err)[USED].mean():.1f} | "
+                         f"{np.abs(r['model_measurements'] - truth[b])[USED].mean():.1f} | {' | '.join(changes)} | "
+                         f"{girth:.0f} | "
+                         f"{within:.0f} | {100 * r['shown'][USED].mean():.0f} | {r['seconds']:.1f} |")
+            summary.append((sex, b, k, err, r))
+        lines += ["", "Per measurement, whole scans (on-scan error, mm; weight kg; mean over the bodies):", "",
+                  "| measurement | " + " | ".join(bodies) + " |", "|---|" + "---|" * len(bodies)]
+        for i, name in enumerate(MEASUREMENT_NAMES):
+            cells = [("refused" if "refused" in rows[(b, "whole")] else
+                      f"{rows[(b, 'whole')]['measurements'][i] - truth[b][i]:+.1f}") for b in bodies]
+            lines.append(f"| {name}{' (Anny path)' if name in NOT_CARRIED else ''} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += _verdict(summary)
     (ROOT / "docs" / "inverse_spring.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
-AGREE_MM = 15.0  # below this, two definitions' paths on two body models are said to agree
-
-
-def _agreement(*diffs: float) -> str:
-    """How the text reads a difference: said from the numbers, not written in advance."""
-    return (f"within {AGREE_MM:.0f} mm, so they agree" if all(abs(d) <= AGREE_MM for d in diffs)
-            else f"more than {AGREE_MM:.0f} mm apart, so they do not agree")
+def _verdict(summary):
+    """The goals against what was measured, said from the numbers."""
+    out = ["## Against the goals", ""]
+    for kind, goal in (("whole", 5.0), ("single view", 8.0)):
+        fitted = [(s, b, e, r) for s, b, k, e, r in summary if k == kind]
+        if not fitted:
+            out.append(f"- {kind}: every scan refused.")
+            continue
+        scan_mae = np.mean([np.abs(e)[USED].mean() for *_, e, _ in fitted])
+        body_mae = np.mean([np.abs(r["model_measurements"] - (r["measurements"] - e))[USED].mean()
+                            for *_, e, r in fitted])
+        out.append(f"- {kind}: length-average MAE {scan_mae:.1f} mm measured on the scan, {body_mae:.1f} mm the "
+                   f"fitted body's own (goal {goal:g} mm: {'met' if scan_mae <= goal else 'missed'}), over "
+                   f"{len(fitted)} fitted scans of both sexes.")
+    within = np.mean([np.mean(np.abs(e) <= 2 * r["uncertainty"]) for *_, e, r in summary]) * 100
+    out.append(f"- Within 2 std: {within:.0f} % over every fitted scan (goal 90-98 %: "
+               f"{'met' if 90 <= within <= 98 else 'missed'}); the mismatch terms are fitted on other warps of the "
+               "same two means, so this is a best case for bodies of other people.")
+    return out + [""]
 
 
 if __name__ == "__main__":

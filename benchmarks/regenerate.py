@@ -62,6 +62,7 @@ REAL = "jaxbody/measurements/real_people.npz"
 DEFINITION = "jaxbody/measurements/anny.npz"
 PARTS = "configs/spring_parts.toml"
 CALIBRATION = "jaxbody/inverse/calibration.npz"
+MISMATCH = "jaxbody/inverse/mismatch.npz"
 #: What the default models are trained from (configs/default.toml: the calibrated population, the Anny definition,
 #: the SPRING part bindings); the held-out bodies the reports rebuild come from the same files.
 TRAINING = ("configs/default.toml", PARTS, REAL, DEFINITION)
@@ -106,10 +107,10 @@ STEPS = (
     Step("imputation", "python benchmarks/imputation.py", ("docs/imputation.md", "docs/imputation.csv"), TABLES[:1]),
     Step("inverse", "python benchmarks/inverse_fit.py --bodies 10 --calibration-bodies 6 --calibrate",
          ("docs/inverse.md", CALIBRATION), MODEL + MEAN),
-    Step("inverse_spring", "python benchmarks/inverse_spring.py", ("docs/inverse_spring.md",),
-         MODEL + (CALIBRATION,) + MEAN),
+    Step("inverse_spring", "python benchmarks/inverse_spring.py --seed 0 --calibrate --calibration-seed 100",
+         ("docs/inverse_spring.md", MISMATCH), MODEL + (CALIBRATION,) + MEAN + (SPRING + "male_mean.obj",)),
     Step("batch", "python benchmarks/batch_throughput.py --scans 6 --people 5000 --workers 2", ("docs/batch.md",),
-         MODEL + (CALIBRATION,)),
+         MODEL + (CALIBRATION, MISMATCH)),
     Step("reshape_speed", "python benchmarks/reshape_speed.py", ("docs/reshape_speed.md",), MODEL),
     Step("exact_real_people", "python benchmarks/exact_real_people.py", ("docs/exact_real_people.md",),
          MODEL + TABLES),

@@ -217,14 +217,16 @@ def _cmd_fit_scan(args) -> int:
     points, faces = read_scan(args.scan)
     model = load_model(args.model, sex=args.sex)
     fit = fit_scan(model, points * UNITS[args.scan_units], method=args.method, conform_surface=not args.no_conform,
-                   faces=faces)
+                   clean=not args.keep_clutter, faces=faces)
     if args.output:
         save_mesh(args.output, fit.vertices, fit.faces)
-    out = {"measurements": {k: round(v, 2) for k, v in fit.measurements.items()},
-           "uncertainty": {k: round(v, 2) for k, v in fit.uncertainty.items()},
-           "residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
-           "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
-           "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist()}
+    n_removed = fit.clutter.on_planes + fit.clutter.detached
+    out = {name: {k: round(v, 2) for k, v in getattr(fit, name).items()}
+           for name in ("measurements", "uncertainty", "model_measurements", "shown")}
+    out.update({"residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
+                "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
+                "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist(),
+                "leg_rotation_rad": np.round(fit.leg_rotation, 4).tolist(), "clutter_points_removed": n_removed})
     if args.json:
         print(json.dumps(out))
     else:
@@ -247,6 +249,8 @@ def _register_inverse(sub):
     f.add_argument("--scan-units", choices=["m", "cm", "mm"], default="m", help="units of the scan's coordinates")
     f.add_argument("--no-conform", action="store_true",
                    help="measure the fitted model body as it is, without conforming it to the scan surface")
+    f.add_argument("--keep-clutter", action="store_true", help="fit every point: remove no floor, wall or "
+                                                               "detached thing first (the scan is the person alone)")
     f.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
     f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl, .off)")
     add_batch_options(f)

@@ -84,3 +84,46 @@ def test_unarticulate_undoes_a_turn_exactly_also_in_the_seam():
     naive = articulate_about(turned, jnp.asarray(shares), centres, -theta)
     assert np.abs(np.asarray(naive) - np.asarray(v))[:150].max() > 1e-3
     np.testing.assert_allclose(unarticulate(v, jnp.asarray(shares), centres, 0 * theta), v, atol=1e-7)
+
+
+def test_leg_weights_on_the_spring_topology(spring_arms):
+    from jaxbody.deformation.articulation import HIP_PART, LEG_PARTS, leg_weights
+
+    v, f, parts, arm_shares, _ = spring_arms
+    shares, rings = leg_weights(f, parts, len(v))
+    assert shares.shape == rings.shape == (2, len(v))
+    np.testing.assert_allclose(rings.sum(1), 1.0, rtol=1e-5)
+    for side, leg in enumerate(LEG_PARTS):
+        foot = np.unique(f[parts == leg[2]])
+        assert np.all(shares[side, foot] > 0.999)  # the foot is all leg
+    # The limbs' shares add up to at most one anywhere (the crotch, where both legs meet, included):
+    # the turns of arms and legs then add without one undoing another.
+    assert np.all(np.concatenate([shares, arm_shares]).sum(0) <= 1.0 + 1e-6)
+    centres = rings @ v
+    height = v[:, 2].max() - v[:, 2].min()
+    # Two hips about a hip width apart, at hip height (the top of the thigh: 40-55 % of the height).
+    assert 0.1 < np.linalg.norm(centres[0] - centres[1]) < 0.3
+    assert np.all(((centres[:, 2] - v[:, 2].min()) / height > 0.4) & ((centres[:, 2] - v[:, 2].min()) / height < 0.55))
+    hip_only = np.setdiff1d(np.unique(f[parts == HIP_PART]), np.unique(f[np.isin(parts, LEG_PARTS)]))
+    far = hip_only[np.linalg.norm(v[hip_only] - centres[0], axis=1) > 0.2]
+    assert np.all(shares[0, far] < 1e-3)
+    with pytest.raises(ValueError, match="lack legs"):
+        leg_weights(f, np.zeros(len(f), int), len(v))
+    with pytest.raises(ValueError, match="do not meet the hip part"):
+        leg_weights(f, np.where(np.arange(len(f)) % 2 == 0, 10, 11), len(v))
+
+
+def test_four_limbs_turn_and_turn_back(spring_arms):
+    from jaxbody.deformation.articulation import leg_weights, unarticulate
+
+    v, f, parts, arm_shares, arm_rings = spring_arms
+    legs, hips = leg_weights(f, parts, len(v))
+    shares, rings = jnp.asarray(np.concatenate([arm_shares, legs])), jnp.asarray(np.concatenate([arm_rings, hips]))
+    theta = jnp.asarray([[0.1, -0.2, 0.3], [0.0, 0.25, -0.1], [0.0, 0.14, 0.2], [0.05, -0.14, -0.2]], jnp.float32)
+    out = np.asarray(articulate(jnp.asarray(v), shares, rings, theta))
+    c = np.asarray(rings) @ v
+    for limb in range(4):
+        whole = np.asarray(shares)[limb] == 1.0
+        expected = Rotation.from_rotvec(np.asarray(theta[limb])).apply(v[whole] - c[limb]) + c[limb]
+        np.testing.assert_allclose(out[whole], expected, atol=1e-5)
+    np.testing.assert_allclose(unarticulate(jnp.asarray(out), shares, jnp.asarray(c), theta), v, atol=2e-5)

@@ -130,8 +130,9 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
     assert main(["fit-scan", str(mm_scan), "--model", str(mini_model_path), "--scan-units", "mm", "--json",
                  "-o", str(out)]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert set(res["measurements"]) == set(MEASUREMENT_NAMES) and out.exists()
-    assert np.asarray(res["arm_rotation_rad"]).shape == (2, 3)
+    assert set(res["measurements"]) == set(res["model_measurements"]) == set(res["shown"]) == set(MEASUREMENT_NAMES)
+    assert out.exists() and res["clutter_points_removed"] == 0
+    assert np.asarray(res["arm_rotation_rad"]).shape == np.asarray(res["leg_rotation_rad"]).shape == (2, 3)
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
 
@@ -174,3 +175,28 @@ def test_fit_scan_follows_turned_arms(scanned):
     assert d.mean() < 15.0
     est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
     assert abs(est[1] - truth[1]) < 15.0
+
+
+@pytest.mark.slow
+def test_fit_scan_follows_spread_legs(scanned):
+    """A scan standing with the legs 8 degrees apart: the fit turns the model's legs about the hips to match,
+    and measures the body back in the training pose."""
+    import jax.numpy as jnp
+
+    from jaxbody.deformation.articulation import articulate
+    from jaxbody.evaluation.experiments import test_split
+    from jaxbody.inverse.body import limbs
+    from tests.conftest import quick_dataset
+
+    model, _, _, truth = scanned
+    v = test_split(model, quick_dataset("female")).vertices[0]
+    theta = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -0.14, 0.0], [0.0, 0.14, 0.0]])  # left leg at +x
+    posed = np.asarray(articulate(jnp.asarray(v), *limbs(model), jnp.asarray(theta, jnp.float32)), np.float64)
+    assert np.ptp(posed[:, 0]) > np.ptp(np.asarray(v)[:, 0]) - 1e-6  # spread, not crossed
+    scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
+    fit = fit_scan(model, scan)
+    turned = np.einsum("ij,sj->si", fit.rotation.T, fit.leg_rotation)  # rotation vectors in the scan's frame
+    np.testing.assert_allclose(turned[:, 1], theta[2:, 1], atol=0.04)  # the spread, within 2.3 degrees
+    assert np.linalg.norm(fit.vertices - posed, axis=1).mean() * 1000 < 5.0
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    assert np.abs(est - truth)[1:].mean() < 6.0  # as the standing scan (test_fit_scan_end_to_end)

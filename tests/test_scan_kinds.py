@@ -117,24 +117,27 @@ def _plain_residuals(paired, points, normals, weights, whitening, prior, pose_pr
 
 
 def test_closed_form_jacobian_matches_autodiff(mini_model):
-    from jaxbody.inverse.body import paired, population_whitening, shoulder_rows
+    from jaxbody.inverse.body import joint_rows, limbs, paired, population_whitening
     from jaxbody.inverse.residual import make_residuals
 
     model = mini_model
     rng = np.random.default_rng(3)
     arm = np.flatnonzero(np.asarray(model.arm_shares).max(0) > 0.3)
-    idx = np.concatenate([rng.choice(model.n_vertices, 150), rng.choice(arm, 50)])  # arm vertices included
-    pair = paired(model, "rfe", idx, shoulder_rows(model, "rfe"))
+    leg = np.flatnonzero(np.asarray(model.leg_shares).max(0) > 0.3)
+    idx = np.concatenate([rng.choice(model.n_vertices, 150), rng.choice(arm, 30), rng.choice(leg, 20)])  # limbs too
+    pair = paired(model, "rfe", idx, joint_rows(model, "rfe"))
+    assert pair[1].shape == (4, 200) and np.asarray(limbs(model)[0]).shape == (4, model.n_vertices)
     points = jnp.asarray(rng.normal(size=(200, 3)) * 0.3, jnp.float32)
     normals = rng.normal(size=(200, 3))
     normals = jnp.asarray(normals / np.linalg.norm(normals, axis=1, keepdims=True), jnp.float32)
     weights = jnp.asarray(rng.uniform(0.2, 1.0, 800), jnp.float32)
     whitening = jnp.asarray(population_whitening(model), jnp.float32)
-    args = (pair, points, normals, weights, whitening, jnp.float32(0.03), jnp.asarray([0.02, 2.0], jnp.float32))
+    pose = jnp.asarray([0.02, 2.0, 0.02, 0.5], jnp.float32)
+    args = (pair, points, normals, weights, whitening, jnp.float32(0.03), pose)
     k = model.residual_modes.shape[0]
     y = (jnp.asarray(rng.normal(size=3) * 0.3, jnp.float32), jnp.asarray(rng.normal(size=3), jnp.float32),
          jnp.asarray(rng.normal(size=19), jnp.float32), jnp.asarray(rng.normal(size=k), jnp.float32),
-         jnp.asarray(rng.normal(size=(2, 3)) * 0.4, jnp.float32))
+         jnp.asarray(rng.normal(size=(4, 3)) * 0.4, jnp.float32))
     fast, plain = make_residuals(*args), _plain_residuals(*args)
     np.testing.assert_allclose(fast(y, None), plain(y), atol=1e-5)
     flat = lambda jac: np.concatenate([np.asarray(j).reshape(len(np.asarray(j)), -1) for j in jac], axis=1)  # noqa: E731
@@ -170,23 +173,25 @@ def test_rigid_search_finds_a_known_turn(mini_model):
     assert best[0] < 5e-5  # m^2, mean squared point distance: a coarse search (12 turns), about 5 mm RMS here
 
 
-def test_arm_prior_stiffens_where_the_scan_has_no_arm(body):
-    from jaxbody.inverse.fit import _pair
-    from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, arm_pose_priors, arm_visibility
+def test_limb_prior_stiffens_where_the_scan_has_no_limb(body):
+    from jaxbody.inverse.icp import pair as _pair
+    from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, limb_pose_priors, limb_visibility
 
     model, v = body
     params = (jnp.zeros(3), jnp.zeros(3), jnp.asarray((np.zeros(19)), jnp.float32),
-              jnp.zeros(model.residual_modes.shape[0]), jnp.zeros((2, 3)))
-    arm = np.asarray(model.arm_shares)
+              jnp.zeros(model.residual_modes.shape[0]), jnp.zeros((4, 3)))
+    arm, leg = np.asarray(model.arm_shares), np.asarray(model.leg_shares)
     whole = surface_points(v, np.asarray(model.faces), 3000, np.random.default_rng(0))
 
     def priors(points):
         idx, _, dist, _ = _pair(model, "rfe", params, points)
-        return arm_pose_priors(arm_visibility(model), idx, dist)
+        return limb_pose_priors(limb_visibility(model), idx, dist)
 
-    np.testing.assert_allclose(priors(whole), [POSE_PRIOR, POSE_PRIOR])
+    np.testing.assert_allclose(priors(whole), [POSE_PRIOR] * 4)
     no_left = whole[cKDTree(v[arm[0] > 0.5]).query(whole)[0] > 0.03]  # the left arm cut away
-    np.testing.assert_allclose(priors(no_left), [UNSEEN_POSE_PRIOR, POSE_PRIOR])
+    np.testing.assert_allclose(priors(no_left), [UNSEEN_POSE_PRIOR, POSE_PRIOR, POSE_PRIOR, POSE_PRIOR])
+    no_right_leg = whole[cKDTree(v[leg[1] > 0.5]).query(whole)[0] > 0.03]
+    np.testing.assert_allclose(priors(no_right_leg), [POSE_PRIOR, POSE_PRIOR, POSE_PRIOR, UNSEEN_POSE_PRIOR])
 
 
 def test_measurement_std_is_the_gaussian_posterior():
@@ -195,14 +200,31 @@ def test_measurement_std_is_the_gaussian_posterior():
     data, prior, dm = a.T @ a, np.diag(rng.uniform(0.5, 2.0, 6)), rng.normal(size=(19, 6))
     floor, term, unseen = rng.uniform(0, 2, 19), rng.uniform(0, 20, 19), rng.uniform(0, 1, 19)
     zero = np.zeros(19)
+    # Monte Carlo, independently of the closed form: draw the body's parameters from the Laplace posterior, push
+    # them through the measurements' (linear) map, add the floor and unseen terms as independent noise.
+    cov = np.linalg.inv(data + prior)
+    draws = rng.multivariate_normal(np.zeros(6), cov, 200_000) @ dm.T
+    draws += rng.normal(size=draws.shape) * np.sqrt(floor**2 + (term * unseen) ** 2)
+    got = measurement_std((data, prior, dm, unseen, zero, 0.0), 1.0, floor, term)
+    np.testing.assert_allclose(got, draws.std(0), rtol=0.01)
     for kappa in (1.0, 10.0):
         want = np.sqrt(np.diag(dm @ np.linalg.inv(data / kappa + prior) @ dm.T) + floor**2 + (term * unseen) ** 2)
-        np.testing.assert_allclose(measurement_std((data, prior, dm, unseen), kappa, floor, term), want, rtol=1e-10)
+        np.testing.assert_allclose(measurement_std((data, prior, dm, unseen, zero, 0.0), kappa, floor, term), want,
+                                   rtol=1e-10)
     # No data: the prior's spread (a part the scan does not show); more data, less uncertainty.
-    none = measurement_std((0 * data, prior, dm, unseen), 1.0, zero, zero)
+    none = measurement_std((0 * data, prior, dm, unseen, zero, 0.0), 1.0, zero, zero)
     np.testing.assert_allclose(none, np.sqrt(np.diag(dm @ np.linalg.inv(prior) @ dm.T)))
-    more = measurement_std((4 * data, prior, dm, unseen), 1.0, zero, zero)
-    assert np.all(more < measurement_std((data, prior, dm, unseen), 1.0, zero, zero))
+    more = measurement_std((4 * data, prior, dm, unseen, zero, 0.0), 1.0, zero, zero)
+    assert np.all(more < measurement_std((data, prior, dm, unseen, zero, 0.0), 1.0, zero, zero))
+    # Measured on the scan: the body's posterior counts for the share of the path the scan does not show.
+    half = measurement_std((data, prior, dm, unseen, np.full(19, 0.5), 0.0), 1.0, zero, zero)
+    np.testing.assert_allclose(half, 0.5 * measurement_std((data, prior, dm, unseen, zero, 0.0), 1.0, zero, zero))
+    np.testing.assert_allclose(measurement_std((data, prior, dm, unseen, np.ones(19), 0.0), 1.0, floor, term),
+                               np.sqrt(floor**2 + (term * unseen) ** 2))
+    # A body the model cannot take: the mismatch term times the excess residual adds in quadrature.
+    base = measurement_std((data, prior, dm, unseen, zero, 3.0), 1.0, floor, term)
+    far = measurement_std((data, prior, dm, unseen, zero, 3.0), 1.0, floor, term, np.full(19, 2.0))
+    np.testing.assert_allclose(far**2 - base**2, 36.0)
     kappa, floor, term = calibration("no such sex")
     assert kappa == 1.0 and not floor.any() and not term.any()
     for sex in ("female", "male"):  # shipped, from benchmarks/inverse_fit.py --calibrate

@@ -5,8 +5,8 @@ holds their arms higher or lower, bends an elbow, stands with the feet apart.
 Each pose of :data:`POSES` turns bones of Anny's skeleton (a delta rotation
 about a world axis at the bone's head: 0 x, 1 y, 2 z, degrees) and skins the
 body with Anny's weights. The fit can turn each arm rigidly about its
-shoulder (:mod:`jaxbody.deformation.articulation`), so a raised arm is in its
-reach; a bent elbow or spread legs are not.
+shoulder and each leg about its hip (:mod:`jaxbody.deformation.articulation`),
+so a raised arm and spread legs are in its reach; a bent elbow is not.
 """
 
 from __future__ import annotations

@@ -2,11 +2,12 @@
 
 v(x, z, theta) = A(x @ linear + offset + z @ modes; theta): the method's
 collapsed map of the 19 standardized features x, the population's residual
-modes z (in population standard deviations) and each arm turned about its
-shoulder by rotation vector theta (:mod:`jaxbody.deformation.articulation`).
-The Levenberg-Marquardt steps evaluate it only at the scan's paired vertices
-and the shoulder rings (a few thousand of 13 718), which makes each step
-several times cheaper; :func:`population_whitening` is the fit's prior on x.
+modes z (in population standard deviations) and each limb turned about its
+joint by rotation vector theta (LIMBS: the arms about the shoulders, the legs
+about the hips; :mod:`jaxbody.deformation.articulation`). The
+Levenberg-Marquardt steps evaluate it only at the scan's paired vertices and
+the joint rings (a few thousand of 13 718), which makes each step several
+times cheaper; :func:`population_whitening` is the fit's prior on x.
 """
 
 from __future__ import annotations
@@ -17,15 +18,24 @@ import numpy as np
 from jaxbody.deformation.articulation import articulate
 from jaxbody.online.maps import features_of
 
-__all__ = ["body", "rows", "rows_body", "shoulder_rows", "paired", "population_whitening"]
+__all__ = ["body", "limbs", "rows", "rows_body", "joint_rows", "paired", "population_whitening", "LIMBS"]
+
+LIMBS = ("left arm", "right arm", "left leg", "right leg")  # the rows of theta
+
+
+def limbs(model) -> tuple:
+    """(4, V) limb shares and (4, V) joint-ring weights of the model, in LIMBS order."""
+    return (jnp.concatenate([model.arm_shares, model.leg_shares]),
+            jnp.concatenate([model.shoulder_rings, model.hip_rings]))
 
 
 def body(model, method, x, z=None, theta=None):
+    """The fitted body (V, 3) at features x, residual modes z and limb rotations theta (4, 3) radians."""
     mm = model.methods[method]
     v = (x @ mm.linear + mm.offset).reshape(-1, 3)
     if z is not None:
         v = v + jnp.tensordot(z, model.residual_modes, axes=1)
-    return v if theta is None else articulate(v, model.arm_shares, model.shoulder_rings, theta)
+    return v if theta is None else articulate(v, *limbs(model), theta)
 
 
 def rows(model, method, idx):
@@ -41,19 +51,20 @@ def rows_body(rows, x, z):
     return jnp.einsum("d,dnk->nk", x, linear) + offset + jnp.tensordot(z, modes, axes=1)
 
 
-def shoulder_rows(model, method):
-    """The body's map and ring weights at the shoulder-ring vertices only (they do not change with the pairing)."""
-    ring = jnp.asarray(np.nonzero(np.asarray(model.shoulder_rings).sum(0) > 0)[0])
-    return rows(model, method, ring), model.shoulder_rings[:, ring]
+def joint_rows(model, method):
+    """The body's map and ring weights at the joint-ring vertices only (they do not change with the pairing)."""
+    rings = limbs(model)[1]
+    ring = jnp.asarray(np.nonzero(np.asarray(rings).sum(0) > 0)[0])
+    return rows(model, method, ring), rings[:, ring]
 
 
 def paired(model, method, pairs, ring):
-    """What a solve needs of the body: its map at the paired vertices and at the shoulder rings.
+    """What a solve needs of the body: its map at the paired vertices and at the joint rings.
 
     Evaluating the body at the few thousand paired vertices instead of all of them
     makes each Levenberg-Marquardt step several times cheaper.
     """
-    return (rows(model, method, pairs), model.arm_shares[:, jnp.asarray(pairs)], *ring)
+    return (rows(model, method, pairs), limbs(model)[0][:, jnp.asarray(pairs)], *ring)
 
 
 def population_whitening(model) -> np.ndarray:

@@ -6,8 +6,9 @@ translation t), and the model body v(x, z, theta) = A(x @ linear + offset +
 z @ modes; theta) (affine in the 19 standardized features x, plus the
 population's residual shape modes of :mod:`jaxbody.training.residual`, z their
 coefficients in population standard deviations, with each arm then turned
-about its shoulder by rotation vector theta_s, :mod:`jaxbody.deformation.articulation`:
-scans do not hold their arms at the training pose's angle) is fitted:
+about its shoulder and each leg about its hip by rotation vector theta_l,
+:mod:`jaxbody.deformation.articulation`: scans do not hold their limbs at the
+training pose's angle) is fitted:
 
     min_{w, t, x, z, theta}  sum_i rho( n_i . (R(w) p_i + t - v_{j_i}(x, z, theta)) )
                              + lam^2 (x^T C^-1 x + ||z||^2) + tau^2 ||w_xy||^2 + kappa^2 ||theta||^2
@@ -21,7 +22,8 @@ completed the way the training bodies vary, not by a smooth continuation.
 It is an ICP-style loop: each round re-pairs every scan point p_i with its
 nearest body vertex j_i (normal n_i), sets robust (Huber) weights from the
 current residuals, and solves the weighted least-squares problem with
-Optimistix's Levenberg-Marquardt. The scan is first thinned evenly over space,
+Optimistix's Levenberg-Marquardt. The scan is first cleared of floors, walls and
+detached things (:mod:`jaxbody.inverse.clutter`), thinned evenly over space,
 so densely sampled regions do not outweigh the rest, and stood up both ways
 (its longest axis turned onto z head up and head down, see
 :func:`upright_rotations`); the fit starts from the mean body after a coarse
@@ -34,21 +36,24 @@ kernel, and one unconstrained step lands on extreme bodies).
 Last, the fitted body is conformed to the scan surface along its normals
 (:mod:`jaxbody.inverse.conform`): the model space cannot take every shape (a real
 scan is not one of the training bodies), and a millimetre of offset on a
-girth's loop is 6 mm of girth.
+girth's loop is 6 mm of girth. Then each measurement is taken on the scan
+itself where the scan shows its path (:mod:`jaxbody.inverse.on_scan`), the
+conformed body bridging what it does not show.
 
-The fit decides from the data what it saw: an arm with (almost) no scan
+The fit decides from the data what it saw: a limb with (almost) no scan
 points near it keeps the population's pose under a stiff prior instead of
 swinging free, and the uncertainty of what the scan does not show grows to
 the population's spread (:mod:`jaxbody.inverse.uncertainty`).
 
-Speed: each round takes a few Levenberg-Marquardt steps on the normal
-equations, with the residual's Jacobian in closed form
+Speed: each round (:mod:`jaxbody.inverse.icp`) takes a few Levenberg-Marquardt
+steps on the normal equations, with the residual's Jacobian in closed form
 (:mod:`jaxbody.inverse.residual`); the coarse rigid search is
 :mod:`jaxbody.inverse.placement`. Point counts are padded to fixed sizes, so
 one process compiles once.
 
-Outputs: the 19 measurements of the conformed body with its arms turned back to
-the training pose (a tape measures a person standing so), the completed mesh
+Outputs: the 19 measurements (the conformed body's with its limbs turned back to
+the training pose, as a tape measures a person standing so, changed by what
+the scan shows of each path; the body's own beside them), the completed mesh
 (in the scan's pose and frame), the fit residual and a per-measurement uncertainty (a Laplace
 posterior over the body plus a calibrated floor, propagated through the
 measurements' Jacobian).
@@ -58,54 +63,41 @@ from __future__ import annotations
 
 import dataclasses
 
-import equinox as eqx
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
-import optimistix as optx
-from scipy.spatial import cKDTree
 
-from jaxbody.data.mesh_graph import vertex_normals
 from jaxbody.data.topology import centred
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
 from jaxbody.deformation.articulation import unarticulate
 from jaxbody.errors import ConvergenceError, ScanError
-from jaxbody.inverse.body import body, paired, population_whitening, shoulder_rows
+from jaxbody.inverse.body import LIMBS, body, limbs, population_whitening
+from jaxbody.inverse.clutter import Clutter, remove_clutter
 from jaxbody.inverse.conform import conform
+from jaxbody.inverse.icp import COARSE_POINTS, HUBER_M, MAX_POINTS, PRIOR, RIGID_POINTS, SETTLED, bucket, icp, pair
 from jaxbody.inverse.is_body import SCAN_CONTENTS_HINT, check_is_body, check_seen
+from jaxbody.inverse.on_scan import scan_offsets
 from jaxbody.inverse.placement import distinct, rigid_starts
-from jaxbody.inverse.residual import arm_pose_priors, arm_visibility, make_residuals
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
-from jaxbody.inverse.uncertainty import calibration, measurement_std, posterior_terms, unseen_shares
+from jaxbody.inverse.uncertainty import calibration, measurement_std, mismatch, posterior_terms, unseen_shares
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
 
 __all__ = ["fit_scan", "ScanFit"]
 
-HUBER_M = 0.01  # residuals beyond 1 cm count linearly
-# Graduated robustness: far from the answer nearly every pair is beyond 1 cm, and a
-# 1 cm kernel would flatten them all; the kernel starts wide and narrows.
-HUBER_START = 0.04
-PRIOR = 0.005  # weight of the population prior x^T C^-1 x + ||z||^2, in metres-equivalent residual units
-PRIOR_START = 0.2  # the first rounds start stiff and halve the prior weight each round down to PRIOR
 SHORTLIST = 3  # distinct coarse placements fitted with shape before one is chosen
 SHORTLIST_ROUNDS = 6
-MAX_POINTS = 2500
-PAD = 64  # scan point counts are padded to a multiple of this with zero-weight points
-STEPS_PER_ROUND = 8
 SHORTLIST_STEPS = 12  # per round of the shortlist's fits (600 points: cheap, and far from the answer)
-FINAL_STEPS = 30
-COARSE_POINTS = 600
-RIGID_POINTS = 300  # of the rigid search's many starts
 CONFORM_POINTS = 20000
 SURFACE_SAMPLES = 30000  # of a mesh scan's surface
-SETTLED = 1e-2  # the ICP loop has converged when its robust cost changes by at most this share between rounds
+ON_SCAN_POINTS = 200000  # at most, of the scan, for measuring on it (a mesh's surface is sampled this densely)
 
 
 @dataclasses.dataclass(frozen=True)
 class ScanFit:
-    measurements: dict  # name -> mm (kg for weight)
+    measurements: dict  # name -> mm (kg for weight): measured on the scan where it shows the path, else the body's
+    model_measurements: dict  # name -> mm (kg): the fitted body's own, the scan not consulted
+    shown: dict  # name -> share (0 to 1) of the measurement's path taken on the scan (jaxbody.inverse.on_scan)
     uncertainty: dict  # name -> one std, same units
     vertices: np.ndarray  # (V, 3) completed body in the scan's frame, metres
     faces: np.ndarray
@@ -115,55 +107,14 @@ class ScanFit:
     translation: np.ndarray  # (3,)
     converged: bool
     arm_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the arms about their shoulders
+    leg_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the legs about their hips
     posterior_terms: tuple  # what the uncertainty is made of (jaxbody.inverse.uncertainty.posterior_terms)
-
-
-@eqx.filter_jit
-def _solve(paired, params, points, normals, weights, whitening, prior, pose_prior, max_steps):
-    # Normal equations by Cholesky: the residual has ~4 P rows and ~95 columns, and XLA's QR of
-    # that is ten times the cost of forming and factoring the 95 x 95 Gram matrix.
-    residuals = make_residuals(paired, points, normals, weights, whitening, prior, pose_prior)
-    solver = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-7, linear_solver=lx.Normal(lx.Cholesky()))
-    return optx.least_squares(residuals, solver, params, max_steps=max_steps, throw=False)
-
-
-@eqx.filter_jit
-def _posed_body(model, method, params):
-    w, t, x, z, theta = params
-    v = body(model, method, x, z, theta)
-    return v, _rotation(w), t
-
-
-def _pair(model, method, params, points):
-    v, rot, t = (np.asarray(a) for a in _posed_body(model, method, params))
-    n = vertex_normals(v, np.asarray(model.faces)).astype(np.float32)
-    q = points @ rot.T + t
-    dist, idx = cKDTree(v).query(q)
-    plane = np.abs(np.sum((q - v[idx]) * n[idx], axis=1))
-    return idx, n[idx], dist, plane
-
-
-def _bucket(n: int) -> int:
-    """The padded size of n thinned points: the jitted solves see one shape for almost every scan.
-
-    Thinning keeps within 5 % of its target, so a count up to 5 % over RIGID_POINTS,
-    COARSE_POINTS or MAX_POINTS is padded to that bound (rounded up to a multiple of PAD).
-    """
-    bound = next((int(1.05 * m) for m in (RIGID_POINTS, COARSE_POINTS, MAX_POINTS) if n <= 1.05 * m), n)
-    return -(-bound // PAD) * PAD
-
-
-def _pad(a, size):
-    return np.concatenate([a, np.zeros((size - len(a), *a.shape[1:]), a.dtype)])
-
-
-def _huber_weights(r, delta):
-    return np.sqrt(np.minimum(1.0, delta / np.maximum(r, 1e-12)))
+    clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
 
 
 def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
-             seed: int = 0, conform_surface: bool = True, faces: np.ndarray | None = None,
-             throw: bool = True) -> ScanFit:
+             seed: int = 0, conform_surface: bool = True, on_scan: bool = True, clean: bool = True,
+             faces: np.ndarray | None = None, throw: bool = True) -> ScanFit:
     """Fit the model to scan points; see the module docstring.
 
     Args:
@@ -176,6 +127,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         rounds: most ICP rounds of the full fit.
         seed: of the scan's thinning.
         conform_surface: conform the fitted body to the scan before measuring.
+        on_scan: take each measurement on the scan where it shows the path
+            (:mod:`jaxbody.inverse.on_scan`); False: the fitted body's own
+            (``model_measurements`` holds those either way).
+        clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
             is then sampled evenly (SURFACE_SAMPLES points), not its vertices,
             which crowd where the mesh is fine and leave large triangles bare.
@@ -196,11 +151,22 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     except ValueError as e:
         raise ScanError(str(e)) from None
     rng = np.random.default_rng(seed)
+    if faces is not None:  # its surface, sampled evenly (its vertices crowd where the mesh is fine)
+        points = surface_points(points, faces, ON_SCAN_POINTS if on_scan else SURFACE_SAMPLES, rng)
+    clutter = Clutter(planes=(), on_planes=0, detached=0)
+    if clean:
+        points, clutter = remove_clutter(points, rng)
+        if len(points) < 200:
+            raise ScanError(f"the scan holds no body: {clutter.on_planes} of its points lie on floors or walls and "
+                            f"{clutter.detached} on detached things, leaving {len(points)}")
     if faces is not None:
-        points = surface_points(points, faces, SURFACE_SAMPLES, rng)
+        many, points = points, points[:SURFACE_SAMPLES]  # uniform samples: any of them are uniform too
+    else:
+        many = points if len(points) <= ON_SCAN_POINTS else points[rng.choice(len(points), ON_SCAN_POINTS,
+                                                                              replace=False)]
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
-    theta0 = jnp.zeros((2, 3), jnp.float32)
+    theta0 = jnp.zeros((len(LIMBS), 3), jnp.float32)
     sub = even_subsample(points, MAX_POINTS, rng)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
     d = len(MEASUREMENT_NAMES)
@@ -210,7 +176,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
 
     # Coarse search: the mean body moved rigidly onto the scan from many starts.
     rigid = even_subsample(coarse, RIGID_POINTS, rng)
-    starts = rigid_starts(mean_v, faces, rigid, upright_rotations(sub), n_yaw, _bucket(len(rigid)))
+    starts = rigid_starts(mean_v, faces, rigid, upright_rotations(sub), n_yaw, bucket(len(rigid)))
 
     # A rigid mean body cannot always tell a body's front from its back; the best
     # few distinct placements are fitted with shape, on the coarse points, and the
@@ -218,7 +184,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     best = None
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
-        params, cost, _, _ = _icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
+        params, cost, _, _ = icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
                                   steps=SHORTLIST_STEPS)
         # Chosen by the fit's own objective, prior included: a wrong placement of a partial
         # scan can fit its points nearly as well, but only as a body nobody has.
@@ -229,8 +195,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     sub = sub @ upright.T
 
     # Full fit: pose and shape, re-pairing each round.
-    params, _, converged, change = _icp(model, method, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
-    idx, n, dist, plane = _pair(model, method, params, sub)
+    params, _, converged, change = icp(model, method, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
+    idx, n, dist, plane = pair(model, method, params, sub)
     w, t, x, z, theta = (np.asarray(p) for p in params)
     inliers = plane < 3 * HUBER_M
     residual_mm = float(np.sqrt(np.mean(plane[inliers] ** 2)) * 1000) if inliers.any() else float("inf")
@@ -254,63 +220,33 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     if conform_surface:
         fitted, _ = conform(np.asarray(fitted, np.float64), faces, dense, pad_to=int(1.05 * CONFORM_POINTS))
         fitted = jnp.asarray(fitted, jnp.float32)
-    # Measured in the training pose, as a tape measures a person standing so: arms turned back.
-    standing = unarticulate(fitted, model.arm_shares, model.shoulder_rings @ body(model, method, x, z), theta)
-    values = np.asarray(measure(model.definition, standing))
-    check_is_body(model, x, values, np.asarray(fitted, np.float64),
+    # Measured in the training pose, as a tape measures a person standing so: limbs turned back.
+    shares, rings = limbs(model)
+    standing = unarticulate(fitted, shares, rings @ body(model, method, x, z), theta)
+    own = np.asarray(measure(model.definition, standing))
+    check_is_body(model, x, own, np.asarray(fitted, np.float64),
                   sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t)
     seen = check_seen(np.asarray(fitted, np.float64), faces, dense)
+    change, shown = np.zeros(len(own)), np.zeros(len(own))
+    if on_scan:
+        change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
+                                     many @ rot.T + np.asarray(t, np.float64))
+    values = own + change
     terms = posterior_terms(model, method, x, z, theta, np.asarray(whitening, np.float64),
                             sub[inliers] @ np.asarray(_rotation(jnp.asarray(w))).T + t, idx[inliers],
                             n[inliers], plane[inliers],
-                            unseen_shares(model.definition, np.asarray(fitted), dense, seen), pad_to=_bucket(len(sub)))
-    unc = measurement_std(terms, *calibration(model.sex))
+                            unseen_shares(model.definition, np.asarray(fitted), dense, seen), shown,
+                            pad_to=bucket(len(sub)))
+    unc = measurement_std(terms, *calibration(model.sex), mismatch(model.sex))
     scan_frame = (np.asarray(fitted, np.float64) - t) @ rot + offset  # inverse rigid motion, back to the scan
     fit = ScanFit(
         measurements={k: float(v) for k, v in zip(MEASUREMENT_NAMES, values)},
+        model_measurements={k: float(v) for k, v in zip(MEASUREMENT_NAMES, own)},
+        shown={k: float(v) for k, v in zip(MEASUREMENT_NAMES, shown)},
         uncertainty={k: float(v) for k, v in zip(MEASUREMENT_NAMES, unc)},
         vertices=scan_frame, faces=np.asarray(model.faces), residual_mm=residual_mm,
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
-        converged=bool(converged), arm_rotation=np.asarray(theta, np.float64), posterior_terms=terms,
+        converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
+        leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter,
     )
     return fit
-
-
-def _icp(model, method, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
-    """ICP rounds from params: re-pair, reweight, solve. Returns (params, robust cost, converged, last change).
-
-    The prior and the robust kernel start wide and halve each round (to PRIOR and
-    HUBER_M). Each round takes at most ``steps`` Levenberg-Marquardt steps (the
-    pairing changes after it, so solving a round's problem exactly is wasted); once the
-    robust cost settles (relative change between rounds at most SETTLED) with the
-    prior at PRIOR, a last, longer solve polishes that pairing. Converged is that
-    test: the cost settled, and the last solve ended with a finite answer (successful,
-    or at its step limit: float32 rarely meets rtol exactly, and the pairing, not the
-    solve, is what the rounds converge). ``last change`` is the relative change the
-    test saw last. ``start``: the round the schedule starts at (a fit that goes on
-    from a shorter one).
-    """
-    size = _bucket(len(points))
-    pts = jnp.asarray(_pad(points, size), jnp.float32)
-    ring = shoulder_rows(model, method)
-    arms = arm_visibility(model)  # host arrays, once: nothing leaves the device for them inside the loop
-    converged, prev, change = False, np.inf, np.inf
-    for k in range(start, start + rounds):
-        idx, n, dist, plane = _pair(model, method, params, points)
-        cost = float(np.mean(np.minimum(plane, HUBER_M) ** 2))
-        prior = max(PRIOR, PRIOR_START * 0.5**k)
-        change = abs(prev - cost) / prev if np.isfinite(prev) and prev > 0 else np.inf
-        settled = k >= start + 2 and prior == PRIOR and change <= SETTLED
-        prev = cost
-        wts = jnp.asarray(_pad(_huber_weights(plane, max(HUBER_M, HUBER_START * 0.5**k)), size), jnp.float32)
-        sol = _solve(paired(model, method, _pad(idx, size), ring), params, pts, jnp.asarray(_pad(n, size), jnp.float32),
-                     jnp.concatenate([wts, jnp.repeat(wts, 3)]), whitening, jnp.float32(prior),
-                     jnp.asarray(arm_pose_priors(arms, idx, dist), jnp.float32),
-                     FINAL_STEPS if settled else steps)
-        params = sol.value
-        if settled:
-            ended = sol.result in (optx.RESULTS.successful, optx.RESULTS.nonlinear_max_steps_reached)
-            converged = bool(ended) and all(bool(jnp.all(jnp.isfinite(p))) for p in params)
-            break
-    _, _, _, plane = _pair(model, method, params, points)
-    return params, float(np.mean(np.minimum(plane, HUBER_M) ** 2)), converged, float(change)

@@ -8,12 +8,12 @@ weight u_i) the residual of y = (w, t, x, z, theta) is
 
 with a_i the articulated body (:mod:`jaxbody.deformation.articulation`) at
 vertex j_i. The body is affine in s and, given theta, so is the articulation,
-so the Jacobian in s is the paired rows of the body's map turned by each arm's
+so the Jacobian in s is the paired rows of the body's map turned by each limb's
 rotation: one small einsum. Forward-mode differentiation through the body
 would push all ~95 tangents through the (83, P, 3) map instead, about ten
 times the cost of the whole Levenberg-Marquardt step it serves; a
-``jax.custom_jvp`` hands Optimistix the closed form. :func:`arm_pose_priors`
-sets each arm's rotation prior from what the scan shows of it.
+``jax.custom_jvp`` hands Optimistix the closed form. :func:`limb_pose_priors`
+sets each limb's rotation prior from what the scan shows of it.
 """
 
 from __future__ import annotations
@@ -25,17 +25,18 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.deformation.articulation import rotation_matrix
+from jaxbody.inverse.body import limbs
 from jaxbody.model.body_model import BodyModel
 
-__all__ = ["make_residuals", "arm_pose_priors", "arm_visibility", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR",
+__all__ = ["make_residuals", "limb_pose_priors", "limb_visibility", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR",
            "POINT_WEIGHT"]
 
 TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
-POSE_PRIOR = 0.02  # weight of each arm's rotation (radians) about its shoulder, where the scan shows the arm
+POSE_PRIOR = 0.02  # weight of each limb's rotation (radians) about its joint, where the scan shows the limb
 POINT_WEIGHT = 0.1  # of the point-to-point term beside the point-to-plane one (keeps sliding in check)
-ARM_NEAR = 0.1  # metres: a scan point paired with an arm vertex this close is the arm's
-ARM_SEEN = 0.3  # of the points an arm's area would get, below which its pose is not fitted
-UNSEEN_POSE_PRIOR = 2.0  # an arm's rotation prior where the scan does not show it: held at the training pose
+LIMB_NEAR = 0.1  # metres: a scan point paired with a limb vertex this close is the limb's
+LIMB_SEEN = 0.3  # of the points a limb's area would get, below which its pose is not fitted
+UNSEEN_POSE_PRIOR = 2.0  # a limb's rotation prior where the scan does not show it: held at the training pose
 
 _d_rotation = jax.jacfwd(rotation_matrix)  # (3, 3, 3): d R_ij / d w_k
 
@@ -52,10 +53,11 @@ def _value_and_jacobian(y, data):
     ring_basis, ring_offset = _basis(ring_rows)
     s = jnp.concatenate([x, z])
     b = basis @ s + offset
-    centre_basis = jnp.einsum("kr,rjs->kjs", ring_weights, ring_basis)  # (2, 3, S)
-    centres = centre_basis @ s + ring_weights @ ring_offset  # (2, 3)
+    centre_basis = jnp.einsum("kr,rjs->kjs", ring_weights, ring_basis)  # (L, 3, S)
+    centres = centre_basis @ s + ring_weights @ ring_offset  # (L, 3)
     a, jac_s, jac_theta = b, basis, []
-    for k in range(2):
+    n_limbs = shares.shape[0]
+    for k in range(n_limbs):
         rot, d_rot = rotation_matrix(theta[k]), _d_rotation(theta[k])
         u = b - centres[k]
         h = shares[k][:, None]
@@ -67,13 +69,13 @@ def _value_and_jacobian(y, data):
     d = points @ rw.T + t - a
     n_points = points.shape[0]
     jac_d = jnp.concatenate([jnp.einsum("ijm,pj->pim", d_rw, points), jnp.broadcast_to(jnp.eye(3), (n_points, 3, 3)),
-                             -jac_s, -jnp.concatenate(jac_theta, axis=2)], axis=2)  # (P, 3, 6 + S + 6)
+                             -jac_s, -jnp.concatenate(jac_theta, axis=2)], axis=2)  # (P, 3, 6 + S + 3 L)
     plane = jnp.sum(d * normals, axis=1)
     jac_plane = jnp.einsum("pi,pim->pm", normals, jac_d)
     u_plane, u_point = weights[:n_points], weights[n_points:].reshape(n_points, 3)
     n_s, n_x = s.shape[0], x.shape[0]
-    n_y = 6 + n_s + 6
-    prior_rows = jnp.zeros((n_s + 2 + 6, n_y))
+    n_y = 6 + n_s + 3 * n_limbs
+    prior_rows = jnp.zeros((n_s + 2 + 3 * n_limbs, n_y))
     prior_rows = prior_rows.at[:n_x, 6:6 + n_x].set(prior * whitening)
     prior_rows = prior_rows.at[n_x:n_s, 6 + n_x:6 + n_s].set(prior * jnp.eye(n_s - n_x))
     prior_rows = prior_rows.at[n_s:n_s + 2, :2].set(TILT_PRIOR * jnp.eye(2))
@@ -111,7 +113,7 @@ def make_residuals(paired, points, normals, weights, whitening, prior, pose_prio
     weights); points (P, 3) metres in the model frame before the rigid motion;
     normals (P, 3) of the paired vertices; weights (4P,) robust weights of the
     plane then point rows; whitening (19, 19); prior the shape prior's weight;
-    pose_prior (2,) each arm's rotation prior weight.
+    pose_prior (L,) each limb's rotation prior weight.
     """
     rows, shares, ring_rows, ring_weights = paired
     data = (rows, shares, ring_rows, ring_weights, points, normals, weights, whitening, prior, pose_prior)
@@ -119,28 +121,28 @@ def make_residuals(paired, points, normals, weights, whitening, prior, pose_prio
     return lambda y, _: _residuals(y, data)
 
 
-def arm_visibility(model: BodyModel) -> tuple[np.ndarray, np.ndarray]:
-    """What :func:`arm_pose_priors` needs of the model, on the host, made once a fit:
-    ``(on_arm (2, V) bool, area_share (2,))``, each arm's vertices and its share of the surface's area."""
-    shares = np.asarray(model.arm_shares)
+def limb_visibility(model: BodyModel) -> tuple[np.ndarray, np.ndarray]:
+    """What :func:`limb_pose_priors` needs of the model, on the host, made once a fit:
+    ``(on_limb (L, V) bool, area_share (L,))``, each limb's vertices and its share of the surface's area."""
+    shares = np.asarray(limbs(model)[0])
     vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
-    on_arm = shares > 0.9
-    return on_arm, (on_arm * vertex_area).sum(1) / vertex_area.sum()
+    on_limb = shares > 0.9
+    return on_limb, (on_limb * vertex_area).sum(1) / vertex_area.sum()
 
 
-def arm_pose_priors(arms: tuple[np.ndarray, np.ndarray], idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """(2,) each arm's rotation prior weight: POSE_PRIOR where the scan shows the arm, stiff where it does not.
+def limb_pose_priors(visibility: tuple[np.ndarray, np.ndarray], idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """(L,) each limb's rotation prior weight: POSE_PRIOR where the scan shows the limb, stiff where it does not.
 
-    arms: :func:`arm_visibility` of the model; idx (P,) the vertex each (evenly
+    visibility: :func:`limb_visibility` of the model; idx (P,) the vertex each (evenly
     thinned) scan point is paired with, dist (P,) its distance (metres).
 
-    An arm the scan has (almost) no points of cannot be posed from it, and a weak prior
+    A limb the scan has (almost) no points of cannot be posed from it, and a weak prior
     lets it swing wherever the other terms push it; the fit then keeps it at the
-    population's pose instead. Seen: the scan points paired with the arm (within
-    ARM_NEAR, so an arm held at another angle than the body's still counts) are at
-    least ARM_SEEN of what the arm's share of the surface would get (the scan is
+    population's pose instead. Seen: the scan points paired with the limb (within
+    LIMB_NEAR, so a limb held at another angle than the body's still counts) are at
+    least LIMB_SEEN of what the limb's share of the surface would get (the scan is
     thinned evenly, so points go by area).
     """
-    on_arm, area_share = arms
-    paired = (on_arm[:, idx] & (dist < ARM_NEAR)).sum(1)
-    return np.where(paired >= ARM_SEEN * len(idx) * area_share, POSE_PRIOR, UNSEEN_POSE_PRIOR)
+    on_limb, area_share = visibility
+    paired = (on_limb[:, idx] & (dist < LIMB_NEAR)).sum(1)
+    return np.where(paired >= LIMB_SEEN * len(idx) * area_share, POSE_PRIOR, UNSEEN_POSE_PRIOR)

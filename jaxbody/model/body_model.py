@@ -9,7 +9,7 @@ and its measure basis (:mod:`jaxbody.model.measure_basis`), the Imputer
 and the plausible range of each measurement, the population's residual shape
 modes (:mod:`jaxbody.training.residual`), the mesh's smooth modes (refinement), each
 measurement's local field (:mod:`jaxbody.training.local_fields`)
-and the arms' vertex shares and shoulder rings
+and the limbs' vertex shares and joint rings (arms at the shoulders, legs at the hips)
 (:mod:`jaxbody.deformation.articulation`). What is derived from those
 (each method's exact-mode space) is built once, by :func:`assemble`, when a
 model is trained or loaded. It is a PyTree (jit/vmap-able);
@@ -61,6 +61,8 @@ class BodyModel(eqx.Module):
     local_fields: Float[Array, "19 V 3"]  # each measurement's local field (exact mode's last resort), metres
     arm_shares: Float[Array, "2 V"]  # each vertex's share of the left and right arm
     shoulder_rings: Float[Array, "2 V"]  # weights whose product with the vertices is each shoulder's centre
+    leg_shares: Float[Array, "2 V"]  # each vertex's share of the left and right leg
+    hip_rings: Float[Array, "2 V"]  # weights whose product with the vertices is each hip's centre
     imputer: Imputer  # from real people (config imputer = "real") or fitted on train_measurements
     plausible_low: Float[np.ndarray, "19"]  # mm, kg: what the model accepts
     plausible_high: Float[np.ndarray, "19"]

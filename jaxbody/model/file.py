@@ -37,11 +37,12 @@ __all__ = ["save_model", "load_model", "read_model", "cache_dir", "default_model
 
 FORMAT = "jaxbody.BodyModel"
 # 2: residual_modes; 3: arm shares, shoulder rings; 4: checksum covers the header; 5: local_all; 6: self-contained
-# (the Imputer's statistics, the plausible range, each method's measure basis, the smooth modes, local fields)
-FORMAT_VERSION = 6
+# (the Imputer's statistics, the plausible range, each method's measure basis, the smooth modes, local fields);
+# 7: leg shares, hip rings
+FORMAT_VERSION = 7
 _ARRAYS = ("template", "faces", "masks", "spring_masks", "feature_mean", "feature_std", "train_measurements",
            "test_measurements", "test_ids", "residual_modes", "smooth_modes", "local_fields", "arm_shares",
-           "shoulder_rings",
+           "shoulder_rings", "leg_shares", "hip_rings",
            "plausible_low", "plausible_high", "imputer.mean", "imputer.std", "imputer.gram")
 _METHOD_FIELDS = ("w", "q0", "basis", "volume")  # volume: the measure basis's cubic form (the rest is derived)
 _REMEDY = "train it again with `jaxbody train`"
@@ -128,7 +129,8 @@ def _check_arrays(path, header, arrays) -> None:
     n_train = len(arrays["train_measurements"])
     shapes = {"masks": (f, N_MEASUREMENTS), "spring_masks": (f, N_MEASUREMENTS), "feature_mean": (N_MEASUREMENTS,),
               "feature_std": (N_MEASUREMENTS,), "train_measurements": (n_train, N_MEASUREMENTS),
-              "arm_shares": (2, v), "shoulder_rings": (2, v), "plausible_low": (N_MEASUREMENTS,),
+              "arm_shares": (2, v), "shoulder_rings": (2, v), "leg_shares": (2, v), "hip_rings": (2, v),
+              "plausible_low": (N_MEASUREMENTS,),
               "plausible_high": (N_MEASUREMENTS,), "imputer.mean": (N_MEASUREMENTS,),
               "imputer.std": (N_MEASUREMENTS,), "imputer.gram": (N_MEASUREMENTS + 1, N_MEASUREMENTS + 1)}
     shapes["local_fields"] = (N_MEASUREMENTS, v, 3)
@@ -238,6 +240,7 @@ def _load_file(path: str | Path) -> BodyModel:
         smooth_modes=jnp.asarray(arrays["smooth_modes"], jnp.float32),
         local_fields=jnp.asarray(arrays["local_fields"], jnp.float32),
         arm_shares=jnp.asarray(arrays["arm_shares"]), shoulder_rings=jnp.asarray(arrays["shoulder_rings"]),
+        leg_shares=jnp.asarray(arrays["leg_shares"]), hip_rings=jnp.asarray(arrays["hip_rings"]),
         test_ids=tuple(arrays["test_ids"].tolist()), definition=definition, sex=header["sex"],
         config_json=json.dumps(header["config"]), dataset_hash=header["dataset_hash"],
     )

@@ -78,22 +78,29 @@ def anny_facet_parts(faces, bone_labels, vertex_bone_indices, vertex_bone_weight
 
 
 def spring_vertex_parts(body_part_obj: str | Path, cfg=None) -> np.ndarray:
-    """(V,) part index of each SPRING vertex, from the vertex colours of the release's body_part.obj."""
+    """(V,) part index of each SPRING vertex, from the vertex colours of the release's body_part.obj.
+
+    The two colours of a limb kind are its two sides; the one lying at +x (the mean of its vertices) is the
+    left, as on Anny (the release's file order does not say: its calves come in the other order than its thighs).
+    """
     cfg = cfg or part_config()
-    colours = []
+    colours, x = [], []
     with open(body_part_obj) as fh:
         for line in fh:
             if line.startswith("v "):
-                colours.append(" ".join(line.split()[4:7]))
-    seen: dict[str, int] = {}
+                fields = line.split()
+                colours.append(" ".join(fields[4:7]))
+                x.append(float(fields[1]))
+    colours, x = np.asarray(colours), np.asarray(x)
+    unknown = sorted(set(colours.tolist()) - set(cfg["spring_colours"]))
+    if unknown:
+        raise ValueError(f"{body_part_obj}: colour {unknown[0]!r} is not in the part table")
     vertex_part = np.empty(len(colours), np.int64)
-    for i, c in enumerate(colours):
-        if c not in cfg["spring_colours"]:
-            raise ValueError(f"{body_part_obj}: colour {c!r} is not in the part table")
-        kind = cfg["spring_colours"][c]
-        # The two colours of a limb kind are its two sides, in order of appearance.
-        key = seen.setdefault(c, sum(cfg["spring_colours"][o] == kind for o in seen))
-        vertex_part[i] = _part_index(kind, "L" if key == 0 else "R")
+    for kind in dict.fromkeys(cfg["spring_colours"].values()):
+        sides = [c for c, k in cfg["spring_colours"].items() if k == kind and (colours == c).any()]
+        sides.sort(key=lambda c: -x[colours == c].mean())  # +x first: the left
+        for key, c in enumerate(sides):
+            vertex_part[colours == c] = _part_index(kind, "L" if key == 0 else "R")
     return vertex_part
 
 

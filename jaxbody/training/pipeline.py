@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxbody.data.dataset import BodyDataset
 from jaxbody.data.mesh_graph import smooth_basis
-from jaxbody.deformation.articulation import arm_weights
+from jaxbody.deformation.articulation import arm_weights, leg_weights
 from jaxbody.deformation.gradients import deformation_gradients_batch
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.features import standardize, transform
@@ -135,7 +135,9 @@ def train(
     rfe = methods["rfe"]
     modes = residual_modes(verts, x, np.asarray(rfe.linear), np.asarray(rfe.offset), int(cfg["residual_modes"]))
     log(f"[{sex}] {len(modes)} residual modes ({time.perf_counter() - t0:.1f}s)")
-    shares, rings = arm_weights(dataset.faces, facet_parts(vertex_parts, dataset.faces), dataset.n_vertices)
+    parts = facet_parts(vertex_parts, dataset.faces)
+    shares, rings = arm_weights(dataset.faces, parts, dataset.n_vertices)
+    legs, hips = leg_weights(dataset.faces, parts, dataset.n_vertices)
     bases = {name: build_measure_basis(mm, definition) for name, mm in methods.items()}
     smooth = smooth_basis(np.asarray(dataset.faces), dataset.n_vertices, SMOOTH_MODES)
     fields = local_fields(template, np.asarray(dataset.faces), definition)
@@ -148,7 +150,7 @@ def train(
         train_measurements=jnp.asarray(measurements[tr]), imputer=imputer, plausible_low=low, plausible_high=high,
         plausible_source=what, test_measurements=jnp.asarray(measurements[te]), residual_modes=jnp.asarray(modes),
         smooth_modes=jnp.asarray(smooth), local_fields=jnp.asarray(fields), arm_shares=jnp.asarray(shares),
-        shoulder_rings=jnp.asarray(rings),
+        shoulder_rings=jnp.asarray(rings), leg_shares=jnp.asarray(legs), hip_rings=jnp.asarray(hips),
         test_ids=tuple(dataset.ids[te].tolist()), definition=definition, sex=sex, config_json=json.dumps(cfg),
         dataset_hash=dataset.content_hash,
     )
