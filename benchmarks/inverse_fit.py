@@ -38,7 +38,7 @@ from jaxbody.evaluation.experiments import test_split
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
-from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std
+from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std, mismatch
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.model.file import load_model
@@ -265,7 +265,10 @@ def _report(results, kinds, args, outside):
     for sex, per_kind in results.items():
         kappa, floor, term = calibration(sex)
         lines += [f"## {sex}", "", f"Uncertainty calibration in use: kappa {kappa:g}; floor / unseen term (mm, kg) "
-                  + ", ".join(f"{m} {f:.1f} / {u:.1f}" for m, f, u in zip(MEASUREMENT_NAMES, floor, term)) + ".", "",
+                  + ", ".join(f"{m} {f:.1f} / {u:.1f}" for m, f, u in zip(MEASUREMENT_NAMES, floor, term)) + "; "
+                  + ("mismatch terms (`jaxbody/inverse/mismatch.npz`, for fits leaving a residual beyond the "
+                     "reference: the other poses' rows) in use." if mismatch(sex).any() else
+                     "no mismatch terms in use (`jaxbody/inverse/mismatch.npz` holds none for the sex yet)."), "",
                   "| scan | surface seen (%) | fitted | length MAE (mm) | worst body (mm) | weight MAE (kg) | "
                   "vertex mean (mm) | vertex p95 (mm) | within 2 std (%) | time per fit (s) |",
                   "|---|---|---|---|---|---|---|---|---|---|"]

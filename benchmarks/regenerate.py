@@ -105,6 +105,10 @@ STEPS = (
     Step("realism", "python benchmarks/realism.py --n 1500", ("docs/realism.md",), (DEFINITION, TABLES[0])),
     Step("training", "python benchmarks/train_speed.py --cold", ("docs/training.md",), TRAINING),
     Step("imputation", "python benchmarks/imputation.py", ("docs/imputation.md", "docs/imputation.csv"), TABLES[:1]),
+    # fit_scan reads mismatch.npz too, which inverse_spring fits from inverse's calibration, so it cannot be an
+    # input here: the model's own bodies leave no residual beyond its reference (jaxbody.inverse.uncertainty) and
+    # the term adds nothing to their rows, but the rows of other poses do, and take the mismatch.npz present when
+    # this step runs (docs/inverse.md says which).
     Step("inverse", "python benchmarks/inverse_fit.py --bodies 10 --calibration-bodies 6 --calibrate",
          ("docs/inverse.md", CALIBRATION), MODEL + MEAN),
     Step("inverse_spring", "python benchmarks/inverse_spring.py --seed 0 --calibrate --calibration-seed 100",

@@ -124,6 +124,20 @@ def test_four_limbs_turn_and_turn_back(spring_arms):
     c = np.asarray(rings) @ v
     for limb in range(4):
         whole = np.asarray(shares)[limb] == 1.0
+        assert whole.sum() > 100
         expected = Rotation.from_rotvec(np.asarray(theta[limb])).apply(v[whole] - c[limb]) + c[limb]
         np.testing.assert_allclose(out[whole], expected, atol=1e-5)
     np.testing.assert_allclose(unarticulate(jnp.asarray(out), shares, jnp.asarray(c), theta), v, atol=2e-5)
+
+
+def test_limb_shares_add_up_to_at_most_one_on_the_shipped_models():
+    from jaxbody.deformation.articulation import check_limbs
+    from jaxbody.model.file import load_model
+
+    for sex in ("female", "male"):
+        model = load_model(sex=sex)
+        shares = np.concatenate([np.asarray(model.arm_shares), np.asarray(model.leg_shares)])
+        check_limbs(shares)  # Anny's topology: the legs' blended shares meet at the crotch, adding up to one
+        assert (np.minimum(shares[2], shares[3]) > 0).any()  # they do meet there
+    with pytest.raises(ValueError, match="add up to 1.200 at vertex 3"):
+        check_limbs(np.array([[0.0, 0.0, 0.5, 0.6], [0.0, 0.2, 0.5, 0.6]]))

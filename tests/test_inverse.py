@@ -192,7 +192,10 @@ def test_fit_scan_follows_spread_legs(scanned):
     v = test_split(model, quick_dataset("female")).vertices[0]
     theta = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -0.14, 0.0], [0.0, 0.14, 0.0]])  # left leg at +x
     posed = np.asarray(articulate(jnp.asarray(v), *limbs(model), jnp.asarray(theta, jnp.float32)), np.float64)
-    assert np.ptp(posed[:, 0]) > np.ptp(np.asarray(v)[:, 0]) - 1e-6  # spread, not crossed
+    feet = np.asarray(model.leg_shares).max(0) > 0.999
+    feet &= np.asarray(v)[:, 2] < np.asarray(v)[:, 2].min() + 0.05
+    apart = lambda u: np.ptp(u[feet, 0])  # noqa: E731 (the feet's spread across)
+    assert apart(posed) > apart(np.asarray(v)) + 0.05  # spread, not crossed
     scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
     fit = fit_scan(model, scan)
     turned = np.einsum("ij,sj->si", fit.rotation.T, fit.leg_rotation)  # rotation vectors in the scan's frame

@@ -142,7 +142,9 @@ def test_clutter_removes_floor_wall_and_a_detached_box_and_nothing_of_a_body():
     assert len(clutter.planes) == 2
     normals = np.abs(np.array([n for n, _ in clutter.planes]))
     assert sorted(np.argmax(normals, axis=1).tolist()) == [1, 2]  # the wall (normal y) and the floor (z)
-    box_kept = int(np.isin(box, kept).all(axis=1).sum())
+    from scipy.spatial import cKDTree
+
+    box_kept = int((cKDTree(kept).query(box)[0] == 0).sum())
     assert box_kept == 0 and clutter.detached >= 0.95 * len(box)  # (its bottom lies on the floor)
     # All of the person kept but the soles standing on the floor (within PLANE_DISTANCE of it); none of the
     # floor or the wall.

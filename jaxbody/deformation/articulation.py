@@ -11,9 +11,10 @@ with a_li in [0, 1] the vertex's share of limb l (1 on it, 0 on the body,
 blended across the joint so the surface stays whole) and c_l the centre of
 the joint ring, the loop where limb and torso meet (so it moves with the
 body's shape). Both come from the topology's 16-part facet labelling
-(:mod:`jaxbody.training.body_parts`), which every training source has. The
-limbs' shares do not overlap (an arm and a leg never share a vertex), so the
-turns add.
+(:mod:`jaxbody.training.body_parts`), which every training source has. An arm
+and a leg share no vertex, and where the two legs meet (the crotch) their
+blended shares add up to at most one (:func:`check_limbs` says so of a
+topology), so the turns add without one undoing another.
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import laplacian
 
-__all__ = ["arm_weights", "leg_weights", "articulate", "articulate_about", "unarticulate", "rotation_matrix",
-           "ARM_PARTS", "LEG_PARTS", "TORSO_PART", "HIP_PART"]
+__all__ = ["arm_weights", "leg_weights", "check_limbs", "articulate", "articulate_about", "unarticulate",
+           "rotation_matrix", "ARM_PARTS", "LEG_PARTS", "TORSO_PART", "HIP_PART"]
 
 # Facet part indices (jaxbody.training.body_parts: 4 + 2 k + side): upper arm, forearm, hand per side.
 ARM_PARTS = ((4, 6, 8), (5, 7, 9))
@@ -34,7 +35,7 @@ TORSO_PART = 1  # the chest part, which the upper arms join
 # Thigh, calf, foot per side; the legs join the hip part.
 LEG_PARTS = ((10, 12, 14), (11, 13, 15))
 HIP_PART = 3
-BLEND_STEPS = 6  # rounds of neighbour averaging that soften the shoulder seam
+BLEND_STEPS = 6  # rounds of neighbour averaging that soften each joint's seam
 
 
 def arm_weights(faces: np.ndarray, facet_parts: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
@@ -55,6 +56,14 @@ def arm_weights(faces: np.ndarray, facet_parts: np.ndarray, n_vertices: int) -> 
 def leg_weights(faces: np.ndarray, facet_parts: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """:func:`arm_weights` for the legs (LEG_PARTS, joining HIP_PART): (2, V) leg shares and (2, V) hip rings."""
     return _limb_weights(faces, facet_parts, n_vertices, LEG_PARTS, HIP_PART, "legs", "hip")
+
+
+def check_limbs(shares: np.ndarray) -> None:
+    """Refuse limb shares (L, V) that add up to more than one at a vertex: the limbs' turns would compound there."""
+    total = np.asarray(shares, np.float64).sum(0)
+    if total.max() > 1.0 + 1e-5:
+        raise ValueError(f"the limbs' shares add up to {total.max():.3f} at vertex {int(total.argmax())} (at most 1): "
+                         "two limbs' parts touch there; the part labels of the topology need a part between them")
 
 
 def _limb_weights(faces, facet_parts, n_vertices, limbs, junction, limb_name, junction_name):

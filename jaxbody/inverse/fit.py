@@ -55,8 +55,8 @@ Outputs: the 19 measurements (the conformed body's with its limbs turned back to
 the training pose, as a tape measures a person standing so, changed by what
 the scan shows of each path; the body's own beside them), the completed mesh
 (in the scan's pose and frame), the fit residual and a per-measurement uncertainty (a Laplace
-posterior over the body plus a calibrated floor, propagated through the
-measurements' Jacobian).
+posterior over the body for the share of each path the scan does not show, a calibrated floor, and a
+mismatch term where the scan lies outside what the model can take; :mod:`jaxbody.inverse.uncertainty`).
 """
 
 from __future__ import annotations

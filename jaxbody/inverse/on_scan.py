@@ -13,8 +13,9 @@ so that points of two surfaces, a fist beside a wrist, are not), less the same m
 body's own surface, sampled as densely (so what the estimate reads on a curved
 surface, or where a path bridges a hollow, cancels: on a body measured against
 itself the change is within a millimetre or two). A path point with fewer
-than MIN_POINTS such scan points is not seen: it keeps d_k = 0, the body's own
-surface bridging the hole.
+than MIN_POINTS such scan points is not seen: it has d_k = 0, the body's own
+surface bridging the hole (the smoothing below joins the two over a few
+points, so the bridge does not add a step's length at each end).
 
 The offsets are then smoothed along the path (SMOOTHING rounds of [1, 2, 1] / 4
 over each point and its neighbours, a window of about +-2 points; the
@@ -92,7 +93,8 @@ def scan_offsets(definition, vertices: np.ndarray, faces: np.ndarray,
     nearest_vertex = v[tree.query(q)[1]]  # (N, 3): which part of the body each scan point is on
     d, seen = _median_offsets(path, normal, q, nearest_vertex)
     own = surface_points(v, np.asarray(faces), BODY_SAMPLES, np.random.default_rng(0))
-    d_own, own_seen = _median_offsets(path, normal, own, v[tree.query(own)[1]])
+    own_vertex = v[tree.query(own)[1]]
+    d_own, own_seen = _median_offsets(path, normal, own, own_vertex)
     seen = seen * own_seen
     d = (d - d_own) * seen
 
@@ -107,9 +109,10 @@ def scan_offsets(definition, vertices: np.ndarray, faces: np.ndarray,
     shown = np.bincount(which, weights=span * seen, minlength=19) / np.maximum(total, 1e-15)
     shown[total == 0] = 0.0
 
-    height, shown[_HEIGHT] = _height_change(v, q, nearest_vertex)
-    height_own, _ = _height_change(v, own, v[tree.query(own)[1]])
-    change[_HEIGHT] = height - height_own if shown[_HEIGHT] == 1.0 else 0.0
+    height, both = _height_change(v, q, nearest_vertex)
+    height_own, _ = _height_change(v, own, own_vertex)
+    # Taken on the scan only where it shows both the crown and the soles: one end alone says nothing of the height.
+    change[_HEIGHT], shown[_HEIGHT] = (height - height_own, 1.0) if both else (0.0, 0.0)
     return change, shown
 
 
@@ -129,11 +132,8 @@ def _median_offsets(path, normal, q, nearest_vertex):
     Seen: at least MIN_POINTS scan points, whose offsets agree (their median absolute deviation at most
     MAX_SPREAD: points of two surfaces, a fist beside a wrist or the groin beside a thigh, do not).
     """
-    reach = np.hypot(NEAR_TANGENT, MAX_GAP)
-    lists = cKDTree(q).query_ball_point(path, reach)
-    counts = np.fromiter((len(a) for a in lists), np.int64, len(lists))
-    owner = np.repeat(np.arange(len(path)), counts)
-    idx = np.concatenate([np.asarray(a, np.int64) for a in lists]) if counts.sum() else np.zeros(0, np.int64)
+    pairs = cKDTree(path).sparse_distance_matrix(cKDTree(q), np.hypot(NEAR_TANGENT, MAX_GAP), output_type="ndarray")
+    owner, idx = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     rel = q[idx] - path[owner]
     along = np.einsum("pd,pd->p", rel, normal[owner])
     across = np.linalg.norm(rel - along[:, None] * normal[owner], axis=1)
@@ -160,18 +160,15 @@ def _group_median(group, values, n):
 
 
 def _height_change(v, q, nearest_vertex):
-    """(mm, shown) the scan's crown over the body's plus its soles below the body's, and the share of the two shown.
-
-    Either end unseen leaves it at the body's (a gap of 0); the height changes only where both are seen.
-    """
-    gaps, shown = [], 0.0
+    """(mm, both) the scan's crown over the body's plus its soles below the body's, and whether both are seen."""
+    gaps, seen = [], 0
     for end, sign in ((v[:, 2].max(), 1.0), (v[:, 2].min(), -1.0)):
         region = sign * (nearest_vertex[:, 2] - end) > -NEAR_TANGENT  # scan points on the body's top (bottom)
         rise = sign * (q[region, 2] - nearest_vertex[region, 2])
         rise = rise[np.abs(rise) < MAX_GAP]
         if len(rise) >= MIN_POINTS:
             gaps.append(float(np.median(rise)))
-            shown += 0.5
+            seen += 1
         else:
             gaps.append(0.0)
-    return 1000.0 * sum(gaps), shown
+    return 1000.0 * sum(gaps), seen == 2

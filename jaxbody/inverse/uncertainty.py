@@ -1,6 +1,6 @@
 """How sure the inverse fit is of each measurement: a posterior over the body, and the model's own mismatch.
 
-Two variances are added per measurement:
+Three variances are added per measurement:
 
 1. The body's: the Laplace posterior of the fitted features and residual
    modes theta = (x, z),

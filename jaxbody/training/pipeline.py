@@ -21,7 +21,7 @@ import numpy as np
 
 from jaxbody.data.dataset import BodyDataset
 from jaxbody.data.mesh_graph import smooth_basis
-from jaxbody.deformation.articulation import arm_weights, leg_weights
+from jaxbody.deformation.articulation import arm_weights, check_limbs, leg_weights
 from jaxbody.deformation.gradients import deformation_gradients_batch
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.features import standardize, transform
@@ -138,6 +138,7 @@ def train(
     parts = facet_parts(vertex_parts, dataset.faces)
     shares, rings = arm_weights(dataset.faces, parts, dataset.n_vertices)
     legs, hips = leg_weights(dataset.faces, parts, dataset.n_vertices)
+    check_limbs(np.concatenate([shares, legs]))
     bases = {name: build_measure_basis(mm, definition) for name, mm in methods.items()}
     smooth = smooth_basis(np.asarray(dataset.faces), dataset.n_vertices, SMOOTH_MODES)
     fields = local_fields(template, np.asarray(dataset.faces), definition)
