@@ -38,6 +38,7 @@ from jaxbody.evaluation.experiments import test_split
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
+from jaxbody.inverse.is_body import MIN_SEEN
 from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std, mismatch
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
@@ -306,8 +307,9 @@ def _report(results, kinds, args, outside):
     lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) is too little to "
               "place a body: in development, fits of such strips settled into wrong bodies as often as right ones, "
               "even started from the true turn, and the surface the fitted body shared with the scan did not tell "
-              "them apart, so the fit now refuses any scan that shows less than 20 % of the fitted body "
-              "(`jaxbody.inverse.is_body.check_seen`) instead of answering with a wrong body. *Other poses*: the "
+              f"them apart, so the fit now refuses any scan that shows less than {100 * MIN_SEEN:.0f} % of the "
+              "fitted body (`jaxbody.inverse.is_body.check_seen`) instead of answering with a wrong body. *Other "
+              "poses*: the "
               "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
               "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "
               "or knee, so the measurements whose paths cross those regions (across the back, the sleeves, the "

@@ -9,9 +9,9 @@ at 200000 points, back half removed, one depth camera, two facing cameras; 2 mm
 noise, a random turn and shift) and fitted by `fit_scan`. The truth is the
 release's own control points measured on the warped mesh.
 
-Three figures per row: the error of the measurements taken on the scan
-(`ScanFit.measurements`, jaxbody.inverse.on_scan), of the fitted body's own
-(`model_measurements`), and of the change: the recovered values of a warped
+Three figures per row: the error of the fitted body's measurements (what
+`fit_scan` answers by default), of the measurements taken on the scan
+(`on_scan=True`, jaxbody.inverse.on_scan; both come from one fit), and of the change: the recovered values of a warped
 body less those of its unwarped mean, against the truth's change (what is left
 once a constant offset between the release's paths on SPRING and the carried
 paths on Anny cancels). The wrist and the two sleeve lengths are Anny's own
@@ -89,12 +89,17 @@ def fit_one(model, body, faces, kind, rng):
                      n=200_000 if kind in ("whole", "back half removed") else 30_000)
     t0 = time.perf_counter()
     try:
-        fit = fit_scan(model, scan["points"])
+        fit = fit_scan(model, scan["points"], on_scan=True)  # both: taken on the scan, and the body's own
     except (ScanError, ConvergenceError) as e:
         return {"refused": str(e)}
-    return {"seconds": time.perf_counter() - t0, "terms": fit.posterior_terms,
-            **{k: np.array([getattr(fit, k)[n] for n in MEASUREMENT_NAMES])
-               for k in ("measurements", "model_measurements", "uncertainty", "shown")}}
+    seconds = time.perf_counter() - t0
+    values = {k: np.array([getattr(fit, k)[n] for n in MEASUREMENT_NAMES])
+              for k in ("measurements", "model_measurements", "shown")}
+    # What fit_scan answers by default (on_scan=False): the body's own values, its posterior over every path.
+    terms = (*fit.posterior_terms[:4], np.zeros(19), fit.posterior_terms[5])
+    return {"seconds": seconds, "terms": terms, "on_scan": values["measurements"], "shown": values["shown"],
+            "body": values["model_measurements"],
+            "uncertainty": measurement_std(terms, *calibration(model.sex), mismatch(model.sex))}
 
 
 def calibrate(spring, seed):
@@ -119,7 +124,7 @@ def calibrate(spring, seed):
                 r = fit_one(model, body, f, kind, rng)
                 if "refused" in r:
                     continue
-                err.append(np.abs(r["measurements"] - truth))
+                err.append(np.abs(r["body"] - truth))
                 base.append(measurement_std(r["terms"], *calibration(sex)))  # without the mismatch term
                 excess.append(r["terms"][5])
         err, base, excess = np.array(err), np.array(base), np.array(excess)
@@ -161,8 +166,9 @@ def main():
              "`../shared/spring`) and smooth warps of each (" + ", ".join(WARPS) + "), scanned (whole: 200000 "
              "points; back half removed; one depth camera; two facing cameras; 2 mm noise, a random turn and "
              "shift) and fitted by `fit_scan` with the default model of the sex. Truth: the release's control "
-             "points on the warped mesh. *on scan*: `ScanFit.measurements` (each measurement taken on the scan "
-             "where it shows the path); *body*: the fitted body's own (`model_measurements`); *change*: a warped "
+             "points on the warped mesh. *body*: the fitted body's measurements, what `fit_scan` answers by default "
+             "(the uncertainty and the goals are of these); *on scan*: each measurement taken on the scan where it "
+             "shows the path (`on_scan=True`, the same fit); *change*: a warped "
              "body's values less its unwarped mean's, against the truth's change, which cancels what the carried "
              "definitions and the release's paths differ by on the two body models. Length-average MAE (mm) over "
              f"the {len(USED)} lengths the release's paths carry (the wrist and the sleeves, Anny's own paths, "
@@ -184,32 +190,32 @@ def main():
         bodies = {"mean": v, **{w: warp(v, w, rng) for w in WARPS}}
         truth = {b: np.asarray(measure(definition, x.astype(np.float32))) for b, x in bodies.items()}
         rows = {(b, k): fit_one(model, x, f, k, rng) for b, x in bodies.items() for k in KINDS}
-        lines += [f"## {sex}", "", "| body | scan | fitted | on scan | body | change, on scan | change, body | "
-                  "largest large girth, on scan | within 2 std (%) | shown (%) | s |",
+        lines += [f"## {sex}", "", "| body | scan | fitted | body | on scan | change, body | change, on scan | "
+                  "largest large girth, body | within 2 std (%) | shown (%) | s |",
                   "|---|---|---|---|---|---|---|---|---|---|---|"]
         for (b, k), r in rows.items():
             if "refused" in r:
                 lines.append(f"| {b} | {k} | refused: {r['refused'][:90]} | | | | | | | | |")
                 refused += 1
                 continue
-            err = r["measurements"] - truth[b]
+            err = r["body"] - truth[b]  # what fit_scan answers by default
             base = rows[("mean", k)]
             changes = ["-", "-"] if b == "mean" or "refused" in base else [
                 f"{np.abs(r[key] - truth[b] - (base[key] - truth['mean']))[USED].mean():.1f}"
-                for key in ("measurements", "model_measurements")]
+                for key in ("body", "on_scan")]
             girth = max(abs(err[MEASUREMENT_NAMES.index(g)]) for g in LARGE_GIRTHS)
             within = 100 * np.mean(np.abs(err) <= 2 * r["uncertainty"])
             lines.append(f"| {b} | {k} | yes | {np.abs(err)[USED].mean():.1f} | "
-                         f"{np.abs(r['model_measurements'] - truth[b])[USED].mean():.1f} | {' | '.join(changes)} | "
+                         f"{np.abs(r['on_scan'] - truth[b])[USED].mean():.1f} | {' | '.join(changes)} | "
                          f"{girth:.0f} | "
                          f"{within:.0f} | {100 * r['shown'][USED].mean():.0f} | {r['seconds']:.1f} |")
             other = measurement_std(r["terms"], *calibration(sex), terms["male" if sex == "female" else "female"])
             summary.append((sex, b, k, err, r, other))
-        lines += ["", "Per measurement, whole scans (on-scan error, mm; weight kg; mean over the bodies):", "",
+        lines += ["", "Per measurement, whole scans (the body's error, mm; weight kg):", "",
                   "| measurement | " + " | ".join(bodies) + " |", "|---|" + "---|" * len(bodies)]
         for i, name in enumerate(MEASUREMENT_NAMES):
             cells = [("refused" if "refused" in rows[(b, "whole")] else
-                      f"{rows[(b, 'whole')]['measurements'][i] - truth[b][i]:+.1f}") for b in bodies]
+                      f"{rows[(b, 'whole')]['body'][i] - truth[b][i]:+.1f}") for b in bodies]
             lines.append(f"| {name}{' (Anny path)' if name in NOT_CARRIED else ''} | " + " | ".join(cells) + " |")
         lines.append("")
     lines += _verdict(summary, refused, calibrated)
@@ -225,11 +231,11 @@ def _verdict(summary, refused, calibrated):
         if not fitted:
             out.append(f"- {kind}: every scan refused.")
             continue
-        scan_mae = np.mean([np.abs(e)[USED].mean() for e, _ in fitted])
-        body_mae = np.mean([np.abs(r["model_measurements"] - (r["measurements"] - e))[USED].mean() for e, r in fitted])
-        out.append(f"- {kind}: length-average MAE {scan_mae:.1f} mm measured on the scan, {body_mae:.1f} mm the "
-                   f"fitted body's own (goal {goal:g} mm: {'met' if scan_mae <= goal else 'missed'}), over "
-                   f"{len(fitted)} fitted scans of both sexes.")
+        body_mae = np.mean([np.abs(e)[USED].mean() for e, _ in fitted])
+        scan_mae = np.mean([np.abs(r["on_scan"] - (r["body"] - e))[USED].mean() for e, r in fitted])
+        out.append(f"- {kind}: length-average MAE {body_mae:.1f} mm, the fitted body's (what `fit_scan` answers; "
+                   f"goal {goal:g} mm: {'met' if body_mae <= goal else 'missed'}); {scan_mae:.1f} mm taken on the "
+                   f"scan (`on_scan=True`); over {len(fitted)} fitted scans of both sexes.")
         if kind == "whole":
             girths = [MEASUREMENT_NAMES.index(g) for g in LARGE_GIRTHS]
             worst = max(np.abs(e[girths]).max() for e, _ in fitted)

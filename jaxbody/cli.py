@@ -217,22 +217,19 @@ def _cmd_fit_scan(args) -> int:
     points, faces = read_scan(args.scan)
     model = load_model(args.model, sex=args.sex)
     fit = fit_scan(model, points * UNITS[args.scan_units], method=args.method, conform_surface=not args.no_conform,
-                   clean=not args.keep_clutter, faces=faces)
+                   clean=not args.keep_clutter, on_scan=args.on_scan, faces=faces)
     if args.output:
         save_mesh(args.output, fit.vertices, fit.faces)
-    n_removed = fit.clutter.on_planes + fit.clutter.detached
     out = {name: {k: round(v, 2) for k, v in getattr(fit, name).items()}
            for name in ("measurements", "uncertainty", "model_measurements", "shown")}
     out.update({"residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
                 "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
                 "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist(),
-                "leg_rotation_rad": np.round(fit.leg_rotation, 4).tolist(), "clutter_points_removed": n_removed})
-    if args.json:
-        print(json.dumps(out))
-    else:
-        for k, v in fit.measurements.items():
-            print(f"{k:30s} {v:9.1f} +- {fit.uncertainty[k]:.1f}")
-        print(f"residual {fit.residual_mm:.2f} mm")
+                "leg_rotation_rad": np.round(fit.leg_rotation, 4).tolist(),
+                "clutter_points_removed": fit.clutter.on_planes + fit.clutter.detached})
+    print(json.dumps(out) if args.json else "\n".join(
+        [f"{k:30s} {v:9.1f} +- {fit.uncertainty[k]:.1f}" for k, v in fit.measurements.items()]
+        + [f"residual {fit.residual_mm:.2f} mm"]))
     return 0
 
 
@@ -251,6 +248,8 @@ def _register_inverse(sub):
                    help="measure the fitted model body as it is, without conforming it to the scan surface")
     f.add_argument("--keep-clutter", action="store_true", help="fit every point: remove no floor, wall or "
                                                                "detached thing first (the scan is the person alone)")
+    f.add_argument("--on-scan", action="store_true", help="take each measurement on the scan where it shows the "
+                                                          "path (jaxbody.inverse.on_scan), not on the fitted body")
     f.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
     f.add_argument("-o", "--output", default=None, help="write the completed body (.obj, .ply, .glb, .stl, .off)")
     add_batch_options(f)

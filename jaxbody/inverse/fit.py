@@ -36,9 +36,9 @@ kernel, and one unconstrained step lands on extreme bodies).
 Last, the fitted body is conformed to the scan surface along its normals
 (:mod:`jaxbody.inverse.conform`): the model space cannot take every shape (a real
 scan is not one of the training bodies), and a millimetre of offset on a
-girth's loop is 6 mm of girth. Then each measurement is taken on the scan
-itself where the scan shows its path (:mod:`jaxbody.inverse.on_scan`), the
-conformed body bridging what it does not show.
+girth's loop is 6 mm of girth. With ``on_scan``, each measurement is then taken
+on the scan itself where the scan shows its path (:mod:`jaxbody.inverse.on_scan`),
+the conformed body bridging what it does not show.
 
 The fit decides from the data what it saw: a limb with (almost) no scan
 points near it keeps the population's pose under a stiff prior instead of
@@ -52,8 +52,9 @@ steps on the normal equations, with the residual's Jacobian in closed form
 one process compiles once.
 
 Outputs: the 19 measurements (the conformed body's with its limbs turned back to
-the training pose, as a tape measures a person standing so, changed by what
-the scan shows of each path; the body's own beside them), the completed mesh
+the training pose, as a tape measures a person standing so; with ``on_scan``
+changed by what the scan shows of each path, the body's own beside them), the
+completed mesh
 (in the scan's pose and frame), the fit residual and a per-measurement uncertainty (a Laplace
 posterior over the body for the share of each path the scan does not show, a calibrated floor, and a
 mismatch term where the scan lies outside what the model can take; :mod:`jaxbody.inverse.uncertainty`).
@@ -113,7 +114,7 @@ class ScanFit:
 
 
 def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
-             seed: int = 0, conform_surface: bool = True, on_scan: bool = True, clean: bool = True,
+             seed: int = 0, conform_surface: bool = True, on_scan: bool = False, clean: bool = True,
              faces: np.ndarray | None = None, throw: bool = True) -> ScanFit:
     """Fit the model to scan points; see the module docstring.
 
@@ -128,8 +129,11 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         seed: of the scan's thinning.
         conform_surface: conform the fitted body to the scan before measuring.
         on_scan: take each measurement on the scan where it shows the path
-            (:mod:`jaxbody.inverse.on_scan`); False: the fitted body's own
-            (``model_measurements`` holds those either way).
+            (:mod:`jaxbody.inverse.on_scan`) instead of on the conformed body
+            (``model_measurements`` holds the body's either way). Off by
+            default: on the scans of docs/inverse_spring.md (200 000 points,
+            2 mm noise) it is no better than the conformed body, and sparser
+            scans leave its medians noisy.
         clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
             is then sampled evenly (SURFACE_SAMPLES points), not its vertices,

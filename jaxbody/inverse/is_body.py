@@ -40,8 +40,10 @@ GAP_DISTANCE = 0.03  # m
 MAX_GAP_SHARE = 0.025
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
 # A strip of one side holding 12.5 % of the surface is fitted into wrong minima even from the
-# true turn (docs/inverse.md); a single depth view sees 35-50 %. Below this the fit refuses.
-MIN_SEEN = 0.2
+# true turn (docs/inverse.md). Below this the fit refuses. Measured on the mean bodies against their own scans
+# (12 each): single views 39-54 %, strips 13-15 %; on the fitted calibration bodies of benchmarks/inverse_fit.py
+# strips read 4 to 20 % (with the legs turning too, one of twelve read 20 % and was fitted 129 mm off).
+MIN_SEEN = 0.3
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
