@@ -161,9 +161,12 @@ def main():
             print(f"  {sex}: kappa {calibrated[sex][0]:g}, floors {np.round(calibrated[sex][1], 1).tolist()}, "
                   f"unseen terms {np.round(calibrated[sex][2], 1).tolist()}")
         results[sex] = fits(model, bodies[:n], truth[:n], kinds, rng, sex)
-        for pose in POSES:  # other poses: the same bodies posed by Anny's skeleton, truth in the standard pose
-            posed = posed_bodies(test.parameters[: args.pose_bodies], pose)
-            outside[(sex, pose)] = fits(model, posed, truth[: args.pose_bodies], ["whole", "single view"], rng,
+        # Other poses: the same people's Anny bodies posed by Anny's skeleton; the truth is the same body in the
+        # rest pose (the dataset's vertices carry the real-people correction, which posing does not).
+        people = test.parameters[: args.pose_bodies]
+        rest = np.asarray(measure_batch(model.definition, posed_bodies(people, None).astype(np.float32)))
+        for pose in POSES:
+            outside[(sex, pose)] = fits(model, posed_bodies(people, pose), rest, ["whole", "single view"], rng,
                                         f"{sex} {pose}")
     spring = Path(args.spring_dir) / "female_mean.obj"
     if "female" in args.sexes.split(",") and spring.exists():
@@ -211,10 +214,12 @@ NOT_CARRIED = ("wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")
 
 def _outside_rows(outside):
     lines = ["## Out of the population", "",
-             "The same fit on bodies the training poses and body model never showed it. *Other poses*: the first "
-             "evaluation bodies posed by Anny's skeleton (`jaxbody.evaluation.poses`: arms raised 20 degrees, "
-             "elbows bent 30 degrees, legs 8 degrees apart), scanned whole and by one camera; the truth is the "
-             "body's measurements in the standard pose (a tailor's), the vertex error is against the posed body. "
+             "The same fit on bodies the training poses and body model never showed it. *Other poses*: Anny's "
+             "own bodies of the first evaluation people (their phenotypes, without the real-people correction, "
+             "which posing would not carry) posed by Anny's skeleton (`jaxbody.evaluation.poses`: arms raised 20 "
+             "degrees, elbows bent 30 degrees, legs 8 degrees apart), scanned whole and by one camera; the truth "
+             "is the same body's measurements in the rest pose (a tailor's), the vertex error is against the posed "
+             "body. "
              "The fit turns each arm about its shoulder and each leg about its hip, but bends no elbow or knee. "
              "*SPRING mean "
              "female*: the release's mean mesh (another body model, its own topology and arm pose, read from "

@@ -35,15 +35,21 @@ def _turn(axis: int, degrees: float, n: int):
     return torch.as_tensor(np.repeat(t[None], n, axis=0))
 
 
-def posed_bodies(parameters: np.ndarray, pose: str) -> np.ndarray:
+def posed_bodies(parameters: np.ndarray, pose: str | None) -> np.ndarray:
     """(n, V, 3) float64 metres: the Anny bodies of ``parameters`` (n, P), phenotype then local changes
-    (a dataset's ``parameters``), in ``pose``, standing on the floor as the datasets' bodies do."""
+    (a dataset's ``parameters``), in ``pose`` (None: Anny's rest pose), standing on the floor as the datasets'
+    bodies do.
+
+    These are Anny's own bodies: a calibrated dataset's bodies also carry the real-people correction
+    (:mod:`jaxbody.training.correction`, a displacement of the rest pose), which is not posed here, so the truth
+    for a posed body is the same parameters' body in the rest pose, not the dataset's vertices.
+    """
     import torch
 
     from jaxbody.data.mesh_graph import place_on_floor
     from jaxbody.data.synth import LOCAL_CHANGES, PHENOTYPES, anny_model
 
-    if pose not in POSES:
+    if pose is not None and pose not in POSES:
         raise ValueError(f"unknown pose {pose!r}; choose one of {', '.join(POSES)}")
     p = np.asarray(parameters, np.float64)
     if p.ndim != 2 or p.shape[1] != len(PHENOTYPES) + len(LOCAL_CHANGES):
@@ -52,7 +58,7 @@ def posed_bodies(parameters: np.ndarray, pose: str) -> np.ndarray:
     with torch.no_grad():
         out = model(
             pose_parameters={bone: _turn(axis, deg, len(p)).to(model.dtype)
-                             for bone, (axis, deg) in POSES[pose].items()},
+                             for bone, (axis, deg) in (POSES[pose].items() if pose else ())},
             phenotype_kwargs={k: torch.as_tensor(p[:, i], dtype=model.dtype) for i, k in enumerate(PHENOTYPES)},
             local_changes_kwargs={k: torch.as_tensor(p[:, len(PHENOTYPES) + i], dtype=model.dtype)
                                   for i, k in enumerate(LOCAL_CHANGES)},
