@@ -203,3 +203,22 @@ def test_fit_scan_follows_spread_legs(scanned):
     assert np.linalg.norm(fit.vertices - posed, axis=1).mean() * 1000 < 5.0
     est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
     assert np.abs(est - truth)[1:].mean() < 6.0  # as the standing scan (test_fit_scan_end_to_end)
+
+
+def test_posed_bodies_rest_and_spread_legs():
+    """Anny's own bodies of a dataset's people, in the rest pose and with the legs apart: the same body (the
+    chest and head only lowered, as the spread feet bring the body down to the floor), the feet farther apart, and
+    an unknown pose refused."""
+    from jaxbody.evaluation.poses import posed_bodies
+    from tests.conftest import quick_dataset
+
+    people = quick_dataset("female").parameters[:2]
+    rest, apart = posed_bodies(people, None), posed_bodies(people, "legs apart 8 deg")
+    assert rest.shape == apart.shape == (2, 13718, 3)
+    high = rest[0, :, 2] > 1.2  # the chest and head: above the legs' reach, moved only as the body sinks to the floor
+    shift = apart[0, high] - rest[0, high]
+    assert np.abs(shift - shift.mean(0)).max() < 1e-4 and np.abs(shift.mean(0)[:2]).max() < 1e-4
+    feet = rest[0, :, 2] < 0.05
+    assert np.ptp(apart[0, feet, 0]) > np.ptp(rest[0, feet, 0]) + 0.05
+    with pytest.raises(ValueError, match="unknown pose"):
+        posed_bodies(people, "cartwheel")

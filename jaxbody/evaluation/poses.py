@@ -56,9 +56,11 @@ def posed_bodies(parameters: np.ndarray, pose: str | None) -> np.ndarray:
         raise ValueError(f"parameters must be (n, {len(PHENOTYPES) + len(LOCAL_CHANGES)}), got {p.shape}")
     model = anny_model()
     with torch.no_grad():
+        # Anny takes no empty pose: the rest pose is asked for by giving none.
+        posing = {} if pose is None else {"pose_parameters": {bone: _turn(axis, deg, len(p)).to(model.dtype)
+                                                              for bone, (axis, deg) in POSES[pose].items()}}
         out = model(
-            pose_parameters={bone: _turn(axis, deg, len(p)).to(model.dtype)
-                             for bone, (axis, deg) in (POSES[pose].items() if pose else ())},
+            **posing,
             phenotype_kwargs={k: torch.as_tensor(p[:, i], dtype=model.dtype) for i, k in enumerate(PHENOTYPES)},
             local_changes_kwargs={k: torch.as_tensor(p[:, len(PHENOTYPES) + i], dtype=model.dtype)
                                   for i, k in enumerate(LOCAL_CHANGES)},
