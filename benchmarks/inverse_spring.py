@@ -176,7 +176,8 @@ def main():
              "uncertainty (" + ("with the mismatch terms of `jaxbody/inverse/mismatch.npz`, fitted on other warps "
              "of the same two means: `--calibrate`" if calibrated else "no mismatch terms: "
              "`jaxbody/inverse/mismatch.npz` holds none") + "); the paths' share shown by the scan; the time of a "
-             "fit (after a first, which compiles). Goals (issue 28): at most 5 mm whole, 8 mm single "
+             "fit (after a first, which compiles) with `on_scan=True`, which adds the scan's own readings to "
+             "the default fit. Goals (issue 28): at most 5 mm whole, 8 mm single "
              "view; every large girth within 9 mm whole; 90-98 % within 2 std. This is a best case in one way "
              "(the warps are of our own making) and a hard one in another (the truth is another body model's "
              "paths).", ""]
