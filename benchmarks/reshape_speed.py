@@ -18,13 +18,21 @@ On the cached default model (trained if missing), timed in one run:
   (measured values included, meshes built lazily), then their meshes streamed;
 - exact mode (``exact=True``): one person, a batch, and on the held-out bodies
   the vertex error against the true body beside the plain body's, and the
-  locality edits of docs/results.md.
+  locality edits of docs/results.md;
+- a command's start, in fresh processes as a user runs them: ``jaxbody --help``
+  and a one-body ``jaxbody reshape ... -o body.obj`` with warm caches, and
+  the same reshape with JAX's persistent cache off (what the caches save).
 
     python benchmarks/reshape_speed.py
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,6 +50,24 @@ def best_time(fn, repeat=20):
         fn()
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def command_times(runs=7):
+    """Wall times (s) of fresh ``jaxbody`` processes: {what: (best, median)}, after one unrecorded warm-up each."""
+    exe = [shutil.which("jaxbody")] if shutil.which("jaxbody") else [sys.executable, "-m", "jaxbody.cli"]
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        body = ["reshape", "--sex", "female", "height=165cm", "weight=60kg", "-o", str(Path(tmp) / "body.obj")]
+        for what, args, env in (("help", ["--help"], {}), ("reshape", body, {}),
+                                ("reshape, no persistent cache", body, {"JAXBODY_COMPILATION_CACHE": "0"})):
+            times = []
+            for i in range(runs + 1):
+                t0 = time.perf_counter()
+                subprocess.run(exe + args, check=True, capture_output=True, env=dict(os.environ, **env))
+                if i:  # the first run fills the caches this machine keeps
+                    times.append(time.perf_counter() - t0)
+            out[what] = (min(times), float(np.median(times)))
+    return out
 
 
 def main():
@@ -285,6 +311,28 @@ def main():
         f"- **Collapsed single reshape vs the release's loop-and-LU way: {loop / core:,.0f}x faster** "
         f"(goal >= 200x: {'met' if loop / core >= 200 else 'missed'}); the two bodies agree within "
         f"{agree:.3f} mm.",
+    ]
+    starts = command_times()
+    lines += [
+        "",
+        "## A command's start (issue 26, item 9)",
+        "",
+        "Fresh processes as a user runs them (the installed `jaxbody` command; a warm-up run first, then best and "
+        "median of 7), the model and JAX's persistent cache warm; the last row turns the persistent cache off "
+        "(`JAXBODY_COMPILATION_CACHE=0`: every program traced and compiled again). A warm one-body command is "
+        "JAX's import (about 1 s here), loading the model, the traced programs read from "
+        "`jaxbody.persistent_jit`'s store and their compilations from JAX's cache, and writing the OBJ.",
+        "",
+        "| command | best (s) | median (s) | goal |",
+        "|---|---|---|---|",
+        f"| `jaxbody --help` | {starts['help'][0]:.2f} | {starts['help'][1]:.2f} | <= 0.5 s: "
+        f"{g(starts['help'][1] <= 0.5)} |",
+        f"| `jaxbody reshape --sex female height=165cm weight=60kg -o body.obj` (exact, the default) | "
+        f"{starts['reshape'][0]:.2f} | {starts['reshape'][1]:.2f} | <= 3 s: {g(starts['reshape'][1] <= 3.0)} |",
+        f"| the same, JAX's persistent cache off | {starts['reshape, no persistent cache'][0]:.2f} | "
+        f"{starts['reshape, no persistent cache'][1]:.2f} | |",
+        "",
+        "The goals are judged on the median.",
     ]
     (ROOT / "docs" / "reshape_speed.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

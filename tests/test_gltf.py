@@ -1,9 +1,11 @@
-"""A GLB as viewers expect one: Y-up with the front toward +Z, metres, vertex normals, a plain material."""
+"""A GLB as viewers expect one: Y-up with the front toward +Z, metres, vertex normals, a plain material; the other
+formats Z-up, and the OBJ writer against trimesh's reader."""
 
 import json
 import struct
 
 import numpy as np
+import pytest
 import trimesh
 
 from jaxbody.data.mesh_io import SKIN, load_mesh, mesh_bytes, read_points, save_mesh
@@ -56,3 +58,16 @@ def test_other_formats_keep_z_up(tmp_path):
     for suffix in ("obj", "ply", "stl", "off"):
         got, _ = load_mesh(save_mesh(tmp_path / f"b.{suffix}", v, f))
         assert abs(np.ptp(got[:, 2]) - 1.7) < 1e-6, suffix
+
+
+def test_obj_written_here_reads_back_in_trimesh(tmp_path):
+    """The OBJ writer is jaxbody's own (no trimesh import on a one-body command): trimesh reads it back as the
+    same mesh, vertex order and all, to the 8 decimals it writes."""
+    v, f = _body()
+    v = v + np.array([1234.5, -0.001, 2.0])  # far from the origin and negative: OBJ is text, nothing is lost
+    path = save_mesh(tmp_path / "b.obj", v, f)
+    loaded = trimesh.load(path, process=False, force="mesh")
+    np.testing.assert_allclose(np.asarray(loaded.vertices), v, atol=1e-8)
+    assert (np.asarray(loaded.faces) == f).all()
+    with pytest.raises(ValueError, match=r"\(V, 3\) vertices"):
+        mesh_bytes(v[:, :2], f, "obj")

@@ -105,7 +105,8 @@ def test_runtime_dependencies_are_what_the_package_imports():
 
 #: The pipeline's order (docs/design.md): a module imports its own sub-package or one of lower rank, never one of
 #: higher rank, and training and online never import each other; function-level imports count too.
-RANK = {"errors": 0, "precision": 0, "memory": 0, "lazy": 0, "configs": 0, "data": 1, "measurements": 2,
+RANK = {"errors": 0, "precision": 0, "memory": 0, "lazy": 0, "configs": 0, "data": 1, "persistent_jit": 1,
+        "measurements": 2,
         "deformation": 3, "model": 4, "training": 5, "online": 5, "inverse": 6, "evaluation": 7, "app": 7,
         "batch": 8, "compilation_cache": 8, "cli": 9, "cli_help": 9}
 #: The one sanctioned way up: the model's convenience method ``BodyModel.reshape`` calls the public API through

@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial.distance import mahalanobis
 
 from jaxbody.measurements import MEASUREMENT_NAMES
-from jaxbody.measurements.plausibility import REFUSE_DISTANCE, check_request, distance
+from jaxbody.measurements.plausibility import REFUSE_DISTANCE, check_request, chi_square_tail, distance
 from jaxbody.model.imputer import Imputer
 
 
@@ -39,6 +39,32 @@ def test_distance_agrees_with_scipy(imputer):
     assert distance(imp, np.full(19, np.nan)) == (0.0, 0)
     with pytest.raises(ValueError, match="shape"):
         distance(imp, np.zeros(5))
+
+
+def test_chi_square_tail_agrees_with_scipy():
+    from scipy.stats import chi2
+
+    x = np.concatenate([[0.0, 1e-12, 0.5], np.geomspace(1e-3, 1400.0, 300)])
+    for k in range(1, 20):  # every count of given values
+        want = chi2.sf(x, k)
+        got = chi_square_tail(x, k)
+        assert got.shape == x.shape and got[0] == 1.0
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-300)
+    assert chi_square_tail(np.array([[4.0]]), 3).shape == (1, 1)
+    for bad in (0, -2, 2.5):
+        with pytest.raises(ValueError, match="positive integer"):
+            chi_square_tail(np.ones(2), bad)
+
+
+def test_a_request_command_imports_no_scipy():
+    """The joint check runs in every request; scipy's import would cost each command 0.2 s."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from jaxbody.measurements import plausibility as p; "
+            "p.chi_square_tail(np.ones(3), 5); print(any(m == 'scipy' or m.startswith('scipy.') for m in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() \
+        == "False"
 
 
 def test_typical_requests_pass_and_far_ones_warn_or_refuse(imputer):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.sparse as sp
 from jaxtyping import Float, Int
 
 __all__ = ["edges", "face_pairs", "largest_part", "laplacian", "vertex_normals", "face_areas", "vertex_areas",
@@ -52,8 +51,11 @@ def largest_part(faces: Int[np.ndarray, "F 3"], n_vertices: int) -> Float[np.nda
     return labels == counts.argmax()
 
 
-def laplacian(faces: Int[np.ndarray, "F 3"], n_vertices: int, weights=None) -> sp.csr_matrix:
-    """The (V, V) graph Laplacian D - A of the mesh's edges (unit weights unless given per edge)."""
+def laplacian(faces: Int[np.ndarray, "F 3"], n_vertices: int, weights=None):
+    """The (V, V) graph Laplacian D - A of the mesh's edges (unit weights unless given per edge), a
+    ``scipy.sparse.csr_matrix`` (scipy imported here: the request path never builds one)."""
+    import scipy.sparse as sp
+
     e = edges(faces, n_vertices)
     w = np.ones(len(e)) if weights is None else np.asarray(weights, np.float64)
     adj = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))

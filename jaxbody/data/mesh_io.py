@@ -234,11 +234,13 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
     Vertices in metres, Z up; a GLB is written Y-up (glTF's convention) with vertex normals and a plain
     skin-tone material, and read back Z-up by :func:`load_mesh`.
     """
-    import trimesh
-
     if file_type not in MESH_FORMATS:
         raise ValueError(f"cannot write a {file_type!r} mesh: use one of {', '.join(MESH_FORMATS)}")
     vertices = np.asarray(vertices, dtype=np.float64)
+    if file_type == "obj":  # the common case, written here: trimesh's import is 0.3 s of a one-body command
+        return _obj_text(vertices, np.asarray(faces)).encode()
+    import trimesh
+
     if _too_coarse(vertices):  # float32 would lose millimetres this far out
         if file_type == "ply":
             return _ply_doubles(vertices, np.asarray(faces))
@@ -259,6 +261,14 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
     mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()
+
+
+def _obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:
+    """An OBJ file's text as trimesh writes one (8 decimals, 1-based triangle corners), in vertex order."""
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"a mesh is (V, 3) vertices and (F, 3) triangles, got {vertices.shape} and {faces.shape}")
+    return ("# jaxbody (metres, Z up)\n" + ("v %.8f %.8f %.8f\n" * len(vertices)) % tuple(vertices.ravel())
+            + ("f %d %d %d\n" * len(faces)) % tuple((faces.astype(np.int64) + 1).ravel()))
 
 
 def _ply_doubles(vertices: np.ndarray, faces: np.ndarray) -> bytes:

@@ -34,7 +34,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.sparse as sp
 from jaxtyping import Array, Float, Int
 
 from jaxbody.data.mesh_graph import largest_part
@@ -73,6 +72,7 @@ class VertexSolver(eqx.Module):
 
 def make_solver(template: Float[np.ndarray, "V 3"], faces: Int[np.ndarray, "F 3"]) -> VertexSolver:
     """Build the solve for one template mesh (metres) and its triangles."""
+    import scipy.sparse as sp  # here, not at the top: offline only, and 0.2 s of every command's start
     from scipy.spatial import cKDTree
 
     t = np.asarray(template, np.float64)
@@ -244,6 +244,8 @@ def normal_matrix(solver: VertexSolver):
 
     The direct solve's system, and an independent (sparse LU) oracle for the CG solve in tests.
     """
+    import scipy.sparse as sp
+
     h, t, w = (np.asarray(x) for x in (solver.heads, solver.tails, solver.weights))
     n, e = solver.n_vertices, len(h)
     a = sp.csr_matrix(

@@ -32,13 +32,14 @@ are near 100+).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.special import gammaincc
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, unit_of
 
 __all__ = ["check_request", "check_values", "check_imputed", "check_geometry", "distance", "WARN_SHARE",
-           "REFUSE_DISTANCE", "BMI_LIMITS", "HUMAN_LIMITS", "BELOW"]
+           "REFUSE_DISTANCE", "BMI_LIMITS", "HUMAN_LIMITS", "BELOW", "chi_square_tail"]
 
 WARN_SHARE = 1e-3  # a combination rarer than this among the population is answered with a warning
 REFUSE_DISTANCE = 30.0  # std: refused beyond (the farthest of the release's real people is 20.8)
@@ -91,7 +92,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
         inv = np.linalg.inv(corr[np.ix_(idx, idx)])
         zk = z[np.ix_(sel, idx)]
         d2 = np.einsum("ni,ij,nj->n", zk, inv, zk)
-        share = gammaincc(k / 2.0, d2 / 2.0)  # chi-square's survival function (scipy.stats costs 1.5 s to import)
+        share = chi_square_tail(d2, k)
         far = np.nonzero(share < WARN_SHARE)[0]
         if not len(far):
             continue
@@ -168,6 +169,28 @@ def check_imputed(rows: np.ndarray, given: np.ndarray) -> None:
 def check_values(imputer, values: dict) -> list[str]:
     """:func:`check_request` of one person's ``{name: value}`` (mm, kg)."""
     return check_request(imputer, np.array([float(values.get(k, np.nan)) for k in MEASUREMENT_NAMES]))
+
+
+def chi_square_tail(x, k: int) -> np.ndarray:
+    """P(X >= x) for X chi-square with k (a positive integer) degrees of freedom; ``x`` an array, >= 0.
+
+    The closed form of the regularized upper gamma function at k / 2 (a finite
+    series, with erfc for odd k), in log space so that no term overflows: the
+    same values as ``scipy.stats.chi2.sf`` (tested), without scipy's import
+    (0.2 s of every command's start).
+    """
+    if int(k) != k or k < 1:
+        raise ValueError(f"the degrees of freedom must be a positive integer, got {k!r}")
+    h = np.maximum(np.asarray(x, np.float64), 0.0) / 2.0
+    log_h = np.log(np.where(h > 0, h, 1.0))
+    # Even k: e^-h sum_{i < k/2} h^i / i!. Odd k: erfc(sqrt h) + e^-h sum_{i=1}^{(k-1)/2} h^(i-1/2) / Gamma(i+1/2).
+    powers = np.arange(k // 2) if k % 2 == 0 else np.arange(1, (k - 1) // 2 + 1) - 0.5
+    terms = np.exp(powers * log_h[..., None] - h[..., None] - np.array([math.lgamma(p + 1.0) for p in powers]))
+    terms = np.where((h[..., None] == 0) & (powers > 0), 0.0, terms)  # 0^p = 0 for p > 0 (and 0^0 = 1)
+    total = terms.sum(-1)
+    if k % 2:
+        total = total + np.vectorize(math.erfc, otypes=[np.float64])(np.sqrt(h))
+    return np.minimum(total, 1.0)
 
 
 def distance(imputer, values) -> tuple[float, int]:

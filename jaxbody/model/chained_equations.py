@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from jaxbody.persistent_jit import persistent_jit
 from jaxbody.precision import float64
 
 __all__ = ["solve_chained"]  # every function takes the Imputer (jaxbody.model.imputer) as its first argument
@@ -130,7 +131,7 @@ def solve_chained(imputer, z, missing, key, max_iter, tol) -> tuple[np.ndarray, 
         return np.asarray(out)[:n], int(np.max(sweeps)), float(np.max(remaining))
 
 
-@eqx.filter_jit
+@persistent_jit
 def _impute_batch(imputer, z, missing, key, max_iter, tol):
     if key is None:
         return jax.vmap(lambda a, b: _chained(imputer, a, b, None, max_iter, tol))(z, missing)

@@ -50,6 +50,7 @@ from jaxbody.model.body_model import BodyModel
 from jaxbody.model.exact_space import ExactSpace
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
+from jaxbody.persistent_jit import persistent_jit
 
 __all__ = ["ExactResult", "exact_vertices", "padded_size", "TOLERANCE", "UNITS", "CHUNK"]
 
@@ -211,14 +212,23 @@ def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
     return ExactResult(place_on_floor(body(best_u)), start.features, start.modes, best_u, best_m, best)
 
 
-@eqx.filter_jit
-def _solve(space, targets, meet, schedule):
-    return jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)
+@persistent_jit
+def _solve_fields(space, targets, meet, schedule):
+    return tuple(jax.tree_util.tree_leaves(jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)))
 
 
-@eqx.filter_jit
-def _polish(space, start, targets, meet):
-    return jax.vmap(lambda s, t, m: _polish_one(space, s, t, m))(start, targets, meet)
+@persistent_jit
+def _polish_fields(space, start, targets, meet):
+    return tuple(jax.tree_util.tree_leaves(jax.vmap(lambda s, t, m: _polish_one(space, s, t, m))(start, targets,
+                                                                                                 meet)))
+
+
+def _solve(space, targets, meet, schedule) -> ExactResult:
+    return ExactResult(*_solve_fields(space, targets, meet, schedule))
+
+
+def _polish(space, start, targets, meet) -> ExactResult:
+    return ExactResult(*_polish_fields(space, start, targets, meet))
 
 
 def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
