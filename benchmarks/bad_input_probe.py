@@ -414,9 +414,14 @@ def probe_meshes(p, model, model_path, work):
         save_mesh(work / name, verts, faces)
         p.cli(C, f"measure a body written as {name.split('.')[1].upper()}", ["measure", work / name, "--json"],
               check=measured_as_body)
+    # The same triangles listed in another order are the same surface (the definition reads vertices, and its
+    # volume its own face list): measured as the body, not refused.
+    save_mesh(work / "faces.obj", v, f[::-1])
+    p.cli(C, "measure a body whose triangles are listed in reverse order", ["measure", work / "faces.obj", "--json"],
+          check=measured_as_body)
     cases = {"mm.obj": (v * 1000, f, "millimetres"), "cm.obj": (v * 100, f, "centimetres"),
              "perm.obj": (v[perm], f, "order"), "zero.obj": (v * 0, f, "one point"),
-             "yup.obj": (v[:, [0, 2, 1]], f, "Z-up"), "faces.obj": (v, f[::-1], "face list"),
+             "yup.obj": (v[:, [0, 2, 1]], f, "Z-up"),
              "tiny.obj": (v * 0.01, f, "standing body"), "huge_extent.obj": (v * 5, f, "standing body"),
              "nan.obj": (np.where(np.arange(len(v))[:, None] == 5, np.nan, v), f, "NaN"),
              "3verts.obj": (v[:3], np.array([[0, 1, 2]]), "13718")}
@@ -816,7 +821,9 @@ def judge_app(answer: dict) -> tuple[bool, str]:
 
 # --- the second pass (issue 31) ------------------------------------------------------------------------------------
 
-BODY_REFUSAL = ("body mass index", "std from the population", "plausible range")  # hints: what put it outside
+#: Hints: what put the body outside (its mass index, its distance from real people, a value's range, or a geometry
+#: no body has, such as a waist above the crown: jaxbody.measurements.plausibility.BELOW).
+BODY_REFUSAL = ("body mass index", "std from the population", "plausible range", "which no body has")
 
 
 def probe_physics(p, models, model_path, work):
@@ -905,9 +912,11 @@ def probe_batches(p, model):
              ("2 rows, both far", {"neck": [450, 455], "chest": [440, 445]}, False),
              (f"{n} rows, 2 far (past the first block)", big, False))
     for name, req, exact in cases:
+        # A far row may also make a body outside the limits (the plain body of neck 450 / chest 440 mm weighs 31 kg
+        # at 1.77 m, a mass index of 10): refusing the batch then, naming the row and why, is right too.
         p.api(C, f"batch: {name} {'exact' if exact else 'plain'}", lambda req=req, exact=exact: model.reshape(
-            req, exact=exact), check=lambda b, req=req, exact=exact: judge_batch_warnings(model, b, req, exact=exact),
-            limit=600)
+            req, exact=exact), BODY_REFUSAL, may_refuse=True,
+            check=lambda b, req=req, exact=exact: judge_batch_warnings(model, b, req, exact=exact), limit=600)
     for name, req, hint in (
             ("a lone weight of 3 kg in row 1", {"weight": [60, 3, 70]}, "request 1: "),
             ("BMI 10 in row 1", {"height": [1650, 1650], "weight": [60, 27]}, "request 1: "),

@@ -159,6 +159,10 @@ def test_unit_hints_name_every_unit_that_gives_a_standing_body_the_ordinary_heig
     assert unit_hint(1650.0) == "it looks like it is in millimetres (1.65 m tall: scale it by 1/1000)"
     assert unit_hint(165.0) == "it looks like it is in centimetres (1.65 m tall: scale it by 1/100)"
     assert "feet" in unit_hint(5.4) and unit_hint(10.0) == ""
+    # No unit gives an ordinary adult (a body scaled by 5: 8.2 units, 2.51 m in feet): a guess, not "looks like".
+    assert unit_hint(8.244) == ("no unit makes it a standing body of an ordinary adult's height (1.2 to 2.3 m); if "
+                                "it is in feet (2.51 m tall: scale it by 0.3048), it is taller than nearly every adult")
+    assert unit_hint(3.5).endswith("shorter than nearly every adult") and "feet (1.07 m" in unit_hint(3.5)
 
 
 def test_an_anny_body_in_its_a_pose_passes_and_in_inches_is_told_so(anny_bodies):
@@ -428,3 +432,48 @@ def test_a_rebinding_request_is_refused_before_the_upgrade():
         assert info.value.rcvd.code == POLICY_VIOLATION
     finally:
         server.stop()
+
+
+# --- answered bodies and batch rows (the issue's "accepted and wrong") -------------------------------------------
+
+PHYSICS = ("body mass index", "std from the population", "plausible range", "which no body has")
+
+
+@pytest.mark.slow
+def test_a_lone_weight_never_builds_a_body_outside_the_limits(mini_model):
+    """A lone weight (3 kg built a 1.64 m body of BMI 1.1): every answer, re-measured on its own mesh, lies inside
+    the refusal limits, or the request is refused saying what put it outside; an ordinary weight is answered."""
+    from jaxbody.measurements import MEASUREMENT_NAMES
+    from jaxbody.measurements.measure import measure
+    from jaxbody.measurements.plausibility import BMI_LIMITS, REFUSE_DISTANCE, distance
+
+    w, h = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
+    answered = []
+    for weight in (3.0, 12.0, 20.0, 25.0, 60.0, 300.0, 330.0):
+        for exact in (False, True):
+            try:
+                body = mini_model.reshape({"weight": weight}, exact=exact)
+            except ValueError as e:
+                assert any(p in str(e) for p in PHYSICS), f"weight {weight}: refused without a reason: {e}"
+                continue
+            got = np.asarray(measure(mini_model.definition, np.asarray(body.vertices)), np.float64)
+            bmi = got[w] / (got[h] / 1000) ** 2
+            assert BMI_LIMITS[0] <= bmi <= BMI_LIMITS[1], f"weight {weight}, exact {exact}: BMI {bmi:.1f}"
+            assert distance(mini_model.imputer, got)[0] < REFUSE_DISTANCE
+            answered.append(weight)
+    assert 60.0 in answered
+
+
+def test_every_far_row_of_a_batch_is_warned_by_its_index(mini_model):
+    """The issue's batch: rows 0 and 2 (a neck of 450 mm round a chest of 440) each warned, by index; row 1 (an
+    ordinary neck and chest) not. Before, only the farthest row of each pattern was."""
+    from jaxbody.measurements import MEASUREMENT_NAMES
+    from jaxbody.measurements.plausibility import check_request
+
+    rows = np.full((3, 19), np.nan)
+    rows[:, MEASUREMENT_NAMES.index("neck")] = [450, 330, 455]
+    rows[:, MEASUREMENT_NAMES.index("chest")] = [440, 900, 445]
+    warnings = check_request(mini_model.imputer, rows)
+    assert [w.split(":")[0] for w in warnings] == ["request 0", "request 2"], warnings
+    assert all("std from the population" in w for w in warnings)
+    assert check_request(mini_model.imputer, rows[1:2]) == []

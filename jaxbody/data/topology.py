@@ -130,13 +130,20 @@ def unit_hint(height: float) -> str:
 
     Every unit in which it is 0.3 to 3 m tall is named with its scale to metres,
     the one that makes an ordinary adult's height (ORDINARY_HEIGHT) first: 65
-    units are inches (1.65 m) before centimetres (0.65 m).
+    units are inches (1.65 m) before centimetres (0.65 m). Where none makes an
+    ordinary height (8.2 units: 2.51 m in feet) the unit is named as a guess,
+    not as what the mesh looks like: a body scaled by another factor is in no
+    unit, and following a confident hint would measure a giant.
     """
     low, high = ORDINARY_HEIGHT
     fits = [(height / per_m, unit, scale) for unit, per_m, scale in _UNITS
             if HEIGHT_RANGE[0] <= height / per_m <= HEIGHT_RANGE[1]]
     fits.sort(key=lambda fit: max(low - fit[0], fit[0] - high, 0.0))  # an ordinary height first, then the nearest
     said = [f"in {unit} ({metres:.2f} m tall: scale it by {scale})" for metres, unit, scale in fits]
+    if fits and not low <= fits[0][0] <= high:  # no unit gives an adult's height: a guess, said as one
+        what = "shorter" if fits[0][0] < low else "taller"
+        return (f"no unit makes it a standing body of an ordinary adult's height ({low:g} to {high:g} m); if it is "
+                f"{', or '.join(said)}, it is {what} than nearly every adult")
     return f"it looks like it is {', or else '.join(said)}" if said else ""
 
 
