@@ -101,7 +101,7 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
 
 
 def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str,
-            exact: bool = True) -> list[dict]:
+            exact: bool = True, topology: str = "anny") -> list[dict]:
     """A block of table rows reshaped (OBJ + JSON each) or imputed (JSON each). Errors are returned per row."""
     from jaxbody.data.mesh_io import save_mesh
     from jaxbody.online.prepare import prepare
@@ -111,7 +111,7 @@ def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, meth
         try:
             if kind == "reshape":
                 body = model.reshape(values, method=method, exact=exact)
-                save_mesh(out / f"{ident}.obj", body.vertices, body.faces)
+                save_mesh(out / f"{ident}.obj", *body.mesh(topology))
                 record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
                           "warnings": body.warnings}
             else:
@@ -182,7 +182,7 @@ def run_scans(spec: str, out_dir: str | Path, model_path: str | Path, *, sex: st
 
 
 def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | None, *, kind: str, sex: str,
-              method: str = "local_all", exact: bool = True, units: tuple[str, ...] = (),
+              method: str = "local_all", exact: bool = True, topology: str = "anny", units: tuple[str, ...] = (),
               address: str | None = None, workers: int | None = None, progress: bool = True) -> dict:
     """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary.
 
@@ -190,14 +190,18 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
     ``units``, aliases, a ``sex`` column) and every row checked against its model before Ray starts. A row's sex
     is its ``sex`` cell, else ``sex``; ``model_path`` is the model of one sex (None: each sex's default model).
     exact: reshaped bodies measure the row's given values (the default, as ``jaxbody reshape``); False for the
-    paper's mode. Besides one JSON (and OBJ) per row, writes PEOPLE_TABLE: every row's measurements, warnings,
-    mesh file and error.
+    paper's mode. topology: the meshes' (``anny`` or ``spring``: :meth:`jaxbody.online.reshape.Body.mesh`).
+    Besides one JSON (and OBJ) per row, writes PEOPLE_TABLE: every row's measurements, warnings, mesh file and
+    error.
     """
+    from jaxbody.data.output_topology import TOPOLOGIES
     from jaxbody.model.file import load_model
     from jaxbody.model.file import model_path as default_path
 
     if kind not in ("reshape", "impute"):
         raise ValueError(f"kind must be 'reshape' or 'impute', got {kind!r}")
+    if topology not in TOPOLOGIES:
+        raise ValueError(f"unknown topology {topology!r}: use one of {', '.join(TOPOLOGIES)}")
     people, out = read_people_table(table, units=units), Path(out_dir)
     sexes = people.sexes or (sex,) * len(people.ids)
     paths = {}
@@ -224,7 +228,7 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
     jobs = []
     for s in sorted(set(sexes)):
         mine = [(ident, values) for ident, row_sex, values in todo if row_sex == s]
-        jobs += [(_people, (mine[i:i + ROWS_PER_TASK], str(out), paths[s], s, kind, method, bool(exact)))
+        jobs += [(_people, (mine[i:i + ROWS_PER_TASK], str(out), paths[s], s, kind, method, bool(exact), topology))
                  for i in range(0, len(mine), ROWS_PER_TASK)]
     summary = _run(kind, jobs, len(rows), len(rows) - len(todo) - len(bad), out, address, workers, progress,
                    refused=[{"input": people.ids[i], "error": f"ValueError: {why}"} for i, why in bad.items()])
@@ -303,4 +307,5 @@ def table_command(args) -> int | None:
     return from_command_line(args, lambda model: run_table(
         args.table, args.out_dir, args.model, kind=args.command, sex=args.sex,
         method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True),
-        units=tuple(args.units or ()), address=args.address, workers=args.workers))
+        topology=getattr(args, "topology", "anny"), units=tuple(args.units or ()), address=args.address,
+        workers=args.workers))

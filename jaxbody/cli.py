@@ -14,6 +14,7 @@ import os
 import sys
 from pathlib import Path
 
+from jaxbody.app.command import register as register_app
 from jaxbody.batch import add_batch_options, table_command
 from jaxbody.cli_help import CommandParser, HelpFormatter, measurement_list, version_line
 from jaxbody.data.atomic import check_output_path as _check_output
@@ -147,9 +148,9 @@ def _cmd_reshape(args) -> int:
     body = model.reshape(known, method=args.method, exact=args.exact)
     _warn(body.warnings)
     if args.output:
-        save_mesh(args.output, body.vertices, body.faces)
+        save_mesh(args.output, *body.mesh(args.topology))
     if args.json:
-        print(json.dumps({"given": known, "used": body.used, "measured": body.measured}))
+        print(json.dumps({"given": known, "used": body.used, "measured": body.measured, "topology": args.topology}))
     elif args.output:
         print(f"wrote {args.output}")
     return 0
@@ -193,6 +194,9 @@ def _register_online(sub):
             c.add_argument("-o", "--output", default=None,
                            help="write the body: .obj, .ply, .stl, .off (metres, Z up) or .glb (Y up as glTF "
                                 "viewers expect, with normals and a material); the format from the suffix")
+            c.add_argument("--topology", choices=["anny", "spring"], default="anny",
+                           help="the written meshes' topology: anny (13718 vertices) or spring (the SPRING "
+                                "release's 12500, for its tools); the measurements are the Anny body's")
     d = sub.add_parser("demo", help="train the default model if needed, write example bodies and a contact sheet")
     d.add_argument("--out-dir", default="demo_output", help="the folder for the bodies and the contact sheet")
     d.add_argument("--config", default="default",
@@ -256,42 +260,7 @@ def _register_inverse(sub):
     f.set_defaults(func=_cmd_fit_scan)
 
 
-def _cmd_app(args) -> int:
-    import time
-
-    from jaxbody.app.server import BodyApp
-    from jaxbody.model.file import load_model
-
-    if args.model:
-        model = load_model(args.model)
-        models = {model.sex: model}
-    else:
-        models = {s: load_model(sex=s) for s in ("female", "male")}  # the trained ones, else the shipped ones
-    app = BodyApp(models, host=args.host, port=args.port, environment_map=not args.no_environment_map,
-                  allow_other_port=args.any_port, allowed_origins=tuple(args.allow_origin))
-    print(f"jaxbody app: open {app.url} in a browser (Ctrl-C stops)", flush=True)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        app.stop()
-    return 0
-
-
-def _register_app(sub):
-    a = sub.add_parser("app", help="the interactive reshaping app in the browser (viser)")
-    a.add_argument("--model", default=None, help="one model file (default: the cached default models)")
-    a.add_argument("--host", default="127.0.0.1", help="address to bind (default: loopback only)")
-    a.add_argument("--port", type=int, default=8080, help="the port to serve on")
-    a.add_argument("--any-port", action="store_true", help="if --port is busy, take the next free one")
-    a.add_argument("--allow-origin", action="append", default=[], metavar="URL",
-                   help="a page address other than the app's own that may connect (a reverse proxy's, e.g. "
-                        "https://bodies.example.com); the app then also answers to that address's host; repeatable")
-    a.add_argument("--no-environment-map", action="store_true", help="plain lighting (fast under software WebGL)")
-    a.set_defaults(func=_cmd_app)
-
-
-_EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, _register_app]
+_EXTRA_COMMANDS: list = [_register_train, _register_online, _register_inverse, register_app]
 
 
 def main(argv: list[str] | None = None) -> int:

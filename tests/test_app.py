@@ -131,7 +131,7 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
 
         # Export: the OBJ button sends a file download of the current body.
         with page.expect_download(timeout=60_000) as download:
-            page.get_by_role("button", name="Download OBJ").click()
+            page.get_by_role("button", name="Download OBJ", exact=True).click()
         path = tmp_path / download.value.suggested_filename
         download.value.save_as(path)
         from jaxbody.data.mesh_io import read_obj
@@ -139,6 +139,14 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
         verts, faces = read_obj(path)
         assert verts.shape == (13718, 3) and faces.shape == (27420, 3)
         assert verts[:, 2].max() - verts[:, 2].min() == pytest.approx(1.72, abs=0.05)
+        # The same body on the SPRING release's topology (the shipped correspondence).
+        with page.expect_download(timeout=60_000) as download:
+            page.get_by_role("button", name="Download OBJ, SPRING topology").click()
+        assert download.value.suggested_filename.endswith("_spring.obj")
+        download.value.save_as(tmp_path / "spring.obj")
+        spring_verts, spring_faces = read_obj(tmp_path / "spring.obj")
+        assert spring_verts.shape == (12500, 3) and spring_faces.shape == (25000, 3)
+        assert np.ptp(spring_verts[:, 2]) == pytest.approx(np.ptp(verts[:, 2]), abs=0.01)
 
         # A second tab has its own state: its body is the mean one, the first tab's stays predicted.
         page2 = browser.new_page(viewport={"width": 1280, "height": 800})

@@ -30,6 +30,7 @@ from jaxbody.app.address import check_address
 from jaxbody.app.origin import guard_origin
 from jaxbody.app.page import MAX_INPUT_CHARS, escape, slider_units, values_table, warning_text
 from jaxbody.data.mesh_io import mesh_bytes
+from jaxbody.data.output_topology import on_topology
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
 from jaxbody.measurements.plausibility import check_request
@@ -170,6 +171,7 @@ class BodyApp:
             reset = gui.add_button("Reset")
             obj_btn = gui.add_button("Download OBJ")
             glb_btn = gui.add_button("Download GLB")
+            spring_btn = gui.add_button("Download OBJ, SPRING topology", hint="the release's 12500-vertex mesh")
         sliders, locks = {}, {}
         with gui.add_folder("Measurements"):
             for i, name in enumerate(MEASUREMENT_NAMES):
@@ -297,15 +299,17 @@ class BodyApp:
                 rerender()
             message.content = ""
 
-        def download(suffix):
+        def download(suffix, topology="anny"):
             m = self.models[s.sex]
             meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
             verts, _, _ = self._render_values(m, s.method, s.values, meet)
-            client.send_file_download(f"jaxbody_{s.sex}_{s.method}.{suffix}", mesh_bytes(verts, m.faces, suffix),
+            name = f"jaxbody_{s.sex}_{s.method}{'_spring' if topology == 'spring' else ''}.{suffix}"
+            client.send_file_download(name, mesh_bytes(*on_topology(verts, m.faces, topology), suffix),
                                       save_immediately=True)
 
         obj_btn.on_click(lambda event: download("obj"))
         glb_btn.on_click(lambda event: download("glb"))
+        spring_btn.on_click(lambda event: download("obj", "spring"))
 
     def _range(self, sex, i):
         mean, std = self._stats[sex]

@@ -90,6 +90,14 @@ class Body:
         for start in range(0, self._n, chunk):
             yield start, self._build(start, min(start + chunk, self._n))
 
+    def mesh(self, topology: str = "anny") -> tuple[np.ndarray, np.ndarray]:
+        """(vertices, faces) of the body (or batch) on ``topology``: ``anny`` (its own mesh) or ``spring`` (carried
+        onto the SPRING release's 12 500 vertices, :mod:`jaxbody.data.output_topology`). Metres, Z up; the
+        measurements (``measured``) are those of its own mesh either way."""
+        from jaxbody.data.output_topology import on_topology
+
+        return on_topology(self.vertices, self.faces, topology)
+
     def __repr__(self):
         shape = "(%d, V, 3)" % self._n if self._n is not None else "(V, 3)"
         return f"Body(vertices {shape}, faces {np.shape(self.faces)}, {len(self.used)} measurements)"
