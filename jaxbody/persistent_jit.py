@@ -20,7 +20,8 @@ that cannot be written, costs only the time it would have saved.
 
 The decorated function takes arrays and static Python values (equinox
 Modules of arrays included) and must return a tuple of arrays: a stored
-program keeps only plain containers.
+program keeps only plain containers. Called inside another transformation
+(jit, vmap, grad) it is traced there, as filter_jit would be.
 """
 
 from __future__ import annotations
@@ -77,6 +78,8 @@ def persistent_jit(fn: Callable) -> Callable:
             return jitted(*args)
         leaves, treedef = jax.tree_util.tree_flatten(args)
         arrays = [x for x in leaves if eqx.is_array(x)]
+        if any(isinstance(x, jax.core.Tracer) for x in arrays):  # inside another transformation: trace it here
+            return jitted(*args)
         key = _key(name, leaves, treedef)
         if key not in programs:
             programs[key] = jax.jit(_program(fn, leaves, treedef, arrays, folder / f"{key}.bin").call)

@@ -56,6 +56,7 @@ def test_a_second_process_runs_the_stored_program_with_the_same_answers(tmp_path
     assert plain == first and traced == 1
 
 
+@pytest.mark.slow
 def test_a_new_shape_or_static_value_is_a_new_program(tmp_path):
     _run(tmp_path, (4, 2, 1.0))
     out, traced = _run(tmp_path, (5, 2, 1.0), (4, 3, 1.0), (4, 2, 1.0))
@@ -65,6 +66,7 @@ def test_a_new_shape_or_static_value_is_a_new_program(tmp_path):
     assert shifted == ["[5.0, 7.0, 13.0, 23.0] 6.0"] and traced == 0 and len(_stored(tmp_path)) == 3
 
 
+@pytest.mark.slow
 def test_a_damaged_program_is_traced_again_and_rewritten(tmp_path):
     want, _ = _run(tmp_path, (4, 2, 1.0))
     (path,) = _stored(tmp_path)
@@ -75,6 +77,7 @@ def test_a_damaged_program_is_traced_again_and_rewritten(tmp_path):
     assert out == want and traced == 0
 
 
+@pytest.mark.slow
 def test_an_unwritable_folder_only_costs_the_time(tmp_path):
     (tmp_path / "jax").mkdir()
     (tmp_path / "jax" / "exported").write_text("a file where the folder would go")
@@ -101,3 +104,26 @@ def test_only_a_tuple_of_arrays_can_be_stored(tmp_path):
         jax.config.update("jax_compilation_cache_dir", was)
     if was is None:  # without JAX's cache: plain filter_jit, any output
         assert np.asarray(bad(jnp.ones(2))["x"]).tolist() == [1.0, 1.0]
+
+
+def test_inside_another_transformation_it_is_traced_there(tmp_path):
+    import jax
+    import jax.numpy as jnp
+
+    from jaxbody.persistent_jit import persistent_jit
+
+    @persistent_jit
+    def square(x):
+        return (x * x,)
+
+    was = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        grad = jax.grad(lambda x: square(x)[0].sum())(jnp.arange(3.0))
+        batched = jax.vmap(lambda x: square(x)[0])(jnp.ones((2, 3)))
+        direct = square(jnp.arange(3.0))[0]
+    finally:
+        jax.config.update("jax_compilation_cache_dir", was)
+    assert np.asarray(grad).tolist() == [0.0, 2.0, 4.0] and batched.shape == (2, 3)
+    assert np.asarray(direct).tolist() == [0.0, 1.0, 4.0]
+    assert len(list((tmp_path / "exported").iterdir())) == 1  # only the direct call was stored
