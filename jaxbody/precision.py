@@ -27,8 +27,9 @@ from __future__ import annotations
 import contextlib
 
 import jax
+import numpy as np
 
-__all__ = ["float64"]
+__all__ = ["float64", "device_array"]
 
 
 @contextlib.contextmanager
@@ -36,3 +37,15 @@ def float64():
     """Run the enclosed solve with JAX's 64-bit types enabled (and restore the setting after)."""
     with jax.enable_x64(True):
         yield
+
+
+def device_array(x, dtype=None) -> jax.Array:
+    """``x`` (a host array or number) on the default device, its dtype ``dtype`` (default its own), converted on
+    the host; JAX dtype rules apply (float64 becomes float32 unless 64-bit types are on). A JAX array passes.
+
+    ``jnp.asarray`` of a host array compiles a small program for each new shape in this JAX (about 15 ms: the
+    twenty arrays of a model's load took 0.3 s); this is a plain transfer.
+    """
+    if isinstance(x, jax.Array):
+        return x if dtype is None else x.astype(dtype)
+    return jax.device_put(np.asarray(x) if dtype is None else np.asarray(x, dtype))

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
@@ -31,6 +30,7 @@ from jaxbody.model.exact_space import ExactSpace, build_exact_space, incident_co
 from jaxbody.model.imputer import Imputer
 from jaxbody.model.maps import DEFAULT_METHOD, MethodMaps
 from jaxbody.model.measure_basis import MeasureBasis
+from jaxbody.precision import device_array
 
 __all__ = ["BodyModel", "assemble", "PLAUSIBLE_STD"]
 
@@ -111,7 +111,7 @@ def assemble(*, methods: dict[str, MethodMaps], template, definition: Measuremen
     ``stored``: every other field of :class:`BodyModel` (measure_bases, imputer, plausible_*, ...).
     """
     faces = np.ascontiguousarray(np.asarray(definition.volume_faces, np.int32))
-    incident = jnp.asarray(incident_corners(faces, definition.n_vertices))
+    incident = device_array(incident_corners(faces, definition.n_vertices))
     spaces = {name: build_exact_space(maps, residual_modes, template, feature_mean, feature_std, definition, incident,
                                       local_fields) for name, maps in methods.items()}
     return BodyModel(methods=methods, template=template, definition=definition, feature_mean=feature_mean,

@@ -12,12 +12,12 @@ trained or loaded (:func:`build_exact_space`), and are part of the model.
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.model.maps import MethodMaps
+from jaxbody.precision import device_array
 
 __all__ = ["ExactSpace", "build_exact_space", "incident_corners"]
 
@@ -82,5 +82,5 @@ def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], t
     # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
     winding = np.sign(np.sum(t[f[:, 0]] * np.cross(t[f[:, 1]], t[f[:, 2]])))
     return ExactSpace(maps.linear, maps.offset, maps.linear_by_axis, maps.offset_by_axis, feature_mean, feature_std,
-                      jnp.asarray(directions), jnp.asarray(moved[:, nxt] - moved), jnp.asarray(fields),
-                      jnp.asarray(field_moved[:, nxt] - field_moved), incident, jnp.asarray(winding, jnp.float32), d)
+                      device_array(directions), device_array(moved[:, nxt] - moved), device_array(fields),
+                      device_array(field_moved[:, nxt] - field_moved), incident, device_array(winding, np.float32), d)

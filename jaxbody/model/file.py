@@ -18,7 +18,6 @@ import os
 from importlib import resources
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 
 from jaxbody.data.container import read_container, write_container
@@ -30,6 +29,7 @@ from jaxbody.model.compact import COMPACT_METHODS, compact_arrays
 from jaxbody.model.imputer import Imputer
 from jaxbody.model.maps import METHODS, MethodMaps
 from jaxbody.model.measure_basis import build_measure_basis
+from jaxbody.precision import device_array
 
 __all__ = ["save_model", "load_model", "read_model", "cache_dir", "default_model_path", "shipped_model_path",
            "model_path", "FORMAT_VERSION",
@@ -229,18 +229,18 @@ def _load_file(path: str | Path) -> BodyModel:
     except (KeyError, TypeError, ValueError) as e:
         raise FileFormatError(f"{path}: {e}: {_REMEDY}") from e
     return assemble(
-        template=jnp.asarray(arrays["template"]), faces=jnp.asarray(arrays["faces"]),
-        masks=jnp.asarray(arrays["masks"]), spring_masks=jnp.asarray(arrays["spring_masks"]), methods=methods,
-        measure_bases=bases, feature_mean=jnp.asarray(arrays["feature_mean"]),
-        feature_std=jnp.asarray(arrays["feature_std"]), train_measurements=jnp.asarray(arrays["train_measurements"]),
+        template=device_array(arrays["template"]), faces=device_array(arrays["faces"]),
+        masks=device_array(arrays["masks"]), spring_masks=device_array(arrays["spring_masks"]), methods=methods,
+        measure_bases=bases, feature_mean=device_array(arrays["feature_mean"]),
+        feature_std=device_array(arrays["feature_std"]), train_measurements=device_array(arrays["train_measurements"]),
         imputer=imputer, plausible_low=np.asarray(arrays["plausible_low"], np.float64),
         plausible_high=np.asarray(arrays["plausible_high"], np.float64),
-        plausible_source=header["plausible_source"], test_measurements=jnp.asarray(arrays["test_measurements"]),
-        residual_modes=jnp.asarray(arrays["residual_modes"], jnp.float32),
-        smooth_modes=jnp.asarray(arrays["smooth_modes"], jnp.float32),
-        local_fields=jnp.asarray(arrays["local_fields"], jnp.float32),
-        arm_shares=jnp.asarray(arrays["arm_shares"]), shoulder_rings=jnp.asarray(arrays["shoulder_rings"]),
-        leg_shares=jnp.asarray(arrays["leg_shares"]), hip_rings=jnp.asarray(arrays["hip_rings"]),
+        plausible_source=header["plausible_source"], test_measurements=device_array(arrays["test_measurements"]),
+        residual_modes=device_array(arrays["residual_modes"], np.float32),
+        smooth_modes=device_array(arrays["smooth_modes"], np.float32),
+        local_fields=device_array(arrays["local_fields"], np.float32),
+        arm_shares=device_array(arrays["arm_shares"]), shoulder_rings=device_array(arrays["shoulder_rings"]),
+        leg_shares=device_array(arrays["leg_shares"]), hip_rings=device_array(arrays["hip_rings"]),
         test_ids=tuple(arrays["test_ids"].tolist()), definition=definition, sex=header["sex"],
         config_json=json.dumps(header["config"]), dataset_hash=header["dataset_hash"],
     )

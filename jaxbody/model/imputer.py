@@ -29,7 +29,6 @@ from typing import Mapping
 
 import equinox as eqx
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
@@ -38,7 +37,7 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.plausibility import check_imputed, check_request
 from jaxbody.measurements.request import query_rows
 from jaxbody.model.chained_equations import solve_chained
-from jaxbody.precision import float64
+from jaxbody.precision import device_array, float64
 
 __all__ = ["Imputer", "Imputation", "as_table"]
 
@@ -143,7 +142,7 @@ class Imputer(eqx.Module):
             raise ValueError("the table's columns are linearly dependent: each measurement must carry "
                              "information of its own; check the table's columns")
         with float64():  # device copies made once: a query is ~0.3 ms, the copies alone would be as much again
-            return Imputer(*(jnp.asarray(a, jnp.float64) for a in (mean, std, gram, np.linalg.inv(systems))),
+            return Imputer(*(device_array(a, np.float64) for a in (mean, std, gram, np.linalg.inv(systems))),
                            int(n))
 
     @staticmethod

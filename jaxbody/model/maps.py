@@ -14,11 +14,11 @@ the model artifact: :mod:`jaxbody.training` makes it, the online stage reads it.
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from jaxbody.model.methods import DEFAULT_METHOD, METHOD_LABELS, METHODS, PAPER_METHODS
+from jaxbody.precision import device_array
 
 __all__ = ["MethodMaps", "METHODS", "PAPER_METHODS", "METHOD_LABELS", "DEFAULT_METHOD", "check_method"]
 
@@ -48,9 +48,9 @@ class MethodMaps(eqx.Module):
         full[-1] += np.asarray(template, np.float32)
         flat = full.reshape(full.shape[0], -1)
         by_axis = np.transpose(full, (0, 2, 1)).reshape(full.shape[0], -1)
-        w, q0 = (None if a is None else jnp.asarray(a, jnp.float32) for a in (w, q0))
-        return MethodMaps(w, q0, jnp.asarray(basis), jnp.asarray(flat[:-1]), jnp.asarray(flat[-1]),
-                          jnp.asarray(by_axis[:-1]), jnp.asarray(by_axis[-1]))
+        w, q0 = (None if a is None else device_array(a, np.float32) for a in (w, q0))
+        return MethodMaps(w, q0, device_array(basis), device_array(flat[:-1]), device_array(flat[-1]),
+                          device_array(by_axis[:-1]), device_array(by_axis[-1]))
 
 
 def check_method(methods: dict, method: str) -> None:

@@ -19,12 +19,12 @@ model file stores the volume's form, the rest is a gather of the maps);
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.model.maps import MethodMaps
+from jaxbody.precision import device_array
 
 __all__ = ["MeasureBasis", "build_measure_basis", "volume_form"]
 
@@ -84,6 +84,6 @@ def build_measure_basis(maps: MethodMaps, definition: MeasurementDefinition,
     w, idx = np.asarray(d.point_weights, np.float64), np.asarray(d.point_vertices)
     points = np.einsum("pk,ipkd->ipd", w, rows[:, idx])
     volume = volume_form(maps, d) if volume is None else volume
-    return MeasureBasis(points=jnp.asarray(points, jnp.float32), heights=jnp.asarray(rows[:, :, 2], jnp.float32),
-                        volume=jnp.asarray(volume, jnp.float32), point_next=d.point_next,
+    return MeasureBasis(points=device_array(points, np.float32), heights=device_array(rows[:, :, 2], np.float32),
+                        volume=device_array(volume, np.float32), point_next=d.point_next,
                         point_measurement=d.point_measurement, density=float(d.density), kinds=tuple(d.kinds))
