@@ -54,7 +54,10 @@ def best_time(fn, repeat=20):
 
 def command_times(runs=7):
     """Wall times (s) of fresh ``jaxbody`` processes: {what: (best, median)}, after one unrecorded warm-up each."""
-    exe = [shutil.which("jaxbody")] if shutil.which("jaxbody") else [sys.executable, "-m", "jaxbody.cli"]
+    # The command pip installed beside this Python (a version manager's shim on PATH adds its own start-up).
+    beside = Path(sys.executable).parent / "jaxbody"
+    on_path = shutil.which("jaxbody")
+    exe = [str(beside)] if beside.exists() else [on_path] if on_path else [sys.executable, "-m", "jaxbody.cli"]
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         body = ["reshape", "--sex", "female", "height=165cm", "weight=60kg", "-o", str(Path(tmp) / "body.obj")]
@@ -67,6 +70,7 @@ def command_times(runs=7):
                 if i:  # the first run fills the caches this machine keeps
                     times.append(time.perf_counter() - t0)
             out[what] = (min(times), float(np.median(times)))
+    out["command"] = exe
     return out
 
 
@@ -317,7 +321,8 @@ def main():
         "",
         "## A command's start (issue 26, item 9)",
         "",
-        "Fresh processes as a user runs them (the installed `jaxbody` command; a warm-up run first, then best and "
+        f"Fresh processes as a user runs them (`{Path(starts['command'][0]).name}`, the installed command; a "
+        "warm-up run first, then best and "
         "median of 7), the model and JAX's persistent cache warm; the last row turns the persistent cache off "
         "(`JAXBODY_COMPILATION_CACHE=0`: every program traced and compiled again). A warm one-body command is "
         "JAX's import (about 1 s here), loading the model, the traced programs read from "
