@@ -82,7 +82,13 @@ def persistent_jit(fn: Callable) -> Callable:
             return jitted(*args)
         key = _key(name, leaves, treedef)
         if key not in programs:
-            programs[key] = jax.jit(_program(fn, leaves, treedef, arrays, folder / f"{key}.bin").call)
+            program = _program(fn, leaves, treedef, arrays, folder / f"{key}.bin")
+
+            def run(*given):
+                return program.call(*given)
+
+            run.__name__, run.__qualname__ = fn.__name__, fn.__qualname__  # JAX's logs name what compiled
+            programs[key] = jax.jit(run)
         return programs[key](*arrays)
 
     return call

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Float, Int
 
-from jaxbody.data.container import read_container
+from jaxbody.data.faces import topology_faces
 from jaxbody.data.retopology import carry_bodies, read_correspondence
 from jaxbody.errors import FileFormatError
 
@@ -31,17 +31,13 @@ TOPOLOGIES = ("anny", "spring")
 _HERE = Path(__file__).resolve().parent
 SPRING_FACES = _HERE / "spring_faces.npz"
 SPRING_CORRESPONDENCE = _HERE / "anny_to_spring.npz"
-FACES_FORMAT, FACES_VERSION = "jaxbody.Faces", 1
 SPRING_VERTICES = 12500
 
 
 def spring_faces() -> Int[np.ndarray, "25000 3"]:
     """The SPRING topology's (25000, 3) int32 triangles, 0-based, as the release lists them."""
-    header, arrays = read_container(SPRING_FACES, FACES_FORMAT, FACES_VERSION, required=("faces",),
-                                    remedy="reinstall jaxbody, or derive it again (tools/derive_spring_faces.py)")
-    faces = arrays["faces"]
-    if (faces.ndim != 2 or faces.shape[1] != 3 or header.get("n_vertices") != SPRING_VERTICES
-            or faces.min() < 0 or faces.max() >= SPRING_VERTICES):
+    faces = topology_faces("spring")
+    if faces is None or faces.shape != (2 * SPRING_VERTICES, 3) or faces.min() < 0 or faces.max() >= SPRING_VERTICES:
         raise FileFormatError(f"{SPRING_FACES} holds no SPRING triangles: reinstall jaxbody")
     return faces.astype(np.int32)
 
