@@ -15,8 +15,12 @@ equinox's ``filter_jit``, unchanged. The two run the same program: a stored
 one is keyed by all it depends on (the function's name; its arguments'
 structure, shapes, dtypes and static values; the text of jaxbody's source
 files; the JAX, jaxlib and equinox versions; the 64-bit flag; the backend), so an edit or
-an upgrade traces anew. A stored program that cannot be read, or a folder
-that cannot be written, costs only the time it would have saved.
+an upgrade traces anew; the settings that change a trace (FLAGS) are in the
+key too. A stored program that cannot be read, a folder that cannot be
+written, or a program jax.export cannot take costs only the time it would
+have saved. A function with a closure, static values with no stable text
+(an object's address), a remote cache folder or ``jax.disable_jit`` get plain
+filter_jit.
 
 The decorated function takes arrays and static Python values (equinox
 Modules of arrays included) and must return a tuple of arrays: a stored
@@ -29,6 +33,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.metadata
+import inspect
 from pathlib import Path
 from typing import Callable
 
@@ -53,23 +58,41 @@ def _sources() -> str:
     return digest.hexdigest() + ":" + ":".join(versions)
 
 
+#: Settings that change what a function traces to: a stored program is keyed by them too.
+FLAGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_default_prng_impl", "jax_threefry_partitionable",
+         "jax_numpy_rank_promotion", "jax_numpy_dtype_promotion")
+
+
 def _folder() -> Path | None:
     where = jax.config.jax_compilation_cache_dir
-    return Path(where) / FOLDER if where else None
+    if not where or "://" in str(where) or jax.config.jax_disable_jit:  # a remote cache: JAX's alone
+        return None
+    return Path(where) / FOLDER
 
 
-def _key(name: str, leaves: list, treedef) -> str:
-    kinds = [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) if eqx.is_array(x) else repr(x)
-             for x in leaves]
-    text = repr((name, str(treedef), kinds, bool(jax.config.jax_enable_x64), jax.default_backend(), _sources()))
+def _key(name: str, own: str, leaves: list, treedef) -> str | None:
+    """The stored program's name, or None where a static value has no stable text (an object's address)."""
+    statics = [repr(x) for x in leaves if not eqx.is_array(x)]
+    if any(" at 0x" in r for r in statics) or " at 0x" in str(treedef):
+        return None
+    kinds = [(tuple(x.shape), str(x.dtype), bool(getattr(x, "weak_type", False))) for x in leaves
+             if eqx.is_array(x)]
+    flags = [str(getattr(jax.config, f, None)) for f in FLAGS]
+    text = repr((name, own, str(treedef), kinds, statics, flags, jax.default_backend(), _sources()))
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def persistent_jit(fn: Callable) -> Callable:
     """``eqx.filter_jit(fn)``, whose traced program a new process reads from disk (module docstring)."""
     jitted = eqx.filter_jit(fn)
+    if fn.__closure__:  # what it captured is in no key: traced in each process, as filter_jit
+        return jitted
     name = f"{fn.__module__}.{fn.__qualname__}"
-    programs: dict[str, Callable] = {}  # this process's: key -> the stored program, jitted
+    try:  # the function's own file, wherever it lives (jaxbody's files are in _sources)
+        own = hashlib.sha256(Path(inspect.getsourcefile(fn)).read_bytes()).hexdigest()
+    except (OSError, TypeError):
+        return jitted
+    programs: dict[str, Callable] = {}  # this process's: key -> the stored program (or filter_jit), jitted
 
     @functools.wraps(fn)
     def call(*args):
@@ -80,18 +103,34 @@ def persistent_jit(fn: Callable) -> Callable:
         arrays = [x for x in leaves if eqx.is_array(x)]
         if any(isinstance(x, jax.core.Tracer) for x in arrays):  # inside another transformation: trace it here
             return jitted(*args)
-        key = _key(name, leaves, treedef)
+        try:
+            key = _key(name, own, leaves, treedef)
+        except Exception:  # noqa: BLE001 - no install metadata, an unreadable source: only the time is lost
+            key = None
+        if key is None:
+            return jitted(*args)
         if key not in programs:
-            program = _program(fn, leaves, treedef, arrays, folder / f"{key}.bin")
-
-            def run(*given):
-                return program.call(*given)
-
-            run.__name__, run.__qualname__ = fn.__name__, fn.__qualname__  # JAX's logs name what compiled
-            programs[key] = jax.jit(run)
+            try:
+                programs[key] = _runner(fn, _program(fn, leaves, treedef, arrays, folder / f"{key}.bin"))
+            except TypeError:  # the function's own mistake (its outputs): said, not hidden
+                raise
+            except Exception:  # noqa: BLE001 - a program jax.export cannot take: filter_jit, in this process
+                programs[key] = None
+        if programs[key] is None:
+            return jitted(*args)
         return programs[key](*arrays)
 
     return call
+
+
+def _runner(fn, program):
+    """The stored program, jitted under the function's name (JAX's logs name what compiled)."""
+
+    def run(*given):
+        return program.call(*given)
+
+    run.__name__, run.__qualname__ = fn.__name__, fn.__qualname__
+    return jax.jit(run)
 
 
 def _program(fn, leaves, treedef, arrays, path: Path):

@@ -48,4 +48,5 @@ def device_array(x, dtype=None) -> jax.Array:
     """
     if isinstance(x, jax.Array):
         return x if dtype is None else x.astype(dtype)
-    return jax.device_put(np.asarray(x) if dtype is None else np.asarray(x, dtype))
+    # A host copy first: on CPU device_put shares the numpy buffer, and the caller's array must not alias the model.
+    return jax.device_put(np.array(x) if dtype is None else np.array(x, dtype))

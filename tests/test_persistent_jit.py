@@ -127,3 +127,33 @@ def test_inside_another_transformation_it_is_traced_there(tmp_path):
     assert np.asarray(grad).tolist() == [0.0, 2.0, 4.0] and batched.shape == (2, 3)
     assert np.asarray(direct).tolist() == [0.0, 1.0, 4.0]
     assert len(list((tmp_path / "exported").iterdir())) == 1  # only the direct call was stored
+
+
+def test_what_no_key_can_name_is_plain_filter_jit(tmp_path):
+    """A closure (what it captured is in no key), a static value known only by its address, jax.disable_jit:
+    answered by filter_jit, nothing stored."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxbody.persistent_jit import persistent_jit
+
+    scale = 3.0
+
+    @persistent_jit
+    def captured(x):
+        return (x * scale,)
+
+    @persistent_jit
+    def with_static(x, thing):
+        return (x + 1.0,)
+
+    was = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        assert np.asarray(captured(jnp.ones(2))[0]).tolist() == [3.0, 3.0]
+        assert np.asarray(with_static(jnp.ones(2), object())[0]).tolist() == [2.0, 2.0]
+        with jax.disable_jit():
+            assert np.asarray(with_static(jnp.ones(2), 5)[0]).tolist() == [2.0, 2.0]
+    finally:
+        jax.config.update("jax_compilation_cache_dir", was)
+    assert not (tmp_path / "exported").exists() or list((tmp_path / "exported").iterdir()) == []
