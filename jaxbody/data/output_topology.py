@@ -15,9 +15,9 @@ them by what ``docs/spring_topology.md`` reports.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Float, Int
 
@@ -42,6 +42,14 @@ def spring_faces() -> Int[np.ndarray, "25000 3"]:
     return faces.astype(np.int32)
 
 
+@functools.cache
+def _spring():
+    """The shipped correspondence and triangles, read once a process (a batch writes a SPRING mesh per row)."""
+    faces = spring_faces()
+    faces.setflags(write=False)  # shared by every caller
+    return read_correspondence(SPRING_CORRESPONDENCE), faces
+
+
 def on_topology(vertices: Float[np.ndarray, "*N V 3"], faces: Int[np.ndarray, "F 3"], topology: str
                 ) -> tuple[np.ndarray, np.ndarray]:
     """A body (or a batch, ``*N``), metres, as a mesh of ``topology`` (one of TOPOLOGIES): (vertices, faces).
@@ -59,11 +67,11 @@ def on_topology(vertices: Float[np.ndarray, "*N V 3"], faces: Int[np.ndarray, "F
         raise ValueError(f"vertices must have shape (..., V, 3), got {v.shape}")
     if topology == "anny" or (v.shape[-2] == SPRING_VERTICES and len(faces) == 2 * SPRING_VERTICES):
         return v, np.asarray(faces)
-    corr = read_correspondence(SPRING_CORRESPONDENCE)
+    corr, triangles = _spring()
     if v.shape[-2] != corr.n_source_vertices:
         raise ValueError(f"a body of {v.shape[-2]} vertices cannot be written on SPRING's topology: the shipped "
                          f"correspondence carries Anny bodies ({corr.n_source_vertices} vertices)")
-    carried = np.array(carry_bodies(corr, jnp.asarray(v)))
+    carried = np.array(carry_bodies(corr, v))
     # Set down, not re-centred: the x-y box of SPRING's hands is not Anny's, and the body must stay where it was.
     carried[..., 2] -= carried[..., 2].min(-1, keepdims=True)
-    return carried, spring_faces()
+    return carried, triangles
