@@ -82,6 +82,16 @@ def _key(name: str, own: str, leaves: list, treedef) -> str | None:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
+def _on_default_backend(arrays: list) -> bool:
+    """Whether every array lives on the default backend (numpy arrays do: they are sent there)."""
+    backend = jax.default_backend()
+    for x in arrays:
+        devices = getattr(x, "devices", None)
+        if isinstance(x, jax.Array) and callable(devices) and any(d.platform != backend for d in devices()):
+            return False
+    return True
+
+
 def persistent_jit(fn: Callable) -> Callable:
     """``eqx.filter_jit(fn)``, whose traced program a new process reads from disk (module docstring)."""
     jitted = eqx.filter_jit(fn)
@@ -102,6 +112,8 @@ def persistent_jit(fn: Callable) -> Callable:
         leaves, treedef = jax.tree_util.tree_flatten(args)
         arrays = [x for x in leaves if eqx.is_array(x)]
         if any(isinstance(x, jax.core.Tracer) for x in arrays):  # inside another transformation: trace it here
+            return jitted(*args)
+        if not _on_default_backend(arrays):  # a stored program runs on the default backend only
             return jitted(*args)
         try:
             key = _key(name, own, leaves, treedef)

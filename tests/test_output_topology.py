@@ -92,6 +92,19 @@ def test_a_batch_is_carried_at_once_and_bad_requests_are_refused(mini_model):
         on_topology(np.zeros((100, 3)), np.zeros((10, 3), int), "spring")
 
 
+def test_a_batch_larger_than_a_chunk_is_carried_in_chunks_to_the_same_bodies(mini_model, monkeypatch):
+    import jaxbody.data.output_topology as ot
+
+    v = np.asarray(mini_model.reshape({"height": [1550.0, 1650.0, 1750.0], "weight": [50.0, 65.0, 80.0]}).vertices)
+    whole, faces = on_topology(v, mini_model.faces, "spring")
+    monkeypatch.setattr(ot, "CHUNK", 2)  # three bodies: a chunk of two and one of one
+    chunked, _ = on_topology(v, mini_model.faces, "spring")
+    np.testing.assert_allclose(chunked, whole, atol=1e-6)
+    grid, _ = on_topology(np.stack([v[:2], v[1:]]), mini_model.faces, "spring")  # (2, 2, V, 3): shape kept
+    assert grid.shape == (2, 2, 12500, 3) and faces.shape == (25000, 3)
+    np.testing.assert_allclose(grid[1, 1], whole[2], atol=1e-6)
+
+
 def test_the_command_line_writes_the_spring_mesh(mini_model_path, tmp_path, capsys):
     from jaxbody.cli import main
     from jaxbody.data.mesh_io import load_mesh

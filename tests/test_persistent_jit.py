@@ -157,3 +157,27 @@ def test_what_no_key_can_name_is_plain_filter_jit(tmp_path):
     finally:
         jax.config.update("jax_compilation_cache_dir", was)
     assert not (tmp_path / "exported").exists() or list((tmp_path / "exported").iterdir()) == []
+
+
+def test_arrays_off_the_default_backend_are_plain_filter_jit(tmp_path, monkeypatch):
+    """A stored program runs on the default backend: arrays on another device (here the CPU, with the default
+    backend said to be a GPU) are answered by filter_jit, nothing stored, the same answer."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxbody.persistent_jit as pj
+
+    @pj.persistent_jit
+    def double(x):
+        return (x * 2.0,)
+
+    was = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", str(tmp_path))
+    try:
+        assert pj._on_default_backend([jnp.ones(2), np.ones(2)])
+        monkeypatch.setattr(pj.jax, "default_backend", lambda: "gpu")
+        assert not pj._on_default_backend([jnp.ones(2)]) and pj._on_default_backend([np.ones(2)])
+        assert np.asarray(double(jnp.ones(2))[0]).tolist() == [2.0, 2.0]
+    finally:
+        jax.config.update("jax_compilation_cache_dir", was)
+    assert not (tmp_path / "exported").exists() or list((tmp_path / "exported").iterdir()) == []

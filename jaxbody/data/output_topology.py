@@ -50,6 +50,9 @@ def _spring():
     return read_correspondence(SPRING_CORRESPONDENCE), faces
 
 
+CHUNK = 64  # bodies carried at once
+
+
 def on_topology(vertices: Float[np.ndarray, "*N V 3"], faces: Int[np.ndarray, "F 3"], topology: str
                 ) -> tuple[np.ndarray, np.ndarray]:
     """A body (or a batch, ``*N``), metres, as a mesh of ``topology`` (one of TOPOLOGIES): (vertices, faces).
@@ -71,7 +74,10 @@ def on_topology(vertices: Float[np.ndarray, "*N V 3"], faces: Int[np.ndarray, "F
     if v.shape[-2] != corr.n_source_vertices:
         raise ValueError(f"a body of {v.shape[-2]} vertices cannot be written on SPRING's topology: the shipped "
                          f"correspondence carries Anny bodies ({corr.n_source_vertices} vertices)")
-    carried = np.array(carry_bodies(corr, v))
+    # In chunks: carry_bodies holds a (n, layers, 12500, 3, 3) intermediate, 1.8 GB for a thousand bodies at once.
+    flat = v.reshape(-1, *v.shape[-2:])
+    carried = np.concatenate([np.asarray(carry_bodies(corr, flat[i:i + CHUNK])) for i in range(0, len(flat), CHUNK)])
+    carried = carried.reshape(*v.shape[:-2], *carried.shape[-2:])
     # Set down, not re-centred: the x-y box of SPRING's hands is not Anny's, and the body must stay where it was.
     carried[..., 2] -= carried[..., 2].min(-1, keepdims=True)
     return carried, triangles

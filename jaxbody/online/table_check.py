@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.table import PeopleTable
 
@@ -22,18 +24,31 @@ MAX_LISTED = 10  # refused rows a message lists
 def check_table(table: PeopleTable, models: dict) -> dict[int, str]:
     """Each row a model would refuse, checked before any worker starts: {row index: why}.
 
-    models: {sex: BodyModel} for every sex the rows need.
+    models: {sex: BodyModel} for every sex the rows need. The rules run on the whole table at once; only the
+    rows they flag are checked again one by one, for the message (a table of 100 000 rows is one pass).
     """
-    from jaxbody.measurements.plausibility import check_geometry
+    from jaxbody.measurements.plausibility import BELOW, check_geometry
     from jaxbody.measurements.units import check_plausible
 
+    rows = np.asarray(table.rows, np.float64).reshape(len(table.rows), len(MEASUREMENT_NAMES))
+    sexes = np.asarray(table.sexes if table.sexes else [next(iter(models))] * len(rows))
+    flagged = np.zeros(len(rows), bool)
+    for sex in np.unique(sexes):
+        low, high, _ = models[str(sex)].plausible_range
+        r = rows[sexes == sex]
+        with np.errstate(invalid="ignore"):  # NaN (not given) compares False
+            out = ~np.isnan(r) & (~np.isfinite(r) | (r <= 0) | (r < np.asarray(low)) | (r > np.asarray(high)))
+            conflict = np.zeros(len(r), bool)
+            for a, b, _ in BELOW:
+                conflict |= r[:, MEASUREMENT_NAMES.index(a)] >= r[:, MEASUREMENT_NAMES.index(b)]
+        flagged[sexes == sex] = out.any(1) | conflict
     bad = {}
-    for i, row in enumerate(table.rows):
-        model = models[table.sexes[i] if table.sexes else next(iter(models))]
+    for i in np.flatnonzero(flagged).tolist():
+        model = models[str(sexes[i])]
         low, high, what = model.plausible_range
         try:
-            check_plausible({k: float(v) for k, v in zip(MEASUREMENT_NAMES, row) if v == v}, low, high, what=what)
-            check_geometry(row[None])
+            check_plausible({k: float(v) for k, v in zip(MEASUREMENT_NAMES, rows[i]) if v == v}, low, high, what=what)
+            check_geometry(rows[i][None])
         except ValueError as e:
             bad[i] = str(e)
     return bad
