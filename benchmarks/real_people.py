@@ -108,7 +108,7 @@ def main():
     from jaxbody.measurements import load_definition
     from jaxbody.training.pipeline import load_config
 
-    definition = load_definition("anny")
+    definitions = {sex: load_definition("anny", sex=sex) for sex in ("female", "male")}  # each sex its own
     am = anny_model()
     parts = anny_vertex_parts(list(am.bone_labels), am.vertex_bone_indices.numpy(), am.vertex_bone_weights.numpy())
     train_cfg = {k: v for k, v in load_config("default")["train"].items() if k != "sexes"}
@@ -134,7 +134,7 @@ def main():
         for sex in sexes:
             tr, _ = split(len(tables[sex]), TEST_FRACTION, SEED)
             fit_rows, val_rows = (tr[i] for i in split(len(tr), VALIDATION_FRACTION, SEED + 1))
-            m = train(real_population(sex, rows=fit_rows, progress=False), definition, parts,
+            m = train(real_population(sex, rows=fit_rows, progress=False), definitions[sex], parts,
                       config={**DEFAULTS, **train_cfg, "test_fraction": 0.0, **overrides}, log=lambda *_: None)
             score.append(protocol_c(m, tables[sex][val_rows], method)[lengths].mean())
         return score
@@ -202,7 +202,7 @@ def main():
         # ---- model on the training people -----------------------------------------
         ds = real_population(sex, rows=tr, progress=False)
         cfg = {**DEFAULTS, **train_cfg, "test_fraction": 0.0, "ridge": ridge}
-        model = train(ds, definition, parts, config=cfg, log=lambda *_: None)
+        model = train(ds, definitions[sex], parts, config=cfg, log=lambda *_: None)
         train_real = Imputer.fit(table[tr])
         st_tr = (table[tr].mean(0), table[tr].std(0), np.corrcoef(table[tr], rowvar=False), len(tr))
         imputers = {"shipped (real statistics, all rows: includes the held-out people)": shipped,
@@ -243,7 +243,7 @@ def main():
         for method in ("local_all", "rfe"):
             c_rows[f"{method} exact"] = protocol_c_exact(model_real, real_test, method)
         iso = {"19 given (Table 2 protocol), plain": errors_c(model_real, real_test, DEFAULT_METHOD), **iso}
-        refit = np.abs(np.asarray(measure_batch(definition, ds.vertices)) - table[tr]).mean(0)
+        refit = np.abs(np.asarray(measure_batch(definitions[sex], ds.vertices)) - table[tr]).mean(0)
         summary[sex] = dict(refused=refused_all, splits=splits, bad_fill=bad_fill, queries=len(queries),
                             n=len(table), a=a_rows, b=b_rows, b_floor=b_floor, c=c_rows, mean_z=mean_z,
                             ratio=ratio, corr=corr_mad, local=local_all,

@@ -40,11 +40,10 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "docs" / "realism.md"))
     args = ap.parse_args()
 
-    definition = load_definition("anny")
     synth = {}
     for sex, seed in (("female", 0), ("male", 1)):
         ds = synthesize(sex, args.n, seed)
-        synth[sex] = measure_batch(definition, ds.vertices)
+        synth[sex] = measure_batch(load_definition("anny", sex=sex), ds.vertices)
     real = read_real(Path(args.real))
 
     f = synth["female"]

@@ -29,7 +29,7 @@ code: the commit in the header says which code made a report.
 The reports load the cached default models (``~/.cache/jaxbody``, not in the repository); the table hashes the
 files they are trained from and the compact models shipped beside them (``jaxbody/model/default-*.npz``), which
 the ``model`` step writes from the same training. ``definition_transfer`` is run only when named: it registers
-the SPRING mean with the default model and rewrites ``jaxbody/measurements/anny.npz``, which everything else reads
+the SPRING means with the default models and rewrites ``jaxbody/measurements/anny*.npz``, which everything else reads
 (a cycle), so its header hashes the release's files only and the manifest records the definition it wrote.
 """
 
@@ -59,13 +59,14 @@ PAPER = "../shared/paper/table2.csv"
 TABLES = (SPRING + "female_measurements.csv", SPRING + "male_measurements.csv")
 MEAN = (SPRING + "female_mean.obj", SPRING + "body_control_points.txt")
 REAL = "jaxbody/measurements/real_people.npz"
-DEFINITION = "jaxbody/measurements/anny.npz"
+#: The shipped Anny definitions, female and male (each carried from the release's mean of that sex).
+DEFINITIONS = ("jaxbody/measurements/anny.npz", "jaxbody/measurements/anny_male.npz")
 PARTS = "configs/spring_parts.toml"
 CALIBRATION = "jaxbody/inverse/calibration.npz"
 MISMATCH = "jaxbody/inverse/mismatch.npz"
 #: What the default models are trained from (configs/default.toml: the calibrated population, the Anny definition,
 #: the SPRING part bindings); the held-out bodies the reports rebuild come from the same files.
-TRAINING = ("configs/default.toml", PARTS, REAL, DEFINITION)
+TRAINING = ("configs/default.toml", PARTS, REAL) + DEFINITIONS
 MODEL = ("jaxbody/model/default-female.npz", "jaxbody/model/default-male.npz") + TRAINING
 #: docs/ files that no script writes.
 HAND_WRITTEN = ("docs/design.md", "docs/measurements.md")
@@ -87,22 +88,22 @@ def _figures(prefix: str, names) -> tuple[str, ...]:
 
 
 STEPS = (
-    Step("population", "python tools/derive_real_people.py", (REAL,), TABLES + (DEFINITION,)),
+    Step("population", "python tools/derive_real_people.py", (REAL,), TABLES + DEFINITIONS),
     Step("model", "python tools/derive_compact_models.py --retrain", MODEL[:2], TRAINING),
     Step("real_people", "python benchmarks/real_people.py", ("docs/real_people.md",), TABLES + (PAPER,) + TRAINING),
     Step("body_checks", "python benchmarks/body_checks.py", ("docs/body_checks.md", "docs/heavy_bodies.png",
                                                               "docs/corrected_bodies.png", "docs/ordinary_bodies.png"),
-         (REAL, DEFINITION, PARTS) + MODEL),
+         (REAL, PARTS) + DEFINITIONS + MODEL),
     Step("results", "python benchmarks/evaluate.py",
          ("docs/results.md", "docs/results/table2.csv", "docs/results/locality.csv")
          + _figures("locality_", ("chest", "gluteal_hip")) + _figures("teaser", ("",)), MODEL + (PAPER,)),
     Step("spring_topology", "python benchmarks/spring_topology.py",
          ("docs/spring_topology.md", "docs/results/spring_topology.csv"),
-         (REAL, DEFINITION, PARTS, "configs/spring.toml", "jaxbody/data/anny_to_spring.npz") + MEAN
+         (REAL, PARTS, "configs/spring.toml", "jaxbody/data/anny_to_spring.npz") + DEFINITIONS + MEAN
          + (SPRING + "body_part.obj",) + TABLES + (PAPER,)),
     Step("selector", "python benchmarks/selector_study.py", ("docs/selector.md",) + _figures("selector_masks", ("",)),
          MODEL),
-    Step("realism", "python benchmarks/realism.py --n 1500", ("docs/realism.md",), (DEFINITION, TABLES[0])),
+    Step("realism", "python benchmarks/realism.py --n 1500", ("docs/realism.md",), DEFINITIONS + TABLES[:1]),
     Step("training", "python benchmarks/train_speed.py --cold", ("docs/training.md",), TRAINING),
     Step("imputation", "python benchmarks/imputation.py", ("docs/imputation.md", "docs/imputation.csv"), TABLES[:1]),
     # fit_scan reads mismatch.npz too, which inverse_spring fits from inverse's calibration, so it cannot be an
@@ -122,7 +123,9 @@ STEPS = (
          MODEL + (CALIBRATION, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
     Step("app", "python benchmarks/app_screenshot.py", ("docs/app.png",), MODEL),
     Step("definition_transfer", "python tools/derive_anny_definition.py",
-         ("docs/definition_transfer.md", DEFINITION, "tests/data/spring_mean_on_anny.npz"), MEAN, manual=True),
+         ("docs/definition_transfer.md",) + DEFINITIONS + ("tests/data/spring_mean_on_anny.npz",
+                                                           "tests/data/spring_male_mean_on_anny.npz"),
+         MEAN + (SPRING + "male_mean.obj",), manual=True),
 )
 BY_NAME = {s.name: s for s in STEPS}
 

@@ -95,7 +95,6 @@ def main():
     corr = read_correspondence(corr_path)
     sv, sf = read_obj(spring / "female_mean.obj")
     release = load_definition(spring / "body_control_points.txt", mesh=(sv, sf))
-    anny_def = load_definition("anny")
     e = edges(sf, len(sv))
     rest = np.linalg.norm(sv[e[:, 0]] - sv[e[:, 1]], axis=1)
 
@@ -120,7 +119,8 @@ def main():
                                   for i in range(0, len(ds), CHUNK)])
         ratio = np.linalg.norm(carried[:, e[:, 0]] - carried[:, e[:, 1]], axis=-1) / rest
         stretch[sex] = (float(np.median(ratio)), float(np.percentile(ratio, 99.9)), float((ratio > 3).mean()))
-        people[sex] = dict(real=table[rows], anny=np.asarray(measure_batch(anny_def, ds.vertices)),
+        anny = np.asarray(measure_batch(load_definition("anny", sex=sex), ds.vertices))
+        people[sex] = dict(real=table[rows], anny=anny,
                            spring=np.asarray(measure_batch(release, carried)))
         stamp = hashlib.sha256(open(corr_path, "rb").read() + ds.content_hash.encode()).hexdigest()
         write_folder(folder, sex, carried, ds.ids, sf, stamp)

@@ -49,7 +49,7 @@ def _cmd_measure(args) -> int:
     from jaxbody.measurements.names import unit_of
 
     vertices, faces = load_mesh(args.mesh)
-    definition = load_definition(args.definition, mesh=(vertices, faces))
+    definition = load_definition(args.definition, mesh=(vertices, faces), sex=args.sex)
     if len(vertices) != definition.n_vertices or Path(args.mesh).suffix.lower() == ".stl":
         vertices, faces = restore_vertex_order(vertices, faces, definition.topology)  # STL keeps no numbering
     check_body_mesh(vertices, faces, definition, source=args.mesh)
@@ -80,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     m = sub.add_parser("measure", help="print the 19 measurements of a mesh (mm, kg)")
     m.add_argument("mesh", help="a body mesh (.obj, .ply, .stl, .off, .glb) in metres, of the definition's topology")
     m.add_argument("--definition", default="anny", help="'anny' or a SPRING control-point file")
+    m.add_argument("--sex", choices=["female", "male"], default="female",
+                   help="whose 'anny' definition: each sex's is carried from the release's mean mesh of that sex")
     m.add_argument("--tape", action="store_true", help="circumferences as a tape measure (convex hull)")
     m.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
     m.set_defaults(func=_cmd_measure)

@@ -155,6 +155,19 @@ def test_anny_definition_shipped():
     assert (np.bincount(np.asarray(d.point_measurement), minlength=19)[2:] > 10).all()
 
 
+@pytest.mark.parametrize("sex", ["female", "male"])
+def test_anny_definitions_ship_one_a_sex_named_in_the_file(sex, tmp_path):
+    d = load_definition("anny", sex=sex)
+    assert d.name == f"anny-{sex}" and d.n_vertices == 13718 and d.topology == "anny"
+    assert read_definition(save_definition(d, tmp_path / "d.npz")).name == d.name  # the name survives a round trip
+    other = load_definition("anny", sex="male" if sex == "female" else "female")
+    # The same paths (same measurements, same kinds) placed from the other sex's mean: not the same points.
+    assert d.kinds == other.kinds and not np.array_equal(np.asarray(d.point_weights)[:50],
+                                                         np.asarray(other.point_weights)[:50])
+    with pytest.raises(ValueError, match="sex must be 'female' or 'male', got 'boy'"):
+        load_definition("anny", sex="boy")
+
+
 def test_load_definition_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="anny"):
         load_definition(tmp_path / "nope.npz")

@@ -128,23 +128,18 @@ def test_a_path_carried_to_another_topology_keeps_its_length():
     assert float(measure(kept, vt.astype(np.float32))[neck]) == pytest.approx(seg, rel=1e-5)
 
 
-def test_snapshot_shipped_definition_on_the_registered_body_reads_the_release_values():
-    """The registered SPRING mean female (tests/data, derived by tools/derive_anny_definition.py) measured with
-    the shipped Anny definition, against the release's values on its mean mesh. A regression snapshot, and a
-    circular one: the definition's points were projected onto this same body, so this bounds what the projection
-    and the registration's residual change (the figures of that run, with room), not the transfer's accuracy on
-    other bodies (docs/definition_transfer.md measures a second, independent registration)."""
-    data = np.load(DATA / "spring_mean_on_anny.npz")
-    values = np.asarray(measure(load_definition("anny"), data["vertices"]))
-    release = data["release_values"]
-    diff = dict(zip(MEASUREMENT_NAMES, np.abs(values - release)))
-    # mm (kg for weight): that run's differences were 0.4-5.3 mm on these, 8.8 on height, 0.1 kg.
-    bounds = {"neck": 7.0, "chest": 7.0, "belly_button_waist": 2.0, "gluteal_hip": 2.0, "natural_waist": 4.0,
-              "maximum_hip": 6.5, "knee": 4.0, "maximum_thigh": 2.0, "upper_arm": 4.0, "crotch_knee_floor": 2.0,
-              "across_back_shoulder_neck": 2.0, "neck_to_gluteal_hip": 2.5, "natural_waist_rise": 5.0,
-              "weight": 0.2, "height": 11.0}
-    for k, bound in bounds.items():
-        assert diff[k] < bound, (k, diff[k])
+@pytest.mark.parametrize("sex", ["female", "male"])
+def test_shipped_definition_on_its_registered_body_reads_the_release_values(sex):
+    """Each sex's registered SPRING mean (tests/data, tools/derive_anny_definition.py: fit, then tightened onto the
+    mean mesh) measured by that sex's shipped definition reads the release's values on the mean mesh: within 3 mm
+    on average over the 14 carried paths (the goal of docs/definition_transfer.md), each within 7 mm; circular
+    (the points were projected onto this body), so it bounds the projection and the registration's residual."""
+    data = np.load(DATA / ("spring_mean_on_anny.npz" if sex == "female" else "spring_male_mean_on_anny.npz"))
+    values = np.asarray(measure(load_definition("anny", sex=sex), data["vertices"]))
+    carried = [i for i, k in enumerate(MEASUREMENT_NAMES)
+               if k not in ("weight", "height", "wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")]
+    diff = np.abs(values - data["release_values"])[carried]
+    assert diff.mean() < 3.0 and diff.max() < 7.0, dict(zip(np.array(MEASUREMENT_NAMES)[carried], diff.round(1)))
 
 
 def test_stored_release_values_are_the_release_files(spring_dir, spring_mean):

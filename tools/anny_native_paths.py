@@ -356,8 +356,8 @@ def _assemble(s, paths, n_vertices, faces, main_faces):
     )
 
 
-def anny_reference():
-    """The mean adult female Anny body, its joints, faces and main-component faces."""
+def anny_reference(sex: str = "female"):
+    """The mean adult Anny body of that sex, its joints, faces and main-component faces."""
     import torch
     import trimesh
 
@@ -366,7 +366,8 @@ def anny_reference():
     model = synth.anny_model()
     age = float(synth.age_slider(40.0))
     with torch.no_grad():
-        out = model(phenotype_kwargs={"gender": torch.tensor([synth.FEMALE], dtype=model.dtype),
+        out = model(phenotype_kwargs={"gender": torch.tensor([synth.FEMALE if sex == "female" else synth.MALE],
+                                                                   dtype=model.dtype),
                                       "age": torch.tensor([age], dtype=model.dtype)})
     v = out["rest_vertices"][0].numpy()
     bones = out["rest_bone_heads"][0].numpy()

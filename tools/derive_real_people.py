@@ -8,7 +8,7 @@ women; ``male_measurements.csv``, 1217 men; MIT, (c) 2019 Yanhong Zeng) from
 ``jaxbody/measurements/real_people.npz``: per sex the statistics of
 :mod:`jaxbody.measurements.real_people` and, row for row, the Anny parameters
 fitted by :func:`jaxbody.data.calibration.calibrate` with the shipped Anny
-definition (run ``tools/derive_anny_definition.py`` first), what each
+definition of each sex (run ``tools/derive_anny_definition.py`` first), what each
 fitted body measures, and each body's smooth correction toward its person's
 values (:mod:`jaxbody.training.correction`) with what the corrected body
 measures. About 10 minutes on 2 cores.
@@ -53,9 +53,10 @@ def main():
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
     ap.add_argument("--out", default=str(ROOT / "jaxbody" / "measurements" / "real_people.npz"))
     args = ap.parse_args()
-    definition = load_definition("anny")
     arrays, header = {}, dict(attribution=rp.ATTRIBUTION, derived_by="tools/derive_real_people.py")
     for sex in ("female", "male"):
+        definition = load_definition("anny", sex=sex)  # each sex measured by the definition carried from its mean
+        header[f"{sex}_definition"] = definition.name
         table = read_table(Path(args.spring_dir) / f"{sex}_measurements.csv")
         st = rp.statistics_of(table)
         arrays.update({f"{sex}.n": np.array(st.n), f"{sex}.mean": st.mean, f"{sex}.std": st.std,

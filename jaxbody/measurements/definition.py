@@ -55,6 +55,9 @@ class MeasurementDefinition(eqx.Module):
         kinds: kind of each of the 19 measurements (see KINDS).
         density: kg/m^3 used for the weight.
         topology: short name of the topology ("anny", "spring", ...).
+        name: which definition of the topology this is ("anny-female" and
+            "anny-male" for the shipped ones, carried from the release's mean
+            mesh of that sex; empty when unnamed).
     """
 
     point_vertices: Int[Array, "P 3"]
@@ -67,6 +70,7 @@ class MeasurementDefinition(eqx.Module):
     kinds: tuple[str, ...] = eqx.field(static=True)
     density: float = eqx.field(static=True, default=1026.0)
     topology: str = eqx.field(static=True, default="custom")
+    name: str = eqx.field(static=True, default="")
 
     def __check_init__(self):
         if len(self.kinds) != N_MEASUREMENTS or any(k not in KINDS for k in self.kinds):
@@ -99,7 +103,7 @@ class MeasurementDefinition(eqx.Module):
 def definition_header(definition: MeasurementDefinition) -> dict:
     """The definition's non-array fields, JSON-serializable."""
     return dict(n_vertices=definition.n_vertices, kinds=list(definition.kinds), density=definition.density,
-                topology=definition.topology)
+                topology=definition.topology, name=definition.name)
 
 
 def definition_from_arrays(header: Mapping, arrays: Mapping) -> MeasurementDefinition:
@@ -119,6 +123,7 @@ def definition_from_arrays(header: Mapping, arrays: Mapping) -> MeasurementDefin
         kinds=tuple(header["kinds"]),
         density=float(header["density"]),
         topology=str(header["topology"]),
+        name=str(header.get("name", "")),  # absent in files written before definitions were named
     )
 
 

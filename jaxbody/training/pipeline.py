@@ -197,7 +197,7 @@ def anny_correction_fields(sex: str) -> np.ndarray:
     benchmark that rebuilds the population per split would otherwise rebuild them every time)."""
     from jaxbody.training.correction import correction_fields
 
-    fields = correction_fields(sex, load_definition("anny"))
+    fields = correction_fields(sex, load_definition("anny", sex=sex))
     fields.setflags(write=False)
     return fields
 
@@ -243,7 +243,7 @@ def config_dataset(cfg: dict, sex: str, *, n_override: int | None = None, progre
         else:
             ds = real_population(sex, n_override or cfg["data"].get("n"), int(cfg["data"].get(f"seed_{sex}", 0)),
                                  progress=progress)
-        definition = load_definition("anny")
+        definition = load_definition("anny", sex=sex)
         model = anny_model()
         parts = anny_vertex_parts(list(model.bone_labels), model.vertex_bone_indices.numpy(),
                                   model.vertex_bone_weights.numpy())
