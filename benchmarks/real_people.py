@@ -469,10 +469,9 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
     out += ["", "What is left is the linear maps' own error (a per-facet affine map of 19 features, with the ridge "
             "chosen above on validation people) and, for imputed inputs, the Imputer's floor ((b)). The men's "
             "largest corrections are the paths through the crotch and down the lower back (the rise, neck to "
-            "gluteal hip). The definitions were carried by a registration to the release's mean female mesh, so "
-            "on Anny's men those control points sit where a woman's would; part of those biases may be the "
-            "definition's rather than the bodies' (a registration to the release's male mean, "
-            "`../shared/spring/male_mean.obj`, is issue 27's first item and not done yet)."]
+            "gluteal hip). Each sex's definition is carried from the release's mean mesh of that sex "
+            "(`docs/definition_transfer.md`), so a man's control points sit where the release puts them on its "
+            "mean man, not where a woman's would."]
     path.write_text("\n".join(out) + "\n")
     print("\n".join(out))
 

@@ -123,8 +123,8 @@ STEPS = (
          MODEL + (CALIBRATION, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
     Step("app", "python benchmarks/app_screenshot.py", ("docs/app.png",), MODEL),
     Step("definition_transfer", "python tools/derive_anny_definition.py",
-         ("docs/definition_transfer.md",) + DEFINITIONS + ("tests/data/spring_mean_on_anny.npz",
-                                                           "tests/data/spring_male_mean_on_anny.npz"),
+         ("docs/definition_transfer.md",) + DEFINITIONS + ("tests/data/definition_registration_female.npz",
+                                                           "tests/data/definition_registration_male.npz"),
          MEAN + (SPRING + "male_mean.obj",), manual=True),
 )
 BY_NAME = {s.name: s for s in STEPS}

@@ -134,7 +134,7 @@ def test_shipped_definition_on_its_registered_body_reads_the_release_values(sex)
     mean mesh) measured by that sex's shipped definition reads the release's values on the mean mesh: within 3 mm
     on average over the 14 carried paths (the goal of docs/definition_transfer.md), each within 7 mm; circular
     (the points were projected onto this body), so it bounds the projection and the registration's residual."""
-    data = np.load(DATA / ("spring_mean_on_anny.npz" if sex == "female" else "spring_male_mean_on_anny.npz"))
+    data = np.load(DATA / f"definition_registration_{sex}.npz")
     values = np.asarray(measure(load_definition("anny", sex=sex), data["vertices"]))
     carried = [i for i, k in enumerate(MEASUREMENT_NAMES)
                if k not in ("weight", "height", "wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")]

@@ -39,8 +39,10 @@ another of the model's bodies) gives a second definition; both are measured on
 the registered bodies and on Anny bodies of both sexes, to show how stable the
 transfer is. Writes ``jaxbody/measurements/anny.npz`` (female, named
 ``anny-female``) and ``anny_male.npz`` (``anny-male``),
-``tests/data/spring_mean_on_anny.npz`` and ``spring_male_mean_on_anny.npz``
-(the registered bodies, for the tests) and ``docs/definition_transfer.md``.
+``tests/data/definition_registration_female.npz`` and ``..._male.npz`` (the
+registered bodies, for the tests; ``spring_mean_on_anny.npz`` is an earlier
+registration, kept as the anchor of the shipped SPRING correspondence,
+``tools/derive_spring_correspondence.py``) and ``docs/definition_transfer.md``.
 About 5 minutes.
 """
 
@@ -110,7 +112,8 @@ def native_paths(names, sex):
 
 
 MEAN_OBJ = {"female": "female_mean.obj", "male": "male_mean.obj"}
-OUT = {"female": ("anny.npz", "spring_mean_on_anny.npz"), "male": ("anny_male.npz", "spring_male_mean_on_anny.npz")}
+OUT = {"female": ("anny.npz", "definition_registration_female.npz"),
+       "male": ("anny_male.npz", "definition_registration_male.npz")}
 RUNS = (("A", dict(seed=0, angle=0.8, shift=np.array([0.4, -0.3, 0.1]), method="rfe")),
         ("B", dict(seed=5, angle=-2.2, shift=np.array([-0.2, 0.5, 0.0]), method="local_all")))
 OWN_SEED = {"female": 901, "male": 902}  # Anny bodies apart from training's seeds
