@@ -16,7 +16,7 @@ def setting():
     from jaxbody.data.synth import anny_faces, mean_body, synthesize
     from jaxbody.measurements import load_definition
 
-    definition = load_definition("anny")
+    definition = load_definition("anny", sex="male")
     bodies = synthesize("male", 3, seed=7, progress=False).vertices
     return definition, bodies, correction_fields("male", definition), np.asarray(anny_faces()), mean_body("male")
 
@@ -85,8 +85,8 @@ def test_the_shipped_corrections_rebuild_the_bodies_they_were_solved_on():
     for sex in ("female", "male"):
         amplitudes, corrected = real_corrections(sex)
         rows = np.argsort(-np.abs(amplitudes).max(axis=1))[:2]  # the most corrected bodies
-        got = np.asarray(measure_batch(load_definition("anny"), real_population(sex, rows=rows,
-                                                                                progress=False).vertices))
+        got = np.asarray(measure_batch(load_definition("anny", sex=sex), real_population(sex, rows=rows,
+                                                                                         progress=False).vertices))
         np.testing.assert_allclose(got / UNITS, corrected[rows] / UNITS, atol=0.05)
 
 

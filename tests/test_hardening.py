@@ -371,3 +371,24 @@ def test_a_failed_write_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="cannot write .*No space left"):
         atomic.atomic_write_bytes(tmp_path / "x.bin", b"data")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_measure_uses_the_definition_of_the_sex_it_is_told(body_files, capsys):
+    """`jaxbody measure --sex` picks that sex's shipped definition (each carried from the release's mean of the
+    sex): the values are that definition's, and the two sexes' differ on the same body."""
+    from jaxbody.data.mesh_io import read_mesh
+    from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure
+
+    d, _ = body_files
+    v, _ = read_mesh(d / "ok.obj")
+    got = {}
+    for sex in ("female", "male"):
+        rc, out, _ = cli(capsys, "measure", d / "ok.obj", "--sex", sex, "--json")
+        assert rc == 0
+        got[sex] = json.loads(out)
+        want = np.asarray(measure(load_definition("anny", sex=sex), np.asarray(v, np.float32)))
+        for k, w in zip(MEASUREMENT_NAMES, want):
+            assert got[sex][k] == pytest.approx(float(w), abs=0.15), (sex, k)
+    rc, out, _ = cli(capsys, "measure", d / "ok.obj", "--json")
+    assert json.loads(out) == got["female"]  # the default, as the help says
+    assert abs(got["female"]["natural_waist_rise"] - got["male"]["natural_waist_rise"]) > 5.0

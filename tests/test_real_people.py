@@ -132,9 +132,10 @@ def test_snapshot_the_calibrated_population_stays_near_the_real_statistics():
         ratio = fitted.std(0) / st.std
         corr = np.abs(np.corrcoef(fitted, rowvar=False) - st.corr)[np.triu_indices(19, 1)].mean()
         assert np.abs(z).mean() < 0.4 and ratio.min() > 0.45 and ratio.max() < 1.15 and corr < 0.09
-    # Anny's weight slider alone tops out near 71 kg at average height: the heaviest women need more.
+    # Anny's weight slider alone tops out near 71 kg at average height: the heaviest women need more (14 % of
+    # them with the definitions carried per sex; over 20 % with the earlier, female-only one).
     pheno = real_parameters("female")[0]
-    assert (pheno[:, 3] > 1).mean() > 0.2
+    assert (pheno[:, 3] > 1).mean() > 0.1
 
 
 @pytest.mark.slow
@@ -190,7 +191,7 @@ def test_calibrated_bodies_measure_what_was_shipped():
 
     ds = real_population("male", rows=[0, 5, 17], progress=False, corrected=False)
     assert list(ds.ids) == ["real-male-00000", "real-male-00005", "real-male-00017"]
-    got = np.asarray(measure_batch(load_definition("anny"), ds.vertices))
+    got = np.asarray(measure_batch(load_definition("anny", sex="male"), ds.vertices))  # men by the men's
     np.testing.assert_allclose(got, real_parameters("male")[2][[0, 5, 17]], atol=0.5)
 
 
@@ -209,7 +210,10 @@ def test_calibration_moves_bodies_toward_their_people():
                     rounds=3)
     assert pop.history[-1] < 0.7 * pop.history[0]
     assert pop.fitted.shape == (8, 19) and (np.abs(pop.local) <= 1).all()
-    assert (pop.phenotype[4:, 3] > 1).all() and (pop.crease <= CREASE_LIMIT).all()
+    # The heaviest four are refitted past the slider's end (Anny extrapolated; three of four with the definitions
+    # carried per sex, one at 0.97), heavier than the ordinary four.
+    assert (pop.phenotype[4:, 3] > 1).sum() >= 3 and pop.phenotype[4:, 3].mean() > pop.phenotype[:4, 3].mean()
+    assert (pop.crease <= CREASE_LIMIT).all()
     with pytest.raises(ValueError, match="targets"):
         calibrate("female", targets[:, :3], lambda v: v)
 

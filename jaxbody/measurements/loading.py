@@ -35,8 +35,9 @@ def load_definition(name_or_path: str | Path = "anny", mesh: tuple | None = None
             weight needs the faces.
         sex: ``"female"`` or ``"male"``, for ``"anny"`` only: the release's
             control points were carried onto Anny from its mean mesh of each
-            sex, and the two differ by a few millimetres on the same body
-            (``docs/definition_transfer.md``); measure a body with its own sex's.
+            sex, and the two read the same body differently (by centimetres
+            on the paths through the crotch and around the chest,
+            ``docs/definition_transfer.md``): measure a body with its own sex's.
     """
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise TypeError(f"a definition is 'anny' or a file path (str or Path), got {type(name_or_path).__name__}")
