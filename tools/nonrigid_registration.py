@@ -43,19 +43,11 @@ def _laplacian(faces, n):
     return sp.identity(n) - sp.diags(inv) @ a
 
 
-def _normals(v, f):
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    vn = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(vn, f[:, k], fn)
-    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
-
-
 def tighten(vertices, faces, target_vertices, target_faces, *, samples=200_000, seed=0):
     """Anny's ``vertices`` (V, 3, metres) moved smoothly onto the target surface; returns (vertices, rms_mm).
 
-    Only vertices of ``faces`` (Anny's main surface) take data terms; the rest
-    (eyes, tongue) follow by the Laplacian. ``rms_mm`` is the RMS distance of
+    Only vertices of ``faces`` (Anny's main surface) take data terms and
+    edges; the rest (eyes, tongue) stay where they were. ``rms_mm`` is the RMS distance of
     20000 of the target's samples to the moved surface (millimetres).
     """
     import scipy.sparse as sp
@@ -63,6 +55,7 @@ def tighten(vertices, faces, target_vertices, target_faces, *, samples=200_000, 
     import trimesh
     from scipy.spatial import cKDTree
 
+    from jaxbody.data.mesh_graph import vertex_normals
     from jaxbody.data.surface import closest_surface_points
 
     v = np.asarray(vertices, np.float64).copy()
@@ -77,7 +70,7 @@ def tighten(vertices, faces, target_vertices, target_faces, *, samples=200_000, 
     lap = _laplacian(f, n)
     bending = (lap.T @ lap).tocsc()
     for lam, reach in zip(STIFFNESS, REACH):
-        vn = _normals(v, f)
+        vn = vertex_normals(v, f)
         # Anny vertex -> target surface (point to plane through the nearest sample).
         dist, k = tree.query(v)
         foot = v - ((v - pts[k]) * pn[k]).sum(1, keepdims=True) * pn[k]
