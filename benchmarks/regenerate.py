@@ -122,6 +122,9 @@ STEPS = (
     Step("reliability", "python benchmarks/bad_input_probe.py", ("docs/reliability.md",),
          MODEL + (CALIBRATION, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
     Step("app", "python benchmarks/app_screenshot.py", ("docs/app.png",), MODEL),
+    # The rig reads Anny alone (its skeleton, weights and bodies); its topology file stands for the Anny build.
+    Step("rig", "python tools/derive_rig.py", ("docs/rig.md", "jaxbody/data/rig.npz"),
+         ("jaxbody/data/anny_faces.npz",)),
     Step("definition_transfer", "python tools/derive_anny_definition.py",
          ("docs/definition_transfer.md",) + DEFINITIONS + ("tests/data/definition_registration_female.npz",
                                                            "tests/data/definition_registration_male.npz"),

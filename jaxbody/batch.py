@@ -101,9 +101,9 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
 
 
 def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str,
-            exact: bool = True, topology: str = "anny") -> list[dict]:
-    """A block of table rows reshaped (OBJ + JSON each) or imputed (JSON each). Errors are returned per row."""
-    from jaxbody.data.mesh_io import save_mesh
+            exact: bool = True, topology: str = "anny", pose: str = "a", mesh_format: str = "obj") -> list[dict]:
+    """A block of table rows reshaped (a mesh + JSON each) or imputed (JSON each). Errors are returned per row."""
+    from jaxbody.online.export import save_body
     from jaxbody.online.prepare import prepare
 
     model, out, results = _model(model_path, sex), Path(out_dir), []
@@ -111,9 +111,9 @@ def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, meth
         try:
             if kind == "reshape":
                 body = model.reshape(values, method=method, exact=exact)
-                save_mesh(out / f"{ident}.obj", *body.mesh(topology))
+                save_body(out / f"{ident}.{mesh_format}", body.vertices, body.faces, pose=pose, topology=topology)
                 record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
-                          "warnings": body.warnings}
+                          "warnings": body.warnings, "pose": pose, "measured_in_pose": "a"}
             else:
                 request = prepare(model, values)
                 record = {"id": ident, "given": values, "warnings": list(request.warnings),
@@ -183,25 +183,30 @@ def run_scans(spec: str, out_dir: str | Path, model_path: str | Path, *, sex: st
 
 def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | None, *, kind: str, sex: str,
               method: str = "local_all", exact: bool = True, topology: str = "anny", units: tuple[str, ...] = (),
-              address: str | None = None, workers: int | None = None, progress: bool = True) -> dict:
+              address: str | None = None, workers: int | None = None, progress: bool = True, pose: str = "a",
+              mesh_format: str = "obj") -> dict:
     """Reshape or impute every row of a table on Ray (blocks of ROWS_PER_TASK); returns the summary.
 
     The table is read (:func:`jaxbody.measurements.table.read_people_table`: units in the column names or
     ``units``, aliases, a ``sex`` column) and every row checked against its model before Ray starts. A row's sex
     is its ``sex`` cell, else ``sex``; ``model_path`` is the model of one sex (None: each sex's default model).
     exact: reshaped bodies measure the row's given values (the default, as ``jaxbody reshape``); False for the
-    paper's mode. topology: the meshes' (``anny`` or ``spring``: :meth:`jaxbody.online.reshape.Body.mesh`).
+    paper's mode. topology, pose, mesh_format: how each body is written (:func:`jaxbody.online.export.save_body`;
+    a ``glb`` on Anny's topology is rigged); the measurements are the training pose's whatever the pose.
     Besides one JSON (and OBJ) per row, writes PEOPLE_TABLE: every row's measurements, warnings, mesh file and
     error.
     """
+    from jaxbody.data.mesh_io import MESH_FORMATS
     from jaxbody.data.output_topology import TOPOLOGIES
+    from jaxbody.deformation.named_poses import POSES
     from jaxbody.model.file import load_model
     from jaxbody.model.file import model_path as default_path
 
     if kind not in ("reshape", "impute"):
         raise ValueError(f"kind must be 'reshape' or 'impute', got {kind!r}")
-    if topology not in TOPOLOGIES:
-        raise ValueError(f"unknown topology {topology!r}: use one of {', '.join(TOPOLOGIES)}")
+    if topology not in TOPOLOGIES or pose not in POSES or mesh_format not in MESH_FORMATS:
+        raise ValueError(f"topology {topology!r}, pose {pose!r}, mesh format {mesh_format!r}: use a topology of "
+                         f"{TOPOLOGIES}, a pose of {POSES} and a format of {MESH_FORMATS}")
     people, out = read_people_table(table, units=units), Path(out_dir)
     sexes = people.sexes or (sex,) * len(people.ids)
     paths = {}
@@ -224,19 +229,20 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
             for ident, s, row in zip(people.ids, sexes, people.rows)]
     out.mkdir(parents=True, exist_ok=True)
     todo = [r for i, r in enumerate(rows) if i not in bad and not (
-        (out / f"{r[0]}.json").exists() and (kind == "impute" or (out / f"{r[0]}.obj").exists()))]
+        (out / f"{r[0]}.json").exists() and (kind == "impute" or (out / f"{r[0]}.{mesh_format}").exists()))]
     jobs = []
     for s in sorted(set(sexes)):
         mine = [(ident, values) for ident, row_sex, values in todo if row_sex == s]
-        jobs += [(_people, (mine[i:i + ROWS_PER_TASK], str(out), paths[s], s, kind, method, bool(exact), topology))
+        jobs += [(_people, (mine[i:i + ROWS_PER_TASK], str(out), paths[s], s, kind, method, bool(exact), topology,
+                          pose, mesh_format))
                  for i in range(0, len(mine), ROWS_PER_TASK)]
     summary = _run(kind, jobs, len(rows), len(rows) - len(todo) - len(bad), out, address, workers, progress,
                    refused=[{"input": people.ids[i], "error": f"ValueError: {why}"} for i, why in bad.items()])
-    _write_people_table(out, rows, kind, summary)
+    _write_people_table(out, rows, kind, summary, mesh_format)
     return summary
 
 
-def _write_people_table(out: Path, rows: list, kind: str, summary: dict) -> None:
+def _write_people_table(out: Path, rows: list, kind: str, summary: dict, mesh_format: str = "obj") -> None:
     """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values, warnings, error."""
     import io
 
@@ -251,7 +257,7 @@ def _write_people_table(out: Path, rows: list, kind: str, summary: dict) -> None
         if ident not in failed and (out / f"{ident}.json").exists():
             record = json.loads((out / f"{ident}.json").read_text())
         values = record.get(key) or {}
-        mesh = f"{ident}.obj" if kind == "reshape" and record else ""
+        mesh = f"{ident}.{mesh_format}" if kind == "reshape" and record else ""
         w.writerow([ident, s, mesh, *(f"{values[k]:.2f}" if k in values else "" for k in MEASUREMENT_NAMES),
                     "; ".join(record.get("warnings") or ()), failed.get(ident, "")])
     atomic_write_bytes(out / PEOPLE_TABLE, buf.getvalue().encode())
@@ -308,4 +314,4 @@ def table_command(args) -> int | None:
         args.table, args.out_dir, args.model, kind=args.command, sex=args.sex,
         method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True),
         topology=getattr(args, "topology", "anny"), units=tuple(args.units or ()), address=args.address,
-        workers=args.workers))
+        workers=args.workers, pose=getattr(args, "pose", "a"), mesh_format=getattr(args, "mesh_format", "obj")))

@@ -18,6 +18,7 @@ from jaxbody.app.command import register as register_app
 from jaxbody.batch import add_batch_options, table_command
 from jaxbody.cli_help import CommandParser, HelpFormatter, measurement_list, version_line
 from jaxbody.data.atomic import check_output_path as _check_output
+from jaxbody.deformation.pose_names import POSES, TRAINING_POSE
 from jaxbody.errors import ConvergenceError, FileFormatError, ScanError
 from jaxbody.model.methods import DEFAULT_METHOD, METHODS
 
@@ -138,7 +139,6 @@ def _warn(warnings) -> None:
 
 
 def _cmd_reshape(args) -> int:
-    from jaxbody.data.mesh_io import save_mesh
     from jaxbody.measurements.units import parse_assignments
     from jaxbody.model.file import load_model
 
@@ -150,9 +150,10 @@ def _cmd_reshape(args) -> int:
     body = model.reshape(known, method=args.method, exact=args.exact)
     _warn(body.warnings)
     if args.output:
-        save_mesh(args.output, *body.mesh(args.topology))
+        body.save(args.output, pose=args.pose, topology=args.topology)
     if args.json:
-        print(json.dumps({"given": known, "used": body.used, "measured": body.measured, "topology": args.topology}))
+        print(json.dumps({"given": known, "used": body.used, "measured": body.measured, "topology": args.topology,
+                          "pose": args.pose, "measured_in_pose": TRAINING_POSE}))
     elif args.output:
         print(f"wrote {args.output}")
     return 0
@@ -195,7 +196,13 @@ def _register_online(sub):
                                 "the paper's mode, the method's body as its maps give it")
             c.add_argument("-o", "--output", default=None,
                            help="write the body: .obj, .ply, .stl, .off (metres, Z up) or .glb (Y up as glTF "
-                                "viewers expect, with normals and a material); the format from the suffix")
+                                "viewers expect, normals, a material, rigged with Anny's skeleton); the format "
+                                "from the suffix")
+            c.add_argument("--pose", choices=list(POSES), default=TRAINING_POSE,
+                           help="the written body's pose: a (the training A-pose, the default), t, relaxed (arms "
+                                "down) or sitting; the measurements are always the standing A-pose's")
+            c.add_argument("--mesh-format", choices=[x[1:] for x in MESH_SUFFIXES], default="obj",
+                           help="--table: the meshes' format (default obj; glb is rigged)")
             c.add_argument("--topology", choices=["anny", "spring"], default="anny",
                            help="the written meshes' topology: anny (13718 vertices) or spring (the SPRING "
                                 "release's 12500, for its tools); the measurements are the Anny body's")

@@ -1,5 +1,6 @@
 """Browser tests of the viser app: real headless Chromium (Debian's), driven by Playwright."""
 
+import json
 import os
 import shutil
 import socket
@@ -147,6 +148,28 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
         spring_verts, spring_faces = read_obj(tmp_path / "spring.obj")
         assert spring_verts.shape == (12500, 3) and spring_faces.shape == (25000, 3)
         assert np.ptp(spring_verts[:, 2]) == pytest.approx(np.ptp(verts[:, 2]), abs=0.01)
+
+        # The pose selector: the T-pose shown and downloaded as a rigged GLB; the measurements stay the A-pose's.
+        page.get_by_label("Pose").click()
+        page.get_by_role("option", name="t", exact=True).click()
+        deadline = time.time() + 30
+        while session.pose != "t" and time.time() < deadline:
+            time.sleep(0.1)
+        assert session.pose == "t"
+        with page.expect_download(timeout=60_000) as download:
+            page.get_by_role("button", name="Download GLB").click()
+        assert download.value.suggested_filename.endswith("_t.glb")
+        download.value.save_as(tmp_path / "t.glb")
+        from jaxbody.data.mesh_io import load_mesh
+
+        data = (tmp_path / "t.glb").read_bytes()
+        doc = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])
+        assert len(doc["skins"][0]["joints"]) == 104 and any("rotation" in n for n in doc["nodes"])
+        # The bound mesh is the training pose: the OBJ's body (re-rendered since, exact mode's unlocked values
+        # follow the body by up to 2 mm over the renders between), standing 1.72 m tall, not the T-pose's.
+        rest, _ = load_mesh(tmp_path / "t.glb")
+        assert rest.shape == verts.shape and np.abs(rest - verts).max() < 0.005
+        assert np.ptp(rest[:, 2]) == pytest.approx(1.72, abs=0.001) and np.ptp(rest[:, 0]) < np.ptp(verts[:, 0]) + 0.01
 
         # A second tab has its own state: its body is the mean one, the first tab's stays predicted.
         page2 = browser.new_page(viewport={"width": 1280, "height": 800})

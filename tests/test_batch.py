@@ -129,3 +129,28 @@ def test_a_table_in_another_unit_is_refused_before_ray_starts_naming_its_rows_an
     from jaxbody.batch import table_rows
 
     assert table_rows(table, units=("cm",))[0] == ("p0", {"height": 1600.0, "weight": 60.0, "chest": 900.0})
+
+
+def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_model_path, capsys):
+    from jaxbody.data.rig import load_rig
+    from jaxbody.deformation.named_poses import posed
+    from jaxbody.online.export import body_bytes
+
+    table = tmp_path / "people.csv"
+    table.write_text("id,height,weight\nann,1600,55\n")
+    out = tmp_path / "bodies"
+    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "1",
+            "--mesh-format", "glb", "--pose", "t"]
+    assert main(argv) == 0
+    with open(out / "people.csv", newline="") as fh:
+        assert next(csv.DictReader(fh))["mesh"] == "ann.glb"
+    record = json.loads((out / "ann.json").read_text())
+    assert record["pose"] == "t" and record["measured_in_pose"] == "a"
+    body = mini_model.reshape({"height": 1600.0, "weight": 55.0})
+    assert (out / "ann.glb").read_bytes() == body_bytes(body.vertices, body.faces, "glb", pose="t")
+    assert np.ptp(np.asarray(posed(load_rig(), body.vertices, "t"))[:, 0]) > np.ptp(body.vertices[:, 0]) + 0.1
+    with pytest.raises(ValueError, match="pose 'T'"):
+        from jaxbody.batch import run_table
+
+        run_table(table, tmp_path / "x", mini_model_path, kind="reshape", sex="female", pose="T")
+    capsys.readouterr()

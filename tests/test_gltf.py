@@ -8,15 +8,17 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxbody.data.mesh_io import SKIN, load_mesh, mesh_bytes, read_points, save_mesh
+from jaxbody.data.gltf import SKIN
+from jaxbody.data.mesh_io import load_mesh, mesh_bytes, read_points, save_mesh
 
 
 def _body():
-    """A box 0.4 m wide, 0.2 m deep and 1.7 m tall, feet at z = 0, with toes: a bump toward +y (the body's front)."""
+    """A box 0.4 m wide, 0.2 m deep and 1.7 m tall, feet at z = 0, with toes: a bump toward -y (the body's front,
+    as on every jaxbody body: Anny faces -y)."""
     box = trimesh.creation.box(extents=(0.4, 0.2, 1.7))
     box.apply_translation((0, 0, 0.85))
     toe = trimesh.creation.box(extents=(0.1, 0.1, 0.05))
-    toe.apply_translation((0, 0.15, 0.025))
+    toe.apply_translation((0, -0.15, 0.025))
     both = trimesh.util.concatenate([box, toe])
     return np.asarray(both.vertices), np.asarray(both.faces)
 
@@ -49,8 +51,27 @@ def test_a_glb_is_read_back_z_up_in_its_vertex_order(tmp_path):
     np.testing.assert_allclose(read_points(tmp_path / "b.glb"), v, atol=1e-6)
     # Normals point out of the body in the file's frame too (trimesh's, from the faces, turned to Y-up).
     loaded = trimesh.load(tmp_path / "b.glb", force="mesh", process=False)
-    np.testing.assert_allclose(np.asarray(loaded.vertices), v @ np.array([[-1, 0, 0], [0, 0, 1], [0, 1, 0]]).T,
+    # glTF's frame: +Y up, the front toward +Z, the body's left (+x in jaxbody) toward +X.
+    np.testing.assert_allclose(np.asarray(loaded.vertices), v @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]]).T,
                                atol=1e-6)
+    doc = _gltf((tmp_path / "b.glb").read_bytes())
+    normals = _accessor(doc, (tmp_path / "b.glb").read_bytes(), doc["meshes"][0]["primitives"][0]["attributes"]
+                        ["NORMAL"])
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-6)
+    # Outward: on the side of trimesh's own vertex normals of the mesh in glTF's frame (another weighting).
+    theirs = trimesh.Trimesh(np.asarray(loaded.vertices), f, process=False).vertex_normals
+    assert (np.sum(normals * theirs, axis=1) > 0.5).all()
+
+
+def _accessor(doc: dict, data: bytes, i: int) -> np.ndarray:
+    """The values of accessor i of a GLB (float32 or unsigned int components, tightly packed)."""
+    acc = doc["accessors"][i]
+    view = doc["bufferViews"][acc["bufferView"]]
+    n = struct.unpack("<I", data[12:16])[0]
+    start = 20 + n + 8 + view.get("byteOffset", 0)
+    dtype = {5126: "<f4", 5125: "<u4", 5123: "<u2"}[acc["componentType"]]
+    width = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc["type"]]
+    return np.frombuffer(data[start:start + view["byteLength"]], dtype).reshape(acc["count"], width)
 
 
 def test_other_formats_keep_z_up(tmp_path):

@@ -288,8 +288,8 @@ def test_a_file_of_float32_coordinates_far_out_is_refused_and_near_is_read(tmp_p
         with pytest.raises(ValueError, match=r"single precision \(float32\), which 1e\+05 m from the origin are "
                                              r"7\.8 mm apart"):
             read(far)
-    # A glTF is Y-up (read back Z-up: (X, Y, Z) -> (-X, Z, Y)); the others keep their frame.
-    home = np.array([-100.0, 100.0, 100.0]) if suffix == "glb" else 100.0
+    # A glTF is Y-up, front +Z (read back Z-up, front -y: (X, Y, Z) -> (X, -Z, Y)); the others keep their frame.
+    home = np.array([100.0, -100.0, 100.0]) if suffix == "glb" else 100.0
     assert np.abs(np.asarray(read_points(near)) - home).max() < 1.5
 
 

@@ -5,7 +5,8 @@
 an input form for any subset of measurements (``height=170cm weight=65kg``)
 and Predict (the Imputer fills the rest, with its uncertainty), the 19
 sliders (cm, kg; mean +- 3 std) each with a lock, sex and method switches,
-requested and measured values side by side, Reset, OBJ / GLB downloads.
+requested and measured values side by side, a pose (the body shown and
+downloaded; the measurements stay the A-pose's), Reset, OBJ / rigged GLB downloads.
 
 Sliders move as a person expects: typed, moved or locked values stay, and the
 unlocked ones are re-imputed from them on every move, so "weight up" makes
@@ -22,33 +23,25 @@ import dataclasses
 import threading
 import time
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from jaxbody.app.address import check_address
+from jaxbody.app.body import render_values
 from jaxbody.app.origin import guard_origin
 from jaxbody.app.page import MAX_INPUT_CHARS, escape, slider_units, values_table, warning_text
-from jaxbody.data.mesh_io import mesh_bytes
-from jaxbody.data.output_topology import on_topology
-from jaxbody.measurements.measure import measure
+from jaxbody.data.rig import load_rig
+from jaxbody.deformation.named_poses import POSES, posed
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
 from jaxbody.measurements.plausibility import check_request
 from jaxbody.measurements.units import parse_assignments
 from jaxbody.model.body_model import BodyModel
 from jaxbody.model.maps import DEFAULT_METHOD, METHOD_LABELS
-from jaxbody.online.exact import TOLERANCE, exact_vertices
-from jaxbody.online.maps import features_of, reshape_vertices
+from jaxbody.online.exact import TOLERANCE
+from jaxbody.online.export import body_bytes
 from jaxbody.online.prepare import prepare
 
 __all__ = ["BodyApp"]
 
-
-@eqx.filter_jit
-def _render(model, values, method):
-    """Vertices and their 19 measurements, one compiled call (the slider path)."""
-    v = reshape_vertices(model, features_of(model, values), method)
-    return v, measure(model.definition, v)
 
 METHOD_BY_LABEL = {label: m for m, label in METHOD_LABELS.items()}
 
@@ -63,6 +56,7 @@ class _Session:
     locked: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(19, bool))  # typed, moved or locked
     exact: bool = True  # the body measures exactly the locked values
     hold: bool = False  # the paper's mode: every value stays as it is, none re-imputed
+    pose: str = "a"  # the shown and downloaded body's pose
     spread: np.ndarray | None = None
     warning: str = ""
     updating: bool = False
@@ -109,14 +103,7 @@ class BodyApp:
         self.server.stop()
 
     # --- rendering ------------------------------------------------------------
-    @staticmethod
-    def _render_values(model, method, values, meet=None):
-        """(vertices, measured, worst miss of the met values in units of 1 mm / 0.1 kg or None)."""
-        if meet is not None and meet.any():
-            r = exact_vertices(model, np.asarray(values, np.float32), method, meet=meet, throw=False)
-            return np.asarray(r.vertices), np.asarray(r.measured), float(r.residual)
-        v, m = _render(model, jnp.asarray(values, jnp.float32), method)
-        return np.asarray(v), np.asarray(m), None
+    _render_values = staticmethod(render_values)
 
     def _reimpute(self, s: _Session) -> None:
         """The unlocked values again from the locked ones (unless the paper's mode holds them all)."""
@@ -168,6 +155,8 @@ class BodyApp:
                                         hint="the body measures exactly the locked values")
             hold_cb = gui.add_checkbox("Hold all values", initial_value=False,
                                        hint="the paper's mode: a slider changes its value only, none re-imputed")
+            pose_dd = gui.add_dropdown("Pose", POSES, initial_value="a", hint="the body shown and downloaded: a "
+                                       "(training), t, relaxed, sitting; measurements stay the A-pose's")
             reset = gui.add_button("Reset")
             obj_btn = gui.add_button("Download OBJ")
             glb_btn = gui.add_button("Download GLB")
@@ -192,7 +181,7 @@ class BodyApp:
             if miss is not None and not s.hold:
                 # Unlocked values are the exact body's own (the nearest body with the locked ones).
                 s.values = np.where(s.locked, s.values, measured)
-            mesh.vertices = verts.astype(np.float32)
+            mesh.vertices = np.asarray(posed(load_rig(), verts, s.pose), np.float32)
             table.content = values_table(s.values, s.locked, s.spread, measured)
             text = self._plausibility(s)
             if miss is not None and miss > TOLERANCE:
@@ -290,6 +279,12 @@ class BodyApp:
                 s.method = METHOD_BY_LABEL[method_dd.value]
                 rerender()
 
+        @pose_dd.on_update
+        def _(event) -> None:
+            with self.lock:
+                s.pose = pose_dd.value
+                rerender()
+
         @reset.on_click
         def _(event) -> None:
             with self.lock:
@@ -303,8 +298,8 @@ class BodyApp:
             m = self.models[s.sex]
             meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
             verts, _, _ = self._render_values(m, s.method, s.values, meet)
-            name = f"jaxbody_{s.sex}_{s.method}{'_spring' if topology == 'spring' else ''}.{suffix}"
-            client.send_file_download(name, mesh_bytes(*on_topology(verts, m.faces, topology), suffix),
+            name = f"jaxbody_{s.sex}_{s.method}_{s.pose}{'_spring' if topology == 'spring' else ''}.{suffix}"
+            client.send_file_download(name, body_bytes(verts, m.faces, suffix, pose=s.pose, topology=topology),
                                       save_immediately=True)
 
         obj_btn.on_click(lambda event: download("obj"))

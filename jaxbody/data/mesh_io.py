@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxbody.data.atomic import atomic_write_bytes
+from jaxbody.data.gltf import Y_UP
 
 __all__ = ["load_mesh", "read_obj", "read_points", "read_scan", "save_mesh", "mesh_bytes", "MESH_FORMATS",
            "MAX_FILE_BYTES", "MAX_SCAN_POINTS", "read_mesh", "write_mesh"]
@@ -27,16 +28,13 @@ MAX_SCAN_POINTS = 10_000_000  # points in a scan: 240 MB as float64
 # is lost in the file; relative, so a body written in millimetres (coordinates in the thousands) still reads.
 PRECISION = 5e-5
 _SINGLE = ("stl", "glb")  # formats that store float32 coordinates whatever the body (a PLY says so in its header)
-# glTF is Y-up with the asset's front toward +Z by its specification (viewers, Blender's importer, three.js and
-# Unity stand a body up by it); every other format here keeps jaxbody's Z-up, front toward +Y. A rotation:
-# (x, y, z) -> (-x, z, y) on writing a GLB, the inverse (the same matrix, its transpose) on reading one.
-_Y_UP = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
-SKIN = (0.87, 0.72, 0.62, 1.0)  # a GLB's plain material: linear RGBA, a light skin tone, not metallic
+# glTF is Y-up with the asset's front toward +Z by its specification; every other format here keeps jaxbody's
+# Z-up, the body facing -Y. A GLB is written and read through jaxbody.data.gltf.Y_UP.
 
 
 def _z_up(path: Path, vertices: np.ndarray) -> np.ndarray:
     """A file's coordinates in jaxbody's frame: a glTF's Y-up turned to Z-up, any other format's as written."""
-    return vertices @ _Y_UP if path.suffix.lower() in (".glb", ".gltf") else vertices
+    return vertices @ Y_UP if path.suffix.lower() in (".glb", ".gltf") else vertices
 
 
 def _stores_single(path: Path) -> bool:
@@ -251,13 +249,9 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
                              "origin: write a .obj or .ply (double precision) instead, or move the body near the "
                              "origin")
     if file_type == "glb":  # as viewers expect a glTF: Y-up, vertex normals, a plain material
-        from trimesh.visual import TextureVisuals
-        from trimesh.visual.material import PBRMaterial
+        from jaxbody.data.gltf import glb_bytes
 
-        mesh = trimesh.Trimesh(vertices @ _Y_UP.T, np.asarray(faces), process=False)
-        mesh.visual = TextureVisuals(material=PBRMaterial(name="skin", baseColorFactor=SKIN, metallicFactor=0.0,
-                                                          roughnessFactor=0.8, doubleSided=False))
-        return mesh.export(file_type="glb", include_normals=True)
+        return glb_bytes(vertices, faces)
     mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()

@@ -4,7 +4,9 @@ Per-facet deformation gradients (Sumner and Popovic 2004, :mod:`.gradients`)
 say how each triangle of a body differs from the template's; the vertex solve
 (:mod:`.vertex_solve`, a conjugate-gradient solve in ``jax.scipy``) turns
 deformation gradients back into vertices; :mod:`.articulation` turns an arm
-about its shoulder, the one pose freedom the inverse fit needs.
+about its shoulder, the one pose freedom the inverse fit needs; :mod:`.skinning`
+and :mod:`.named_poses` pose a finished body with Anny's skeleton
+(:mod:`jaxbody.data.rig`) for writing it.
 """
 
 from jaxbody.lazy import exports
@@ -17,4 +19,9 @@ __getattr__, __dir__, __all__ = exports(__name__, {
     "make_solver": ".vertex_solve",
     "solve_displacements": ".vertex_solve",
     "vertices_from_deformations": ".vertex_solve",
+    "skin": ".skinning",
+    "world_pose": ".skinning",
+    "posed": ".named_poses",
+    "pose_rotations": ".named_poses",
+    "POSES": ".pose_names",
 })

@@ -98,6 +98,14 @@ class Body:
 
         return on_topology(self.vertices, self.faces, topology)
 
+    def save(self, path, *, pose: str = "a", topology: str = "anny"):
+        """Write one body (format from the suffix: .obj, .ply, .stl, .off, or .glb, rigged with Anny's skeleton
+        placed for this body) in ``pose`` (a, t, relaxed, sitting: :mod:`jaxbody.deformation.named_poses`) on
+        ``topology``; ``measured`` stays the standing training pose's. Returns the path."""
+        from jaxbody.online.export import save_body
+
+        return save_body(path, self.vertices, self.faces, pose=pose, topology=topology)
+
     def __repr__(self):
         shape = "(%d, V, 3)" % self._n if self._n is not None else "(V, 3)"
         return f"Body(vertices {shape}, faces {np.shape(self.faces)}, {len(self.used)} measurements)"
