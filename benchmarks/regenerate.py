@@ -125,6 +125,9 @@ STEPS = (
     # The rig reads Anny alone (its skeleton, weights and bodies); its topology file stands for the Anny build.
     Step("rig", "python tools/derive_rig.py", ("docs/rig.md", "jaxbody/data/rig.npz"),
          ("jaxbody/data/anny_faces.npz",)),
+    Step("measurement_sheet", "python benchmarks/measurement_sheet.py",
+         ("docs/measurement_sheet.md", "docs/figures/sheet_female.png", "docs/figures/sheet_male.png"),
+         MODEL + ("jaxbody/data/rig.npz", "jaxbody/data/anny_faces.npz")),
     Step("definition_transfer", "python tools/derive_anny_definition.py",
          ("docs/definition_transfer.md",) + DEFINITIONS + ("tests/data/definition_registration_female.npz",
                                                            "tests/data/definition_registration_male.npz"),

@@ -112,8 +112,8 @@ def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, meth
             if kind == "reshape":
                 body = model.reshape(values, method=method, exact=exact)
                 save_body(out / f"{ident}.{mesh_format}", body.vertices, body.faces, pose=pose, topology=topology)
-                record = {"id": ident, "given": values, "used": body.used, "measured": body.measured,
-                          "warnings": body.warnings, "pose": pose, "measured_in_pose": "a"}
+                record = {"id": ident, "given": values, "used": body.used, "measured": body.measured, "pose": pose,
+                          "extended": body.extended, "warnings": body.warnings, "measured_in_pose": "a"}
             else:
                 request = prepare(model, values)
                 record = {"id": ident, "given": values, "warnings": list(request.warnings),
@@ -243,22 +243,25 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
 
 
 def _write_people_table(out: Path, rows: list, kind: str, summary: dict, mesh_format: str = "obj") -> None:
-    """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values, warnings, error."""
+    """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values (and a body's extended sheet),
+    warnings, error."""
     import io
+
+    from jaxbody.measurements.sheet import EXTENDED_NAMES
 
     failed = {f["input"]: f["error"] for f in summary["failed"]}
     key = "measured" if kind == "reshape" else "imputed"
+    names = MEASUREMENT_NAMES + (EXTENDED_NAMES if kind == "reshape" else ())
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["id", "sex", "mesh", *(f"{k}_{'kg' if k == 'weight' else 'mm'}" for k in MEASUREMENT_NAMES),
-                "warnings", "error"])
+    w.writerow(["id", "sex", "mesh", *(f"{k}_{'kg' if k == 'weight' else 'mm'}" for k in names), "warnings", "error"])
     for ident, s, _ in rows:
         record = {}
         if ident not in failed and (out / f"{ident}.json").exists():
             record = json.loads((out / f"{ident}.json").read_text())
-        values = record.get(key) or {}
+        values = {**(record.get(key) or {}), **(record.get("extended") or {})}
         mesh = f"{ident}.{mesh_format}" if kind == "reshape" and record else ""
-        w.writerow([ident, s, mesh, *(f"{values[k]:.2f}" if k in values else "" for k in MEASUREMENT_NAMES),
+        w.writerow([ident, s, mesh, *(f"{values[k]:.2f}" if k in values else "" for k in names),
                     "; ".join(record.get("warnings") or ()), failed.get(ident, "")])
     atomic_write_bytes(out / PEOPLE_TABLE, buf.getvalue().encode())
 

@@ -56,6 +56,15 @@ def _cmd_measure(args) -> int:
     check_body_mesh(vertices, faces, definition, source=args.mesh)
     vertices, _ = centred(vertices, source=args.mesh)  # scanner coordinates: moved in float64, measured in float32
     values = as_dict(measure(definition, vertices, tape=args.tape))
+    if args.extended:
+        import numpy as np
+
+        from jaxbody.measurements.sheet import EXTENDED_NAMES, measure_extended
+
+        if definition.topology != "anny":
+            raise ValueError(f"--extended measures a body on Anny's topology; {args.mesh} is of "
+                             f"{definition.topology!r}")
+        values.update(zip(EXTENDED_NAMES, np.asarray(measure_extended(vertices)).tolist()))
     values = {k: round(v, 3) for k, v in values.items()}
     if args.json:
         print(json.dumps(values))
@@ -84,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--sex", choices=["female", "male"], default="female",
                    help="whose 'anny' definition: each sex's is carried from the release's mean mesh of that sex")
     m.add_argument("--tape", action="store_true", help="circumferences as a tape measure (convex hull)")
+    m.add_argument("--extended", action="store_true",
+                   help="also the extended sheet: 21 more measurements named after ISO 8559-1 (bust, underbust, "
+                        "waist, hips, neck base, head, elbow, forearm, thigh, calf, ankle girths, heights, shoulder "
+                        "width, arm and back lengths), on a body of Anny's topology standing Z up in the A-pose")
     m.add_argument("--json", action="store_true", help="print one JSON object (mm, kg) instead of a table")
     m.set_defaults(func=_cmd_measure)
 
@@ -145,6 +158,11 @@ def _cmd_reshape(args) -> int:
     if (rc := table_command(args)) is not None:
         return rc
     known = parse_assignments(args.values)
+    if args.pose != TRAINING_POSE and not args.output:
+        raise ValueError(f"--pose {args.pose} poses the written body: give -o FILE (the measurements are the "
+                         "training pose's either way)")
+    if args.mesh_format != "obj":
+        raise ValueError("--mesh-format is the format of a --table's meshes; one body's format is -o FILE's suffix")
     _check_output(args.output, MESH_SUFFIXES, size_hint=MESH_BYTES)
     model = load_model(args.model, sex=args.sex)
     body = model.reshape(known, method=args.method, exact=args.exact)
@@ -196,8 +214,8 @@ def _register_online(sub):
                                 "the paper's mode, the method's body as its maps give it")
             c.add_argument("-o", "--output", default=None,
                            help="write the body: .obj, .ply, .stl, .off (metres, Z up) or .glb (Y up as glTF "
-                                "viewers expect, normals, a material, rigged with Anny's skeleton); the format "
-                                "from the suffix")
+                                "viewers expect, normals, a material, rigged with Anny's skeleton; not rigged "
+                                "with --topology spring); the format from the suffix")
             c.add_argument("--pose", choices=list(POSES), default=TRAINING_POSE,
                            help="the written body's pose: a (the training A-pose, the default), t, relaxed (arms "
                                 "down) or sitting; the measurements are always the standing A-pose's")
@@ -216,9 +234,10 @@ def _register_online(sub):
 def _cmd_fit_scan(args) -> int:
     import numpy as np
 
-    from jaxbody.data.mesh_io import read_scan, save_mesh
+    from jaxbody.data.mesh_io import read_scan
     from jaxbody.inverse.fit import fit_scan
     from jaxbody.model.file import load_model
+    from jaxbody.online.export import save_body
 
     if Path(args.scan).is_dir() or Path(args.scan).suffix.lower() == ".txt" or any(c in args.scan for c in "*?["):
         from jaxbody.batch import from_command_line, run_scans
@@ -232,7 +251,7 @@ def _cmd_fit_scan(args) -> int:
     fit = fit_scan(model, points * UNITS[args.scan_units], method=args.method, conform_surface=not args.no_conform,
                    clean=not args.keep_clutter, on_scan=args.on_scan, faces=faces)
     if args.output:
-        save_mesh(args.output, fit.vertices, fit.faces)
+        save_body(args.output, fit.vertices, fit.faces)  # a .glb rigged, as reshape's
     out = {name: {k: round(v, 2) for k, v in getattr(fit, name).items()}
            for name in ("measurements", "uncertainty", "model_measurements", "shown")}
     out.update({"residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),

@@ -187,7 +187,7 @@ def test_other_formats_hold_the_posed_vertices_and_a_batch_or_other_mesh_is_refu
     with pytest.raises(ValueError, match="unknown pose"):
         body.save(tmp_path / "x.glb", pose="T")
     assert not (tmp_path / "x.glb").exists()
-    with pytest.raises(ValueError, match="a body in a pose"):
+    with pytest.raises(ValueError, match="only a body on Anny's topology"):
         body_bytes(body.vertices[:100], body.faces[:10], "obj", pose="t")
 
 
@@ -253,3 +253,77 @@ def test_cli_writes_a_posed_rigged_body_and_says_the_measurements_are_the_a_pose
     bad = subprocess.run([sys.executable, "-m", "jaxbody.cli", "reshape", "--model", str(mini_model_path),
                           "height=170cm", "--pose", "tpose"], capture_output=True, text=True)
     assert bad.returncode == 2 and "invalid choice: 'tpose'" in bad.stderr
+
+
+def test_quaternions_are_scipys():
+    from scipy.spatial.transform import Rotation
+
+    from jaxbody.data.gltf import _quaternion
+
+    axes = np.random.default_rng(3).normal(size=(500, 3))
+    turns = Rotation.random(2000, random_state=4)
+    near_half = Rotation.from_rotvec((np.pi - 1e-7) * axes / np.linalg.norm(axes, axis=1, keepdims=True))
+    for r in (turns, near_half, Rotation.from_rotvec(np.pi * np.eye(3)), Rotation.identity(3)):
+        ours, theirs = _quaternion(r.as_matrix()), r.as_quat()  # both (x, y, z, w)
+        np.testing.assert_allclose(np.abs(np.sum(ours * theirs, axis=1)), 1.0, atol=1e-9)  # q and -q are one turn
+
+
+def test_bad_bodies_are_refused_before_a_file_appears(tmp_path, rig, body):
+    bad = body.vertices.copy()
+    bad[5] = np.nan
+    for suffix in ("obj", "glb"):
+        with pytest.raises(ValueError, match="not finite"):
+            body_bytes(bad, body.faces, suffix)
+    with pytest.raises(ValueError, match="not finite"):
+        from jaxbody.online.export import save_body
+
+        save_body(tmp_path / "nan.glb", bad, body.faces)
+    assert not (tmp_path / "nan.glb").exists()
+    with pytest.raises(ValueError, match=r"jax.vmap this function for a batch"):
+        posed(rig, np.stack([body.vertices] * 2), "sitting")
+    far = body.vertices.astype(np.float64) + 1e5
+    with pytest.raises(ValueError, match="float32 coordinates"):
+        body_bytes(far, body.faces, "glb")  # a GLB stores float32: refused, as an unrigged one is
+    from jaxbody.data.mesh_io import read_obj
+
+    (tmp_path / "far.obj").write_bytes(body_bytes(far, body.faces, "obj"))  # an OBJ keeps double precision
+    np.testing.assert_allclose(read_obj(tmp_path / "far.obj")[0], far, atol=1e-7)
+
+
+def test_a_body_of_another_topology_is_written_as_it_is_and_not_posed(body):
+    from jaxbody.data.mesh_io import mesh_bytes
+
+    v, f = body.mesh("spring")  # a body of 12 500 vertices, as a model trained on SPRING meshes makes
+    for suffix in ("obj", "glb"):
+        assert body_bytes(v, f, suffix) == mesh_bytes(v, f, suffix)
+    with pytest.raises(ValueError, match="only a body on Anny's topology"):
+        body_bytes(v, f, "obj", pose="t")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pose", POSES[1:])
+def test_our_skinning_is_annys_own_for_the_same_turns(rig, pose):
+    """Anny's own skinning (its joints, all 9 weights a vertex) of its bodies turned by our pose's rotations,
+    given as its 'world-orient' deltas, against ours (regressed joints, 4 weights): an independent implementation."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("derive_rig", ROOT / "tools" / "derive_rig.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    v, _, params = tool.anny_bodies("male", 3, seed=555)  # a seed no derivation used
+    ours, rotations = [], []
+    for b in v:
+        _, r, out, _ = pose_parts(rig, b.astype(np.float32), pose)
+        ours.append(np.asarray(out))
+        rotations.append(np.asarray(r))
+    theirs = tool.anny_posed(params, np.stack(rotations))
+    theirs[..., 2] += (v[..., 2].min(1) - theirs[..., 2].min(1))[:, None]
+    d = 1000 * np.linalg.norm(np.stack(ours) - theirs, axis=-1)
+    assert np.median(d) < 1.0 and np.percentile(d, 99) < 6.0 and d.max() < 40.0, (np.median(d), d.max())
+
+
+@pytest.mark.slow
+def test_the_cli_refuses_a_pose_with_no_file_to_pose(mini_model_path):
+    bad = subprocess.run([sys.executable, "-m", "jaxbody.cli", "reshape", "--model", str(mini_model_path),
+                          "height=170cm", "--pose", "t", "--json"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "--pose t poses the written body: give -o FILE" in bad.stderr

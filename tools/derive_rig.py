@@ -7,8 +7,10 @@ from its vertices: each joint an affine combination (weights summing to one,
 so the joint moves with the body under any rigid or affine motion) of the K
 vertices nearest to it on the training bodies' mean, fitted by ridge least
 squares on Anny bodies drawn from jaxbody's population distribution (both
-sexes). K and the ridge are chosen on a validation split; the report gives the
-distance to Anny's own joints on a test split no choice saw. The skinning
+sexes). K and the ridge are chosen on a validation split whose surfaces carry
+1 mm of noise (a regressor that only fits smooth Anny bodies amplifies a rough
+surface's noise); the report gives the distance to Anny's own joints on a test
+split no choice saw, smooth and noisy. The skinning
 weights keep each vertex's 4 largest of Anny's (up to 9), renormalised: glTF
 viewers (three.js, Unity) read one set of 4.
 
@@ -24,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-KS = (512, 1024)  # candidate numbers of vertices a joint
-RIDGES = (1e-8, 1e-7, 1e-6)  # candidate ridges, relative to the mean diagonal of a joint's normal matrix
+KS = (256, 512, 1024)  # candidate numbers of vertices a joint
+RIDGES = (1e-7, 1e-6, 1e-5, 1e-4)  # candidate ridges, relative to the mean diagonal of a joint's normal matrix
+NOISE = 0.001  # m: the surface noise (a scan fit's, a rough correction's) the choice must tolerate
 INFLUENCES = 4
 
 
@@ -141,14 +144,17 @@ def main():
     tv, th = split["train"]
     template, mean_heads = tv.mean(0), th.mean(0)
     study = []
+    vv, vh = split["validation"]
+    noisy = vv + NOISE * np.random.default_rng(1).standard_normal(vv.shape)
     for k in KS:
         index = nearest(template, mean_heads, k)
         for ridge in RIDGES:
             w = fit(tv, th, index, ridge)
-            e = errors(*split["validation"], index, w)
-            study.append((k, ridge, float(e.mean()), float(np.percentile(e, 99)), float(e.max())))
-    # The choice: lowest 99th percentile of the validation error (a joint far off is what a rig shows).
-    k, ridge = min(study, key=lambda r: r[3])[:2]
+            e, en = errors(vv, vh, index, w), errors(noisy, vh, index, w)
+            study.append((k, ridge, float(e.mean()), float(np.percentile(e, 99)), float(en.mean()),
+                          float(np.percentile(en, 99)), float(en.max())))
+    # The choice: lowest 99th percentile of the noisy validation error (a joint far off is what a rig shows).
+    k, ridge = min(study, key=lambda r: r[5])[:2]
     index = nearest(template, mean_heads, k)
     weights = fit(tv, th, index, ridge)
     model = anny_model()
@@ -199,18 +205,24 @@ def report(study, k, ridge, parts, index, weights, labels, dropped_mean, dropped
              "choice saw. These are Anny bodies, a best case: a calibrated body's correction moves the surface, "
              "and its joints with it, by a regression checked only on Anny's own.", "",
              "## Choice on the validation split (both sexes)", "",
-             "| vertices a joint | ridge | mean (mm) | 99th percentile (mm) | max (mm) |",
-             "| --- | --- | --- | --- | --- |"]
-    lines += [f"| {a} | {b:g} | {c:.2f} | {d:.2f} | {e:.2f} |" for a, b, c, d, e in study]
-    lines += ["", f"Chosen (lowest 99th percentile): {k} vertices a joint, ridge {ridge:g}.", "",
+             f"Each candidate's distances on the validation bodies as they are and with {1000 * NOISE:g} mm of noise "
+             "on every vertex (seed 1).", "",
+             "| vertices a joint | ridge | mean (mm) | 99th percentile (mm) | noisy: mean (mm) | noisy: 99th "
+             "percentile (mm) | noisy: max (mm) |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines += [f"| {a} | {b:g} | {c:.2f} | {d:.2f} | {e:.2f} | {f:.2f} | {g:.2f} |" for a, b, c, d, e, f, g in study]
+    lines += ["", f"Chosen (lowest noisy 99th percentile): {k} vertices a joint, ridge {ridge:g}.", "",
               "## Test split: regressed joints against Anny's", "",
-              "| sex | bodies | mean (mm) | 99th percentile (mm) | max (mm) | worst joint (its mean, mm) |",
-              "| --- | --- | --- | --- | --- | --- |"]
+              "| sex | surface | bodies | mean (mm) | 99th percentile (mm) | max (mm) | worst joint (its mean, mm) |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
     for sex, p in parts.items():
-        e = errors(*p["test"], index, weights)
-        worst = int(np.argmax(e.mean(0)))
-        lines.append(f"| {sex} | {len(e)} | {e.mean():.2f} | {np.percentile(e, 99):.2f} | {e.max():.2f} | "
-                     f"{labels[worst]} ({e.mean(0)[worst]:.2f}) |")
+        v, h = p["test"]
+        for what, surface in (("as Anny makes it", v),
+                              (f"{1000 * NOISE:g} mm noise", v + NOISE * np.random.default_rng(2).standard_normal(
+                                  v.shape))):
+            e = errors(surface, h, index, weights)
+            worst = int(np.argmax(e.mean(0)))
+            lines.append(f"| {sex} | {what} | {len(e)} | {e.mean():.2f} | {np.percentile(e, 99):.2f} | "
+                         f"{e.max():.2f} | {labels[worst]} ({e.mean(0)[worst]:.2f}) |")
     lines += ["", f"Skinning: each vertex keeps its {INFLUENCES} largest of Anny's weights, renormalised (glTF viewers "
               f"read one set of 4); the weight dropped is {100 * dropped_mean:.2f} % on average, "
               f"{100 * dropped_max:.1f} % at most. Derived in {seconds:.0f} s.", "",

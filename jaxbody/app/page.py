@@ -43,5 +43,14 @@ def values_table(values: np.ndarray, locked: np.ndarray, spread: np.ndarray | No
     return "\n".join(rows)
 
 
+def sheet_table(extended: dict[str, float]) -> str:
+    """The extended sheet (:mod:`jaxbody.measurements.sheet`) of the body on the page, as a Markdown table (cm)."""
+    from jaxbody.measurements.sheet import EXTENDED
+
+    rows = ["| measurement (ISO 8559-1) | on the mesh (cm) |", "|---|---|"]
+    rows += [f"| {EXTENDED[k][1].capitalize()} | {v / 10:.1f} |" for k, v in extended.items()]
+    return "\n".join(rows)
+
+
 def warning_text(warnings: list[str]) -> str:
     return "".join(f"**Warning:** {escape(w)}. The body is an extrapolation.\n\n" for w in warnings)

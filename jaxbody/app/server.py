@@ -26,11 +26,10 @@ import time
 import numpy as np
 
 from jaxbody.app.address import check_address
-from jaxbody.app.body import render_values
+from jaxbody.app.body import extended_sheet, has_skeleton, render_values, shown
 from jaxbody.app.origin import guard_origin
-from jaxbody.app.page import MAX_INPUT_CHARS, escape, slider_units, values_table, warning_text
-from jaxbody.data.rig import load_rig
-from jaxbody.deformation.named_poses import POSES, posed
+from jaxbody.app.page import MAX_INPUT_CHARS, escape, sheet_table, slider_units, values_table, warning_text
+from jaxbody.deformation.pose_names import POSES
 from jaxbody.measurements.names import DISPLAY_NAMES, MEASUREMENT_NAMES
 from jaxbody.measurements.plausibility import check_request
 from jaxbody.measurements.units import parse_assignments
@@ -172,6 +171,8 @@ class BodyApp:
                 locks[name] = gui.add_checkbox(f"lock {DISPLAY_NAMES[name].lower()}", initial_value=False)
         warning = gui.add_markdown("")
         table = gui.add_markdown(values_table(s.values, s.locked, s.spread, measured))
+        sheet_btn = gui.add_button("Measure the full sheet", hint="21 more measurements, ISO 8559-1 names")
+        sheet = gui.add_markdown("")
 
         def rerender():
             t0 = time.perf_counter()
@@ -181,7 +182,7 @@ class BodyApp:
             if miss is not None and not s.hold:
                 # Unlocked values are the exact body's own (the nearest body with the locked ones).
                 s.values = np.where(s.locked, s.values, measured)
-            mesh.vertices = np.asarray(posed(load_rig(), verts, s.pose), np.float32)
+            mesh.vertices = shown(verts, s.pose)
             table.content = values_table(s.values, s.locked, s.spread, measured)
             text = self._plausibility(s)
             if miss is not None and miss > TOLERANCE:
@@ -298,13 +299,20 @@ class BodyApp:
             m = self.models[s.sex]
             meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
             verts, _, _ = self._render_values(m, s.method, s.values, meet)
-            name = f"jaxbody_{s.sex}_{s.method}_{s.pose}{'_spring' if topology == 'spring' else ''}.{suffix}"
-            client.send_file_download(name, body_bytes(verts, m.faces, suffix, pose=s.pose, topology=topology),
+            pose = s.pose if has_skeleton(verts) else "a"  # a SPRING model's body has none
+            name = f"jaxbody_{s.sex}_{s.method}_{pose}{'_spring' if topology == 'spring' else ''}.{suffix}"
+            client.send_file_download(name, body_bytes(verts, m.faces, suffix, pose=pose, topology=topology),
                                       save_immediately=True)
 
         obj_btn.on_click(lambda event: download("obj"))
         glb_btn.on_click(lambda event: download("glb"))
         spring_btn.on_click(lambda event: download("obj", "spring"))
+
+        @sheet_btn.on_click
+        def _(event) -> None:
+            meet = (np.ones(19, bool) if s.hold else s.locked) if s.exact else None
+            verts = self._render_values(self.models[s.sex], s.method, s.values, meet)[0]
+            sheet.content = sheet_table(extended_sheet(verts)) if has_skeleton(verts) else "Anny's topology only."
 
     def _range(self, sex, i):
         mean, std = self._stats[sex]

@@ -106,6 +106,8 @@ def glb_bytes(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton | None
     f = np.asarray(faces, np.int64)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
         raise ValueError(f"a mesh is (V, 3) vertices and (F, 3) triangles, got {v.shape} and {f.shape}")
+    if not np.isfinite(v).all():
+        raise ValueError("a GLB's vertices must be finite numbers: the mesh has NaN or infinite ones")
     buf = _Buffer()
     attributes = {"POSITION": buf.add((v @ Y_UP.T).astype("<f4"), _FLOAT, "VEC3", _ARRAY, bounds=True),
                   "NORMAL": buf.add((_normals(v, f) @ Y_UP.T).astype("<f4"), _FLOAT, "VEC3", _ARRAY)}
@@ -116,6 +118,10 @@ def glb_bytes(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton | None
         s = skeleton
         if len(s.skin_joints) != len(v):
             raise ValueError(f"the skeleton skins {len(s.skin_joints)} vertices, the body has {len(v)}")
+        if not len(s.labels) == len(s.parents) == len(s.joints) == len(s.rotations):
+            raise ValueError("a skeleton's labels, parents, joints and rotations must be as many")
+        if any(not -1 <= p < c for c, p in enumerate(s.parents)) or not np.isfinite(s.joints).all():
+            raise ValueError("a skeleton's parents must come before their children (-1 for a root), its joints finite")
         attributes["JOINTS_0"] = buf.add(s.skin_joints.astype("<u2"), _USHORT, "VEC4", _ARRAY)
         attributes["WEIGHTS_0"] = buf.add(s.skin_weights.astype("<f4"), _FLOAT, "VEC4", _ARRAY)
         heads = np.asarray(s.joints, np.float64) @ Y_UP.T
@@ -135,10 +141,11 @@ def glb_bytes(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton | None
             if children:
                 node["children"] = children
             nodes.append(node)
-        roots.append(first + int(np.flatnonzero(parent < 0)[0]))
+        tops = [first + int(c) for c in np.flatnonzero(parent < 0)]
+        roots += tops
         body["skin"] = 0
-        skins.append({"name": "anny", "inverseBindMatrices": ibm, "skeleton": roots[-1],
-                      "joints": list(range(first, first + len(s.labels)))})
+        skins.append({"name": "anny", "inverseBindMatrices": ibm, "joints": list(range(first, first + len(s.labels))),
+                      **({"skeleton": tops[0]} if len(tops) == 1 else {})})
     doc = {"asset": {"version": "2.0", "generator": "jaxbody"}, "scene": 0, "scenes": [{"nodes": roots}],
            "nodes": nodes, "meshes": [{"name": "body", "primitives": [
                {"attributes": attributes, "indices": indices, "material": 0, "mode": 4}]}],
@@ -147,7 +154,7 @@ def glb_bytes(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton | None
            "accessors": buf.accessors, "bufferViews": buf.views, "buffers": [{"byteLength": len(buf.data)}]}
     if skins:
         doc["skins"] = skins
-    text = json.dumps(doc, separators=(",", ":")).encode()
+    text = json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
     text += b" " * (-len(text) % 4)
     size = 12 + 8 + len(text) + 8 + len(buf.data)
     return (struct.pack("<4sII", b"glTF", 2, size) + struct.pack("<I4s", len(text), b"JSON") + text

@@ -226,15 +226,22 @@ def read_obj_points(path: Path) -> np.ndarray:
         raise ValueError(f"{path}: malformed vertex line ({e})") from e
 
 
-def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes:
+def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str, skeleton=None) -> bytes:
     """A mesh encoded as one of MESH_FORMATS (trimesh's exporters), vertex order kept.
 
     Vertices in metres, Z up; a GLB is written Y-up (glTF's convention) with vertex normals and a plain
-    skin-tone material, and read back Z-up by :func:`load_mesh`.
+    skin-tone material, rigged when given a :class:`jaxbody.data.gltf.Skeleton`, and read back Z-up by
+    :func:`load_mesh` (a rigged one as its bound mesh, the rest pose, whatever pose its joints hold).
     """
     if file_type not in MESH_FORMATS:
         raise ValueError(f"cannot write a {file_type!r} mesh: use one of {', '.join(MESH_FORMATS)}")
+    if skeleton is not None and file_type != "glb":
+        raise ValueError(f"a skeleton is written in a GLB only, not a {file_type.upper()}")
     vertices = np.asarray(vertices, dtype=np.float64)
+    if not np.isfinite(vertices).all():
+        bad = int(np.sum(~np.isfinite(vertices).all(axis=-1))) if vertices.ndim == 2 else "some"
+        raise ValueError(f"the mesh has {bad} vertices that are not finite numbers (NaN or infinite): nothing "
+                         "was written")
     if file_type == "obj":  # the common case, written here: trimesh's import is 0.3 s of a one-body command
         return _obj_text(vertices, np.asarray(faces)).encode()
     import trimesh
@@ -251,7 +258,7 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str) -> bytes
     if file_type == "glb":  # as viewers expect a glTF: Y-up, vertex normals, a plain material
         from jaxbody.data.gltf import glb_bytes
 
-        return glb_bytes(vertices, faces)
+        return glb_bytes(vertices, faces, skeleton)
     mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()

@@ -29,11 +29,13 @@ _DOWN = jnp.array([0.0, 0.0, -1.0])
 
 
 def _turn(a: Float[Array, "3"], b: Float[Array, "3"]) -> Float[Array, "3 3"]:
-    """The smallest rotation taking direction ``a`` to direction ``b`` (Rodrigues)."""
+    """The smallest rotation taking direction ``a`` to direction ``b`` (Rodrigues; half a turn about an axis
+    across ``a`` when they are opposite)."""
     a, b = a / jnp.linalg.norm(a), b / jnp.linalg.norm(b)
     axis = jnp.cross(a, b)
     s, c = jnp.linalg.norm(axis), jnp.dot(a, b)
-    k = axis / jnp.maximum(s, 1e-12)
+    across = jnp.cross(a, jnp.where(jnp.abs(a[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0])))
+    k = jnp.where(s > 1e-6, axis / jnp.maximum(s, 1e-12), across / jnp.linalg.norm(across))
     kx = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return jnp.eye(3) + s * kx + (1.0 - c) * (kx @ kx)
 
@@ -132,12 +134,15 @@ def pose_parts(rig: Rig, vertices: Float[Array, "V 3"], name: str
     that put it there."""
     if name not in POSES:
         raise ValueError(f"unknown pose {name!r}: use one of {', '.join(POSES)}")
+    if jnp.shape(vertices) != (rig.n_vertices, 3):
+        raise ValueError(f"one body of Anny's topology, ({rig.n_vertices}, 3) vertices, is posed at a time; got "
+                         f"{jnp.shape(vertices)} (jax.vmap this function for a batch)")
     return _parts(rig, jnp.asarray(vertices, jnp.float32), name)
 
 
 def posed(rig: Rig, vertices: Float[Array, "V 3"], name: str) -> Float[Array, "V 3"]:
     """The body (metres, Z up, on Anny's topology) in pose ``name`` (:func:`pose_parts`); ``a`` returns the
     vertices unchanged."""
-    if name == "a":
+    if name == "a" and jnp.shape(vertices) == (rig.n_vertices, 3):
         return jnp.asarray(vertices, jnp.float32)
     return pose_parts(rig, vertices, name)[2]

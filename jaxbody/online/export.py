@@ -29,14 +29,16 @@ def _check(vertices, pose: str, topology: str):
     if topology not in TOPOLOGIES:
         raise ValueError(f"unknown topology {topology!r}: use one of {', '.join(TOPOLOGIES)}")
     if np.ndim(vertices) != 2:
-        raise ValueError(f"one body is written to a file: got vertices of shape {np.shape(vertices)} (a batch "
-                         "writes one file a body: jaxbody reshape --table)")
+        raise ValueError(f"one body is written to a file: got vertices of shape {np.shape(vertices)}; write a "
+                         "batch's bodies one by one (save_body(path, batch.vertices[i], batch.faces)) or with "
+                         "jaxbody reshape --table")
 
 
 def body_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str, *, pose: str = "a",
                topology: str = "anny") -> bytes:
-    """The body (vertices (V, 3) metres, Z up, on Anny's topology; faces (F, 3)) encoded as ``file_type``
-    (one of MESH_FORMATS), in ``pose``, on ``topology``."""
+    """The body (vertices (V, 3) metres, Z up; faces (F, 3)) encoded as ``file_type`` (one of MESH_FORMATS), in
+    ``pose``, on ``topology``. Only a body on Anny's topology has a skeleton: posed, or rigged in a GLB; another
+    body (a model trained on SPRING meshes) is written as it is, in the training pose."""
     from jaxbody.data.rig import load_rig
     from jaxbody.deformation.named_poses import pose_parts
 
@@ -44,27 +46,28 @@ def body_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str, *, pose:
     if file_type not in MESH_FORMATS:
         raise ValueError(f"cannot write a {file_type!r} mesh: use one of {', '.join(MESH_FORMATS)}")
     rig = load_rig()
-    v = np.asarray(vertices, np.float32)
-    if v.shape != (rig.n_vertices, 3):
-        if pose != "a" or topology != "anny":
-            raise ValueError(f"a body in a pose or on another topology is one of Anny's topology, "
-                             f"({rig.n_vertices}, 3) vertices; got {v.shape}")
-        return mesh_bytes(v, faces, file_type)
-    joints, rotations, out, lift = (np.asarray(a) for a in pose_parts(rig, v, pose))
-    if file_type == "glb" and topology == "anny":
-        from jaxbody.data.gltf import Skeleton, glb_bytes
+    v = np.asarray(vertices, np.float64)  # kept in double precision for the formats that store it
+    anny = v.shape == (rig.n_vertices, 3)
+    if not anny and pose != "a":
+        raise ValueError(f"only a body on Anny's topology ({rig.n_vertices} vertices) has a skeleton to pose; this "
+                         f"one has {len(v)}: write it in the training pose (pose='a')")
+    if not np.isfinite(v).all():
+        raise ValueError("the body has vertices that are not finite numbers (NaN or infinite): nothing was written")
+    if anny and (pose != "a" or (file_type == "glb" and topology == "anny")):
+        joints, rotations, out, lift = (np.asarray(a) for a in pose_parts(rig, v.astype(np.float32), pose))
+        if file_type == "glb" and topology == "anny":
+            from jaxbody.data.gltf import Skeleton
 
-        skeleton = Skeleton(labels=rig.labels, parents=rig.parents, joints=joints.astype(np.float64),
-                            rotations=rotations, skin_joints=np.asarray(rig.skin_joints),
-                            skin_weights=np.asarray(rig.skin_weights),
-                            shift=(0.0, 0.0, float(lift)))
-        return glb_bytes(v, faces, skeleton)
-    out = v if pose == "a" else out
+            skeleton = Skeleton(labels=rig.labels, parents=rig.parents, joints=joints.astype(np.float64),
+                                rotations=rotations, skin_joints=np.asarray(rig.skin_joints),
+                                skin_weights=np.asarray(rig.skin_weights), shift=(0.0, 0.0, float(lift)))
+            return mesh_bytes(v, faces, file_type, skeleton)
+        v = out
     if topology != "anny":
         from jaxbody.data.output_topology import on_topology
 
-        out, faces = on_topology(out, faces, topology)
-    return mesh_bytes(out, faces, file_type)
+        v, faces = on_topology(v, faces, topology)
+    return mesh_bytes(v, faces, file_type)
 
 
 def save_body(path: str | Path, vertices: np.ndarray, faces: np.ndarray, *, pose: str = "a",

@@ -61,7 +61,8 @@ class Body:
 
     vertices: (V, 3) or (B, V, 3) float32 metres; faces: (F, 3);
     used: the 19 values the body was built from, after imputation (mm, kg);
-    measured: the 19 values measured on the output mesh;
+    measured: the 19 values measured on the output mesh (the standing training pose); ``extended``: 21 more
+    (:mod:`jaxbody.measurements.sheet`), measured when asked for;
     warnings: what the joint plausibility check (:mod:`jaxbody.measurements.plausibility`) had to say.
 
     A batch's measured values are computed with the batch; its vertices (165 kB
@@ -74,6 +75,7 @@ class Body:
         self._vertices, self._build, self._n = vertices, build, n
         self.faces, self.used, self.measured = faces, used, measured
         self.warnings = list(warnings or [])
+        self._extended = None
 
     @property
     def vertices(self) -> np.ndarray:
@@ -97,6 +99,18 @@ class Body:
         from jaxbody.data.output_topology import on_topology
 
         return on_topology(self.vertices, self.faces, topology)
+
+    @property
+    def extended(self) -> dict:
+        """The extended sheet (:mod:`jaxbody.measurements.sheet`: 21 measurements beyond the 19, ISO 8559-1
+        names, mm) of the body, measured on first access: {name: value}, or {name: (n,) array} for a batch."""
+        if self._extended is None:
+            from jaxbody.measurements.sheet import EXTENDED_NAMES, measure_extended
+
+            rows = np.concatenate([np.asarray(measure_extended(v)) for _, v in self.iter_vertices()])
+            single = self._vertices is not None and self._vertices.ndim == 2
+            self._extended = {k: (float(rows[0, i]) if single else rows[:, i]) for i, k in enumerate(EXTENDED_NAMES)}
+        return self._extended
 
     def save(self, path, *, pose: str = "a", topology: str = "anny"):
         """Write one body (format from the suffix: .obj, .ply, .stl, .off, or .glb, rigged with Anny's skeleton
