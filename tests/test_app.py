@@ -171,6 +171,11 @@ def test_page_shows_body_and_slider_updates_mesh(app, tmp_path):
         assert rest.shape == verts.shape and np.abs(rest - verts).max() < 0.005
         assert np.ptp(rest[:, 2]) == pytest.approx(1.72, abs=0.001) and np.ptp(rest[:, 0]) < np.ptp(verts[:, 0]) + 0.01
 
+        # The full sheet: 21 more measurements of the body on the page, on demand.
+        page.get_by_role("button", name="Measure the full sheet").click()
+        page.get_by_text("Underbust girth").wait_for(timeout=60_000)
+        assert "Shoulder width" in page.content() and "Calf girth" in page.content()
+
         # A second tab has its own state: its body is the mean one, the first tab's stays predicted.
         page2 = browser.new_page(viewport={"width": 1280, "height": 800})
         page2.goto(app.url)

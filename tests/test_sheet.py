@@ -43,7 +43,7 @@ def test_a_cylinders_section_is_its_polygon_or_ellipse(tilt):
     h = ((a - b) / (a + b)) ** 2
     ellipse = np.pi * (a + b) * (1 + 3 * h / (10 + np.sqrt(4 - 3 * h)))
     expected = 2 * n * r * np.sin(np.pi / n) if tilt == 0 else ellipse
-    assert got == pytest.approx(expected, rel=2e-3 if tilt == 0 else 1e-2)
+    assert got == pytest.approx(expected, rel=1e-4 if tilt == 0 else 5e-4)  # the 96-gon is 1.8e-4 inside the ellipse
 
 
 def test_a_boxs_section_is_its_rectangle_and_an_empty_cut_is_nan():
@@ -122,3 +122,27 @@ def test_the_cli_measures_the_extended_sheet(tmp_path, bodies):
     assert len(values) == 40 and values["height"] == pytest.approx(body.measured["height"], abs=0.5)
     for k in EXTENDED_NAMES:
         assert values[k] == pytest.approx(body.extended[k], abs=0.5)
+
+
+def test_each_girth_is_trimeshs_section_of_its_part_round_scipys_hull(bodies):
+    """An independent computation of each of the 12 girths on the body: trimesh cuts the part's triangles by the
+    plane the sheet chose, scipy's ConvexHull takes the perimeter of the cut (a 2-D hull's ``area``)."""
+    from scipy.spatial import ConvexHull
+
+    from jaxbody.measurements.sheet import GIRTH_PARTS, part_edges, sheet_geometry
+
+    parts = part_edges()
+    for body in (bodies[0], bodies[3]):  # the ordinary woman and man
+        planes, _ = sheet_geometry(body.vertices)
+        faces = np.asarray(body.faces)
+        for i, (origin, normal) in enumerate(planes):
+            on = np.zeros(len(body.vertices), bool)
+            on[np.unique(parts[GIRTH_PARTS[i]])] = True
+            part = trimesh.Trimesh(body.vertices, faces[on[faces].all(1)], process=False)
+            segments = trimesh.intersections.mesh_plane(part, normal, origin)
+            n = normal / np.linalg.norm(normal)
+            u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+            u /= np.linalg.norm(u)
+            points = segments.reshape(-1, 3) @ np.stack([u, np.cross(n, u)]).T
+            name = EXTENDED_NAMES[i]
+            assert body.extended[name] == pytest.approx(1000 * ConvexHull(points).area, rel=1e-4), name
