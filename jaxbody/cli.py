@@ -173,7 +173,8 @@ def _cmd_reshape(args) -> int:
         print(json.dumps({"given": known, "used": body.used, "measured": body.measured, "topology": args.topology,
                           "pose": args.pose, "measured_in_pose": TRAINING_POSE}))
     elif args.output:
-        print(f"wrote {args.output}")
+        posed = "" if args.pose == TRAINING_POSE else f" in pose {args.pose} (measured in the standing A-pose)"
+        print(f"wrote {args.output}{posed}")
     return 0
 
 

@@ -146,3 +146,19 @@ def test_each_girth_is_trimeshs_section_of_its_part_round_scipys_hull(bodies):
             points = segments.reshape(-1, 3) @ np.stack([u, np.cross(n, u)]).T
             name = EXTENDED_NAMES[i]
             assert body.extended[name] == pytest.approx(1000 * ConvexHull(points).area, rel=1e-4), name
+
+
+def test_bad_bodies_are_refused_and_an_overfull_section_is_nan(bodies):
+    body = bodies[0]
+    bad = body.vertices.copy()
+    bad[7] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        measure_extended(bad)
+    with pytest.raises(ValueError, match="units tall: the sheet measures a standing body in metres"):
+        measure_extended(body.vertices * 1000.0)  # millimetres
+    far = np.asarray(measure_extended(body.vertices.astype(np.float64) + 1e5))  # scanner coordinates
+    np.testing.assert_allclose(far, list(body.extended.values()), atol=0.1)
+    # More crossings than a section keeps: NaN, never a girth of the first ones.
+    mesh = trimesh.creation.cylinder(radius=0.1, height=1.0, sections=2048)
+    v, f = jnp.asarray(mesh.vertices, jnp.float32), np.asarray(mesh.faces)
+    assert np.isnan(float(section_girth(v, _edges(f), jnp.array([0.0, 0.0, 0.05]), jnp.array([0.0, 0.0, 1.0]))))

@@ -184,6 +184,7 @@ class BodyApp:
                 s.values = np.where(s.locked, s.values, measured)
             mesh.vertices = shown(verts, s.pose)
             table.content = values_table(s.values, s.locked, s.spread, measured)
+            sheet.content = ""  # the full sheet was of the body before: asked for again by its button
             text = self._plausibility(s)
             if miss is not None and miss > TOLERANCE:
                 text += (f"\n\n**Not exactly reachable:** the nearest body misses a held value by {miss:.1f} "

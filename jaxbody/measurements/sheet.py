@@ -18,8 +18,11 @@ The body parts are from Anny's skinning weights (a vertex mostly moved by a part
 measured on the right side (-x), as ISO 8559-1 asks. No real person's values
 of these 21 are known to jaxbody (the release's tables hold the 19): they are
 checked on meshes of known answer and against the 19 where they overlap
-(``docs/measurement_sheet.md``), not against people. Every function is
-jit-able; lengths come out in millimetres.
+(``docs/measurement_sheet.md``), not against people. :func:`measure_extended`
+and :func:`section_girth` are jit- and vmap-able; lengths come out in
+millimetres. The rules are a first version: a largest or smallest girth of
+a range may fall on the range's end where the body has no bulge or hollow
+there (a thin body's calf, a tall one's bust at the armpits).
 """
 
 from __future__ import annotations
@@ -36,32 +39,36 @@ __all__ = ["EXTENDED", "EXTENDED_NAMES", "GIRTH_PARTS", "section_girth", "hull_p
 
 #: name -> (what it is, ISO 8559-1 term it follows)
 EXTENDED: dict[str, tuple[str, str]] = {
-    "bust_girth": ("largest horizontal torso girth between 6 and 22 cm below the shoulder joints", "bust girth"),
+    "bust_girth": ("largest horizontal torso girth between 6 and 22 cm below the shoulder joints (at 1.70 m; "
+                   "every offset scales with the body's height)", "bust girth"),
     "underbust_girth": ("horizontal torso girth under the fold below the bust (where the girth falls most, "
-                        "within 15 cm below it)", "underbust girth"),
+                        "within 15 cm below it; on a flat chest, wherever it falls most)", "underbust girth"),
     "waist_girth": ("smallest horizontal torso girth between the hips and the bust", "waist girth"),
     "high_hip_girth": ("horizontal girth midway between the waist and the hip levels", "high hip girth"),
     "hip_girth": ("largest horizontal girth of torso and legs from the crotch to 10 cm above the hip joints",
                   "hip girth"),
-    "neck_base_girth": ("neck girth across the neck's axis 1 cm above its base joint", "neck base girth"),
+    "neck_base_girth": ("neck girth across the neck's axis 2 cm above its base joint (the base flares: 1 cm lower "
+                        "reads 5 to 10 % more)", "neck base girth"),
     "head_girth": ("largest horizontal head girth from the eyes to 8 cm above them", "head girth"),
     "elbow_girth": ("right arm girth across the forearm's axis at the elbow joint", "elbow girth"),
     "forearm_girth": ("largest right forearm girth across its axis, 10 to 50 % down from the elbow",
                       "forearm girth"),
     "mid_thigh_girth": ("right thigh girth across its axis midway from hip to knee joint", "mid-thigh girth"),
-    "calf_girth": ("largest right lower-leg girth across its axis, 10 to 60 % down from the knee", "calf girth"),
+    "calf_girth": ("largest right lower-leg girth across its axis, 25 to 65 % down from the knee (below the "
+                   "knee's own bulge)", "calf girth"),
     "ankle_girth": ("smallest right lower-leg girth across its axis, 70 to 92 % down from the knee",
                     "minimum leg girth"),
     "crotch_height": ("height of the crotch (the lowest midline point of the pelvis, between the legs)",
                       "crotch height"),
     "knee_height": ("height of the right knee joint", "knee height"),
     "waist_height": ("height of the waist girth's level", "waist height"),
-    "cervical_height": ("height of the neck's base joint", "cervical height"),
+    "cervical_height": ("height of the neck's base joint (ISO's cervicale is the surface point behind it)",
+                        "cervical height"),
     "shoulder_width": ("horizontal distance between the tops of the two shoulders (above the shoulder joints)",
                        "shoulder width"),
     "arm_length": ("right shoulder top to elbow joint to wrist joint", "arm length"),
     "upper_arm_length": ("right shoulder top to elbow joint", "upper arm length"),
-    "back_length": ("along the back's midline profile from the neck's base level to the waist level",
+    "back_length": ("along the back's midline profile from the neck's base joint's level to the waist level",
                     "back waist length"),
     "front_length": ("along the front's midline profile from the clavicles' level to the waist level",
                      "front waist length"),
@@ -151,7 +158,7 @@ def part_edges() -> dict[str, np.ndarray]:
           "leg": share(below("upperleg01.R")) > 0.5}
     edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1), axis=0)
     out = {name: edges[m[edges[:, 0]] & m[edges[:, 1]]].astype(np.int32) for name, m in on.items()}
-    out["pelvis"] = share(torso) > 0.5
+    out["pelvis"], out["torso_vertices"] = share(torso) > 0.5, on["torso"]
     return out
 
 
@@ -175,9 +182,9 @@ def _profile(v, edges, x0, zs, side):
     up = jnp.array([0.0, 0.0, 1.0])
 
     def one(z):
-        points, valid, _ = _section(v, edges, z * up, up)
+        points, valid, overflow = _section(v, edges, z * up, up)
         near = valid & (jnp.abs(points[:, 0] - x0) < 0.02)
-        return side * jnp.max(jnp.where(near, side * points[:, 1], -jnp.inf))
+        return jnp.where(overflow, jnp.nan, side * jnp.max(jnp.where(near, side * points[:, 1], -jnp.inf)))
 
     return jax.vmap(one)(zs)
 
@@ -205,33 +212,36 @@ def _sheet(rig, parts, v):
     j = regress_joints(rig, v)
     at = lambda name: j[rig.index(name)]  # noqa: E731
     both = lambda name, k: (at(f"{name}.L")[k] + at(f"{name}.R")[k]) / 2  # noqa: E731
-    floor, x0 = jnp.min(v[:, 2]), at("root")[0]
+    floor = jnp.min(v[:, 2])
+    s = (jnp.max(v[:, 2]) - floor) / 1.70  # offsets below are an adult's of 1.70 m, scaled to this body
+    torso_x = jnp.where(parts["torso_vertices"], v[:, 0], jnp.nan)
+    x0 = (jnp.nanmin(torso_x) + jnp.nanmax(torso_x)) / 2  # the midline: the torso's own centre, not a joint's
     z_arm, z_hip, z_knee, z_eye = both("upperarm01", 2), both("upperleg01", 2), both("lowerleg01", 2), both("eye", 2)
     midline = (jnp.abs(v[:, 0] - x0) < _MIDLINE) & parts["pelvis"]
-    crotch = jnp.min(jnp.where(midline & (v[:, 2] > z_knee + 0.05), v[:, 2], jnp.inf))
+    crotch = jnp.min(jnp.where(midline & (v[:, 2] > z_knee + 0.05 * s), v[:, 2], jnp.inf))
 
     def extreme(girths, zs, largest):
         k = jnp.argmax(jnp.where(jnp.isnan(girths), -jnp.inf, girths)) if largest else \
             jnp.argmin(jnp.where(jnp.isnan(girths), jnp.inf, girths))
         return girths[k], zs[k]
 
-    zs = _levels(z_arm - 0.22, z_arm - 0.06)
+    zs = _levels(z_arm - 0.22 * s, z_arm - 0.06 * s)
     bust, z_bust = extreme(_horizontal(v, parts["torso"], zs), zs, True)
-    zs = _levels(z_bust - 0.15, z_bust - 0.02)
+    zs = _levels(z_bust - 0.15 * s, z_bust - 0.02 * s)
     below = _horizontal(v, parts["torso"], zs)
     # The fold under the bust: where the girth falls most from one level to the next going down.
     k = jnp.argmax(jnp.nan_to_num(below[1:] - below[:-1], nan=-jnp.inf))
     underbust, z_under = below[k], zs[k]
-    zs = _levels(z_hip + 0.10, z_bust - 0.08)
+    zs = _levels(z_hip + 0.10 * s, z_bust - 0.08 * s)
     waist, z_waist = extreme(_horizontal(v, parts["torso"], zs), zs, False)
-    zs = _levels(crotch + 0.01, z_hip + 0.10)
+    zs = _levels(crotch + 0.01 * s, z_hip + 0.10 * s)
     hip, z_hipg = extreme(_horizontal(v, parts["hips"], zs), zs, True)
     z_high = (z_waist + z_hipg) / 2
     high_hip = _horizontal(v, parts["hips"], z_high[None])[0]
     neck_axis = at("head") - at("neck01")
-    neck_base = at("neck01") + 0.01 * neck_axis / jnp.linalg.norm(neck_axis)
+    neck_base = at("neck01") + 0.02 * s * neck_axis / jnp.linalg.norm(neck_axis)
     neck = section_girth(v, parts["neck"], neck_base, neck_axis)
-    zs = _levels(z_eye, z_eye + 0.08)
+    zs = _levels(z_eye, z_eye + 0.08 * s)
     head, z_head = extreme(_horizontal(v, parts["head"], zs), zs, True)
     elbow, wrist = at("lowerarm01.R"), at("wrist.R")
     elbow_girth = section_girth(v, parts["arm"], elbow, wrist - elbow)
@@ -239,7 +249,7 @@ def _sheet(rig, parts, v):
     forearm, t_fore = extreme(_across(v, parts["arm"], elbow, wrist, ts), ts, True)
     hip_j, knee, ankle = at("upperleg01.R"), at("lowerleg01.R"), at("foot.R")
     thigh = section_girth(v, parts["leg"], (hip_j + knee) / 2, knee - hip_j)
-    ts = jnp.linspace(0.1, 0.6, _LEVELS)
+    ts = jnp.linspace(0.25, 0.65, _LEVELS)  # below the knee's own bulge
     calf, t_calf = extreme(_across(v, parts["leg"], knee, ankle, ts), ts, True)
     ts = jnp.linspace(0.7, 0.92, _LEVELS)
     ankle_girth, t_ankle = extreme(_across(v, parts["leg"], knee, ankle, ts), ts, False)
@@ -282,18 +292,30 @@ def _arguments():
 def measure_extended(vertices: Float[Array, "V 3"]) -> Float[Array, "21"]:
     """The 21 measurements of EXTENDED_NAMES (mm) of a body on Anny's topology ((V, 3) metres, Z up, the
     standing training pose); a batch (B, V, 3) gives (B, 21). jit- and vmap-able."""
-    v = jnp.asarray(vertices, jnp.float32)
+    if isinstance(vertices, jax.core.Tracer):  # under jit / vmap / grad: measured as given
+        return _measure(*_arguments(), vertices)
+    v = np.asarray(vertices, np.float64)
     rig, parts = _arguments()
     if v.ndim not in (2, 3) or v.shape[-2:] != (rig.n_vertices, 3):
         raise ValueError(f"the sheet is measured on Anny's topology: ({rig.n_vertices}, 3) vertices or a batch of "
                          f"them, got shape {tuple(v.shape)}")
-    if v.ndim == 3:
-        return jax.vmap(lambda b: _measure(rig, parts, b))(v)
-    return _measure(rig, parts, v)
+    if not np.isfinite(v).all():
+        raise ValueError("the body has vertices that are not finite numbers (NaN or infinite)")
+    tall = np.ptp(v[..., 2], axis=-1)
+    if np.any((tall < 0.4) | (tall > 2.8)):
+        raise ValueError(f"a body {float(np.max(tall)):.3g} units tall: the sheet measures a standing body in "
+                         "metres, Z up (as jaxbody writes one)")
+    # Scanner coordinates lose millimetres in float32: moved near the origin in float64 first (the sheet is
+    # translation-invariant).
+    v = v - v.mean(axis=-2, keepdims=True)
+    one = lambda b: _measure(rig, parts, jnp.asarray(b, jnp.float32))  # noqa: E731
+    # A batch body by body: one compiled program for any batch size (vmap of the sections is no faster here).
+    return jnp.stack([one(b) for b in v]) if v.ndim == 3 else one(v)
 
 
 def sheet_geometry(vertices: Float[np.ndarray, "V 3"]) -> tuple[np.ndarray, np.ndarray]:
-    """Where each measurement lies, for pictures: the 12 girths' planes ((12, 2, 3): a point and the normal,
-    metres) and the 9 lengths' end points ((9, 2, 3); a height's lower end is on the floor)."""
+    """Where each measurement of one body lies, for pictures and checks: the 12 girths' planes ((12, 2, 3): a
+    point and the normal, metres) and the 9 lengths' end points ((9, 2, 3); a height's lower end is on the floor).
+    Not jit-able (it returns numpy)."""
     _, planes, ends = jax.jit(_sheet)(*_arguments(), jnp.asarray(vertices, jnp.float32))
     return np.asarray(planes), np.asarray(ends)
