@@ -72,6 +72,7 @@ def test_joints_follow_a_rigid_motion_of_the_body(rig, body):
         regress_joints(rig, jnp.zeros((100, 3)))
 
 
+@pytest.mark.slow
 def test_skinning_rest_pose_is_the_body_and_one_turn_moves_only_its_limb(rig, body):
     v = jnp.asarray(body.vertices)
     j = regress_joints(rig, v)
@@ -99,6 +100,7 @@ def _descends(parents, b, c):
     return False
 
 
+@pytest.mark.slow
 def test_named_poses_do_what_they_say(rig, body):
     v = body.vertices
     span = lambda x: np.ptp(x[:, 0])  # noqa: E731

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxbody.measurements.sheet import EXTENDED, EXTENDED_NAMES, hull_perimeter, measure_extended, section_girth
+from jaxbody.measurements.section import hull_perimeter, section_girth
+from jaxbody.measurements.sheet import EXTENDED, EXTENDED_NAMES, measure_extended
 
 
 def _edges(faces):
@@ -70,6 +71,7 @@ def bodies():
     return out
 
 
+@pytest.mark.slow
 def test_the_sheet_is_finite_ordered_and_moves_with_the_body(bodies):
     assert len(EXTENDED_NAMES) == 21 and len(EXTENDED_NAMES) + 19 >= 30
     assert all(iso for _, iso in EXTENDED.values())
@@ -85,6 +87,7 @@ def test_the_sheet_is_finite_ordered_and_moves_with_the_body(bodies):
         np.testing.assert_allclose(moved, list(e.values()), atol=0.05)  # mm: translation changes nothing
 
 
+@pytest.mark.slow
 def test_the_sheet_agrees_with_the_19_where_they_overlap(bodies):
     """Other definitions of nearly the same thing: the release's paths (the 19) against the sheet's sections."""
     for body in bodies:
@@ -100,6 +103,7 @@ def test_the_sheet_agrees_with_the_19_where_they_overlap(bodies):
         assert e["crotch_height"] < m["crotch_knee_floor"]  # the path runs crotch to knee to floor: longer
 
 
+@pytest.mark.slow
 def test_a_batch_is_measured_as_its_bodies_and_other_shapes_are_refused(bodies):
     from jaxbody.model.file import load_model
 
@@ -124,6 +128,7 @@ def test_the_cli_measures_the_extended_sheet(tmp_path, bodies):
         assert values[k] == pytest.approx(body.extended[k], abs=0.5)
 
 
+@pytest.mark.slow
 def test_each_girth_is_trimeshs_section_of_its_part_round_scipys_hull(bodies):
     """An independent computation of each of the 12 girths on the body: trimesh cuts the part's triangles by the
     plane the sheet chose, scipy's ConvexHull takes the perimeter of the cut (a 2-D hull's ``area``)."""
@@ -148,6 +153,7 @@ def test_each_girth_is_trimeshs_section_of_its_part_round_scipys_hull(bodies):
             assert body.extended[name] == pytest.approx(1000 * ConvexHull(points).area, rel=1e-4), name
 
 
+@pytest.mark.slow
 def test_bad_bodies_are_refused_and_an_overfull_section_is_nan(bodies):
     body = bodies[0]
     bad = body.vertices.copy()

@@ -5,7 +5,7 @@ sheet has more. Each measurement here is found on the body itself from its
 joints (:mod:`jaxbody.data.rig`) and surface, in the standing training pose:
 
 - a **girth** is a tape around a section: the perimeter of the convex hull of
-  the body part's cross-section by a plane (:func:`section_girth`), the plane
+  the body part's cross-section by a plane (:mod:`jaxbody.measurements.section`), the plane
   horizontal (torso, head) or across the limb's axis (arm, leg), at a level
   set by the joints or found as the largest or smallest section of a range
   (bust, waist, hip, calf, ankle, ...);
@@ -19,7 +19,7 @@ measured on the right side (-x), as ISO 8559-1 asks. No real person's values
 of these 21 are known to jaxbody (the release's tables hold the 19): they are
 checked on meshes of known answer and against the 19 where they overlap
 (``docs/measurement_sheet.md``), not against people. :func:`measure_extended`
-and :func:`section_girth` are jit- and vmap-able; lengths come out in
+is jit- and vmap-able; lengths come out in
 millimetres. The rules are a first version: a largest or smallest girth of
 a range may fall on the range's end where the body has no bulge or hollow
 there (a thin body's calf, a tall one's bust at the armpits).
@@ -32,9 +32,11 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, Float
 
-__all__ = ["EXTENDED", "EXTENDED_NAMES", "GIRTH_PARTS", "section_girth", "hull_perimeter", "measure_extended",
+from jaxbody.measurements.section import section_girth, section_points
+
+__all__ = ["EXTENDED", "EXTENDED_NAMES", "GIRTH_PARTS", "measure_extended",
            "part_edges", "sheet_geometry"]
 
 #: name -> (what it is, ISO 8559-1 term it follows)
@@ -74,50 +76,9 @@ EXTENDED: dict[str, tuple[str, str]] = {
                      "front waist length"),
 }
 EXTENDED_NAMES: tuple[str, ...] = tuple(EXTENDED)
-_DIRECTIONS = 256  # Cauchy-formula quadrature of a hull's perimeter
-_SECTION_POINTS = 1024  # crossings a section keeps (an adult's hip section crosses about 400 edges)
 _LEVELS = 17  # levels tried in a range for a largest or smallest girth
 _MIDLINE = 0.008  # m: how far from the body's midline a crotch vertex may lie
 _FRONT = jnp.array([0.0, -1.0, 0.0])  # the body faces -y
-
-
-def hull_perimeter(points: Float[Array, "N 2"], valid: Bool[Array, " N"]) -> Float[Array, ""]:
-    """Perimeter of the convex hull of the valid points (Cauchy: the mean width times pi), as a tape sees it."""
-    theta = jnp.linspace(0.0, 2 * jnp.pi, _DIRECTIONS, endpoint=False)
-    proj = points[:, :1] * jnp.cos(theta) + points[:, 1:] * jnp.sin(theta)
-    support = jnp.max(jnp.where(valid[:, None], proj, -jnp.inf), axis=0)
-    return jnp.where(jnp.any(valid), jnp.sum(support) * (2 * jnp.pi / _DIRECTIONS), jnp.nan)
-
-
-def _plane_basis(normal):
-    n = normal / jnp.linalg.norm(normal)
-    helper = jnp.where(jnp.abs(n[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))
-    u = jnp.cross(n, helper)
-    u = u / jnp.linalg.norm(u)
-    return n, jnp.stack([u, jnp.cross(n, u)])
-
-
-def _section(vertices, edges, origin, normal):
-    """Where the edges cross the plane through ``origin`` across ``normal``: (N, 3) points, which are valid, and
-    whether the section had more crossings than it keeps."""
-    n = normal / jnp.linalg.norm(normal)
-    d = (vertices - origin) @ n
-    d0, d1 = d[edges[:, 0]], d[edges[:, 1]]
-    crossing = d0 * d1 < 0
-    idx = jnp.nonzero(crossing, size=_SECTION_POINTS, fill_value=0)[0]
-    valid = jnp.arange(_SECTION_POINTS) < jnp.sum(crossing)
-    a, b = vertices[edges[idx, 0]], vertices[edges[idx, 1]]
-    t = (d0[idx] / jnp.where(valid, d0[idx] - d1[idx], 1.0))[:, None]
-    return a + t * (b - a), valid, jnp.sum(crossing) > _SECTION_POINTS
-
-
-def section_girth(vertices: Float[Array, "V 3"], edges: Int[Array, "E 2"], origin: Float[Array, "3"],
-                  normal: Float[Array, "3"]) -> Float[Array, ""]:
-    """The tape girth (metres) of the section of the mesh's ``edges`` by the plane through ``origin`` across
-    ``normal``: the convex hull perimeter of where the edges cross it (NaN where none does, or too many)."""
-    points, valid, overflow = _section(vertices, edges, origin, normal)
-    _, basis = _plane_basis(normal)
-    return jnp.where(overflow, jnp.nan, hull_perimeter(points @ basis.T, valid))
 
 
 @functools.lru_cache(maxsize=1)
@@ -182,7 +143,7 @@ def _profile(v, edges, x0, zs, side):
     up = jnp.array([0.0, 0.0, 1.0])
 
     def one(z):
-        points, valid, overflow = _section(v, edges, z * up, up)
+        points, valid, overflow = section_points(v, edges, z * up, up)
         near = valid & (jnp.abs(points[:, 0] - x0) < 0.02)
         return jnp.where(overflow, jnp.nan, side * jnp.max(jnp.where(near, side * points[:, 1], -jnp.inf)))
 
