@@ -5,8 +5,9 @@ Apache-2.0, CC0 assets) holds Anny's 104 bones (names and parents), each
 vertex's 4 largest skinning weights, and a joint regressor: each joint (a bone
 head) an affine combination of the vertices nearest it, so the joints of any
 body on Anny's topology, a calibrated one or a map's output, follow its
-surface (``docs/rig.md``: within about a millimetre of Anny's own on Anny
-bodies no fit saw). The rest frames are world-aligned: a bone's rest pose is
+surface (``docs/rig.md``: on Anny bodies no fit saw, half a millimetre from
+Anny's own on average, 3 mm at the 99th percentile, the neck's top joint
+the worst at 5 mm on average). The rest frames are world-aligned: a bone's rest pose is
 its head, with no rotation, which is all linear blend skinning needs and what
 a glTF joint node holds.
 """
