@@ -244,8 +244,6 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str, skeleton
                          "was written")
     if file_type == "obj":  # the common case, written here: trimesh's import is 0.3 s of a one-body command
         return _obj_text(vertices, np.asarray(faces)).encode()
-    import trimesh
-
     if _too_coarse(vertices):  # float32 would lose millimetres this far out
         if file_type == "ply":
             return _ply_doubles(vertices, np.asarray(faces))
@@ -258,7 +256,9 @@ def mesh_bytes(vertices: np.ndarray, faces: np.ndarray, file_type: str, skeleton
     if file_type == "glb":  # as viewers expect a glTF: Y-up, vertex normals, a plain material
         from jaxbody.data.gltf import glb_bytes
 
-        return glb_bytes(vertices, faces, skeleton)
+        return glb_bytes(vertices, faces, skeleton)  # jaxbody's own writer: no trimesh import
+    import trimesh
+
     mesh = trimesh.Trimesh(vertices, np.asarray(faces), process=False)
     data = mesh.export(file_type=file_type)
     return data if isinstance(data, bytes) else data.encode()
