@@ -191,6 +191,13 @@ def main():
     exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
     some = {k: v[:1000] for k, v in people.items()}
     exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
+    from jaxbody.model.maps import DEFAULT_METHOD
+    from jaxbody.model.space_measure import lift
+    from jaxbody.online.exact import LIFT_FROM
+
+    lift_time = best_time(lambda: jax.block_until_ready(lift(model.exact_spaces[DEFAULT_METHOD]).volume), repeat=3)
+    few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
+    exact_few = (LIFT_FROM - 1) / best_time(lambda: model.reshape(few, exact=True), repeat=2)
     sample = np.asarray(model.reshape(some).vertices[:256])
     measure_each = best_time(lambda: measure_batch(model.definition, sample), repeat=3) / len(sample)
     test = test_split(model, config_dataset(load_config("default"), "female", progress=False)[0])
@@ -264,7 +271,12 @@ def main():
         f"| the core's vertex product alone, without the floor placement (jit) | {product_streamed:,.0f} bodies/s "
         "| (what limits the core: the bounding box for the floor) |",
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
-        f"| exact mode, 1000 people in one call | {exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
+        f"| exact mode, 1000 people in one call (the body space lifted in the call) | {exact_batch:,.0f} bodies/s "
+        f"| >= 500: {g(exact_batch >= 500)} |",
+        f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
+        f"{exact_few:,.0f} bodies/s | |",
+        f"| lifting the body space (`jaxbody.model.space_measure.lift`, once a call of {LIFT_FROM} or more) | "
+        f"{lift_time * 1e3:.0f} ms | |",
         "",
         f"Exact mode on the {len(all19)} held-out bodies (all 19 of each given, the paper's protocol): vertex error "
         f"against the true body {verr['exact']:.2f} mm, plain {verr['plain']:.2f} mm (must not get worse: "
@@ -297,9 +309,13 @@ def main():
         f"placement {core_streamed:,.0f}: the bounding box (a second product and its reductions) costs the rest. "
         "A bounding box from a few candidate vertices was tried and dropped: on bodies far from the mean it "
         "missed the extreme vertex by centimetres.",
-        f"- Exact batch: {1e3 / exact_batch:.1f} ms a body, {exact_batch / 500:.0%} of the goal. A body takes a "
-        "Jacobian round, three chord steps and the final check, each measuring the whole mesh "
-        f"({measure_each * 1e3:.2f} ms a body here, mostly the volume over every triangle).",
+        f"- Exact batch: {1e3 / exact_batch:.2f} ms a body, {exact_batch / 500:.0%} of the goal. A body takes a "
+        "Jacobian round, three chord steps and the final check. Measured as a mesh, each round costs "
+        f"{measure_each * 1e3:.2f} ms a body here (mostly the volume over every triangle); a call of "
+        f"{LIFT_FROM} or more measures in the lifted body space instead (path points and heights linear in the "
+        "coordinates, the volume a cubic form: `jaxbody.model.space_measure`), after building it "
+        f"({lift_time * 1e3:.0f} ms, counted in the row above); fewer requests run "
+        f"{exact_few:,.0f} bodies/s.",
         "",
         "How the batch figure is made: `model.reshape` of a batch returns the measured values at once, computed "
         "from the features (`jaxbody.online.basis_measure`: path points linear in the features, the volume a "

@@ -12,6 +12,7 @@ trained or loaded (:func:`build_exact_space`), and are part of the model.
 from __future__ import annotations
 
 import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
@@ -19,7 +20,7 @@ from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.model.maps import MethodMaps
 from jaxbody.precision import device_array
 
-__all__ = ["ExactSpace", "build_exact_space", "incident_corners"]
+__all__ = ["ExactSpace", "build_exact_space", "incident_corners", "path_blocks", "path_jacobian"]
 
 
 def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -37,14 +38,38 @@ def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     return table
 
 
+def path_blocks(point_measurement: np.ndarray, n_points: int) -> np.ndarray:
+    """(19, Kp) each measurement's path points, padded with ``n_points`` (a row of zeros appended to the points).
+
+    A measurement's length moves with its own segments only; gathered into a block per measurement, the
+    Jacobian's product over the path points is 19 small dense GEMMs instead of a product against a one-hot
+    owner matrix, which touched every segment for every measurement (most of a step's time).
+    """
+    owner = np.asarray(point_measurement)
+    counts = np.bincount(owner, minlength=19)
+    index = np.full((19, max(int(counts.max()), 1)), n_points, np.int32)
+    for m in range(19):
+        members = np.nonzero(owner == m)[0]
+        index[m, :len(members)] = members
+    return index
+
+
+def path_jacobian(index: Int[Array, "19 Kp"], blocks: Float[Array, "19 Kp3 U"],
+                  tangent: Float[Array, "P 3"]) -> Float[Array, "19 U"]:
+    """(19, U) d path lengths / d u (metres per unit) from the segments' unit tangents and ``blocks``, each
+    direction's motion of each measurement's segments (:func:`build_exact_space`)."""
+    padded = jnp.concatenate([tangent, jnp.zeros((1, 3), tangent.dtype)])[index]  # (19, Kp, 3)
+    return jnp.einsum("mk,mku->mu", padded.reshape(19, -1), blocks)
+
+
 class ExactSpace(eqx.Module):
     """What exact mode needs of a model and method (:func:`build_exact_space`), shared by every call.
 
     base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
-    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_directions:
-    (U, P, 3) each direction's motion of each path segment; fields, field_segments: the same for the L = 19
-    measurements' local fields, which exact mode adds where the body space falls short; incident: (V, D) each
-    vertex's face corners
+    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_index: (19, Kp)
+    each measurement's path segments (:func:`path_blocks`); segment_directions: (19, 3 Kp, U) each direction's
+    motion of those segments; fields, field_segments: the same for the L = 19 measurements' local fields,
+    which exact mode adds where the body space falls short; incident: (V, D) each vertex's face corners
     (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
     """
 
@@ -55,9 +80,10 @@ class ExactSpace(eqx.Module):
     feature_mean: Float[Array, "19"]
     feature_std: Float[Array, "19"]
     directions: Float[Array, "U V 3"]
-    segment_directions: Float[Array, "U P 3"]
+    segment_index: Int[Array, "19 Kp"]
+    segment_directions: Float[Array, "19 Kp3 U"]
     fields: Float[Array, "L V 3"]  # each measurement's local field (jaxbody.training.local_fields), one unit each
-    field_segments: Float[Array, "L P 3"]  # their motions of each path segment
+    field_segments: Float[Array, "19 Kp3 L"]  # their motions of each measurement's segments
     incident: Int[Array, "V D"]
     winding: Float[Array, ""]
     definition: MeasurementDefinition
@@ -75,12 +101,18 @@ def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], t
     linear = np.asarray(maps.linear, np.float32).reshape(19, -1, 3)
     directions = np.concatenate([linear, np.asarray(residual_modes, np.float32)])  # (U, V, 3)
     pv, pw, nxt = np.asarray(d.point_vertices), np.asarray(d.point_weights, np.float32), np.asarray(d.point_next)
-    moved = np.einsum("pk,upkd->upd", pw, directions[:, pv])
+    index = path_blocks(d.point_measurement, len(pv))
+
+    def blocks(dirs):  # (U, V, 3) -> (19, 3 Kp, U): each direction's motion of each measurement's segments
+        moved = np.einsum("pk,upkd->upd", pw, dirs[:, pv])
+        segments = np.concatenate([moved[:, nxt] - moved, np.zeros((len(dirs), 1, 3), np.float32)], 1)
+        return np.ascontiguousarray(segments[:, index].reshape(len(dirs), 19, -1).transpose(1, 2, 0))
+
     fields = np.asarray(local_fields, np.float32)
-    field_moved = np.einsum("pk,upkd->upd", pw, fields[:, pv])
     t, f = np.asarray(template, np.float64), np.asarray(d.volume_faces)
     # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
     winding = np.sign(np.sum(t[f[:, 0]] * np.cross(t[f[:, 1]], t[f[:, 2]])))
     return ExactSpace(maps.linear, maps.offset, maps.linear_by_axis, maps.offset_by_axis, feature_mean, feature_std,
-                      device_array(directions), device_array(moved[:, nxt] - moved), device_array(fields),
-                      device_array(field_moved[:, nxt] - field_moved), incident, device_array(winding, np.float32), d)
+                      device_array(directions), device_array(index), device_array(blocks(directions)),
+                      device_array(fields), device_array(blocks(fields)), incident, device_array(winding, np.float32),
+                      d)

@@ -47,8 +47,9 @@ from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
-from jaxbody.model.exact_space import ExactSpace
+from jaxbody.model.exact_space import ExactSpace, path_jacobian
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
+from jaxbody.model.space_measure import SpaceMeasure, lift, lifted_jacobian, lifted_values
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
 from jaxbody.persistent_jit import persistent_jit
 
@@ -66,6 +67,9 @@ MAX_FIELD_STEP = 40.0  # units (mm, 0.1 kg): the most a local field moves in one
 HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
+# From this many requests a call measures its bodies in the lifted space (jaxbody.model.space_measure: about six
+# times faster a body, after a build of about 0.3 s a call); fewer are measured as meshes.
+LIFT_FROM = 128
 
 
 class ExactResult(eqx.Module):
@@ -100,7 +104,7 @@ def _volume_gradient(faces, incident, vertices):
     return per_corner[incident].sum(1)
 
 
-def _jacobian(definition, vertices, directions, segment_directions, incident, winding):
+def _jacobian(definition, vertices, directions, segment_index, segment_directions, incident, winding):
     """(19, U) d measurements / d u at ``vertices``, for v = v0 + u @ directions (mm and kg per unit of u).
 
     Built from the parts of :func:`measure` rather than by differentiating it
@@ -110,15 +114,12 @@ def _jacobian(definition, vertices, directions, segment_directions, incident, wi
     its gradient, the height with its top and bottom vertices.
     """
     from jaxbody.measurements.measure import path_points
-    from jaxbody.measurements.names import N_MEASUREMENTS
 
     points = path_points(definition, vertices)
     seg = points[definition.point_next] - points
     length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
     tangent = jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
-    # Summed per measurement by a one-hot product (a GEMM), not a scatter.
-    owner = jax.nn.one_hot(definition.point_measurement, N_MEASUREMENTS, dtype=tangent.dtype)  # (P, 19)
-    d_len = jnp.einsum("pm,pd,upd->mu", owner, tangent, segment_directions)  # (19, U) metres per unit
+    d_len = path_jacobian(segment_index, segment_directions, tangent)  # (19, U) metres per unit
     grad_vol = _volume_gradient(definition.volume_faces, incident, vertices)
     d_weight = jnp.tensordot(directions, grad_vol, axes=([1, 2], [0, 1])) * (definition.density * winding)
     # The height's top and bottom vertices change as the body moves (a flat crown, a flat sole): their motion
@@ -134,7 +135,7 @@ def _jacobian(definition, vertices, directions, segment_directions, incident, wi
     return jnp.stack(rows)
 
 
-def _solve_one(space: ExactSpace, target, meet, schedule):
+def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure | None = None):
     from jaxbody.data.mesh_graph import floor_shift
     from jaxbody.measurements.features import standardize, transform
 
@@ -152,9 +153,11 @@ def _solve_one(space: ExactSpace, target, meet, schedule):
 
     u = jnp.zeros(space.directions.shape[0], jnp.float32)
     best_u, best_m, best = u, target, jnp.inf
+    def coordinates(u):  # the body's coordinates w in the lifted space (w_0 = 1: the offset)
+        return jnp.concatenate([jnp.ones(1, u.dtype), x0 + u[:19], u[19:]])
+
     for refresh in schedule + (None,):  # static: unrolled; the last round only measures
-        v = body(u)
-        measured = measure(d, v)
+        measured = measure(d, body(u)) if lifted is None else lifted_values(lifted, space, coordinates(u))
         r = (measured - target) / units * h
         worst = jnp.max(jnp.abs(r))
         better = worst < best
@@ -163,7 +166,9 @@ def _solve_one(space: ExactSpace, target, meet, schedule):
         if refresh is None:
             break
         if refresh:
-            jac = _jacobian(d, v, space.directions, space.segment_directions, space.incident, space.winding)
+            jac = (_jacobian(d, body(u), space.directions, space.segment_index, space.segment_directions,
+                             space.incident, space.winding)
+                   if lifted is None else lifted_jacobian(lifted, space, coordinates(u), HEIGHT_SOFTNESS))
             jac = jac / units[:, None] * h[:, None]
             # Cholesky of J J^T, kept for the chord steps that reuse this Jacobian.
             factor = jax.scipy.linalg.cho_factor(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=u.dtype))
@@ -203,7 +208,7 @@ def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
             break
         scale = jnp.where(better, jnp.minimum(2.0 * scale, 1.0), 0.5 * scale)
         v = body(best_u)  # every step from the best body so far
-        jac = _jacobian(d, v, space.fields, space.field_segments, space.incident, space.winding)
+        jac = _jacobian(d, v, space.fields, space.segment_index, space.field_segments, space.incident, space.winding)
         jac = jac / units[:, None] * h[:, None]
         r = (best_m - target) / units * h
         du = jac.T @ jnp.linalg.solve(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=best_u.dtype), r)
@@ -213,8 +218,9 @@ def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
 
 
 @persistent_jit
-def _solve_fields(space, targets, meet, schedule):
-    return tuple(jax.tree_util.tree_leaves(jax.vmap(lambda t, m: _solve_one(space, t, m, schedule))(targets, meet)))
+def _solve_fields(space, targets, meet, schedule, lifted):
+    return tuple(jax.tree_util.tree_leaves(jax.vmap(lambda t, m: _solve_one(space, t, m, schedule, lifted))(targets,
+                                                                                                          meet)))
 
 
 @persistent_jit
@@ -223,8 +229,8 @@ def _polish_fields(space, start, targets, meet):
                                                                                                  meet)))
 
 
-def _solve(space, targets, meet, schedule) -> ExactResult:
-    return ExactResult(*_solve_fields(space, targets, meet, schedule))
+def _solve(space, targets, meet, schedule, lifted=None) -> ExactResult:
+    return ExactResult(*_solve_fields(space, targets, meet, schedule, lifted))
 
 
 def _polish(space, start, targets, meet) -> ExactResult:
@@ -233,7 +239,7 @@ def _polish(space, start, targets, meet) -> ExactResult:
 
 def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method: str = DEFAULT_METHOD, *,
                    meet: np.ndarray | None = None, schedule: tuple[bool, ...] = SCHEDULE, local: bool = True,
-                   throw: bool = True) -> ExactResult:
+                   lifted: SpaceMeasure | None = None, throw: bool = True) -> ExactResult:
     """Exact-mode bodies for complete requests (19 values each, mm and kg; impute first).
 
     Args:
@@ -251,6 +257,12 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
             around each measurement's path) until the met values are met; the
             body space answers alone where it can, so a request it reaches keeps
             its body. With False, only the body space (the earlier exact mode).
+        lifted: the method's space lifted to its coordinates
+            (:func:`jaxbody.model.space_measure.lift` of
+            ``model.exact_spaces[method]``): the bodies are measured in it,
+            not as meshes. By default a call of LIFT_FROM requests or more
+            lifts the space itself (about 0.3 s); build it once and pass it
+            to many calls to save that.
 
     Raises:
         ConvergenceError: (with throw=True) a request the body space could not
@@ -270,10 +282,12 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
     flat_t, flat_m = t.reshape(-1, 19), mask.reshape(-1, 19)
     schedule = tuple(bool(b) for b in schedule)
     targets, meets = flat_t, flat_m
-    out = in_chunks(lambda t, m: _solve(space, t, m, schedule), targets, meets)
+    if lifted is None and len(targets) >= LIFT_FROM:
+        lifted = lift(space)
+    out = in_chunks(lambda t, m: _solve(space, t, m, schedule, lifted), targets, meets)
     short = np.nonzero(out.residual > TOLERANCE)[0]
     if len(short) and schedule == SCHEDULE:
-        out = replace_rows(out, short, in_chunks(lambda t, m: _solve(space, t, m, FALLBACK), targets[short],
+        out = replace_rows(out, short, in_chunks(lambda t, m: _solve(space, t, m, FALLBACK, lifted), targets[short],
                                               meets[short]))
     short = np.nonzero(out.residual > TOLERANCE)[0]
     if len(short) and local:
@@ -281,7 +295,7 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
         # (not from the body space's nearest miss, which for real people had gone far along the residual modes
         # and folded: 18 of 100 real women over the crease limit, against none from the plain body; the
         # choice and its figures are in docs/exact_real_people.md).
-        plain = in_chunks(lambda t, m: _solve(space, t, m, ()), targets[short], meets[short])
+        plain = in_chunks(lambda t, m: _solve(space, t, m, (), lifted), targets[short], meets[short])
         out = replace_rows(out, short, in_chunks(lambda s, t, m: _polish(space, s, t, m), plain, targets[short],
                                               meets[short]))
     out = jax.tree_util.tree_map(lambda a: a.reshape(lead + a.shape[1:]), out)

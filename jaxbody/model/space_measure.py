@@ -1,0 +1,138 @@
+"""The 19 measurements as functions of a body's coordinates in exact mode's body space.
+
+Exact mode's bodies are ``v(w) = sum_i w_i D_i`` (D_0 the method's offset,
+w_0 = 1, then the 19 feature directions and the K residual modes; see
+:mod:`jaxbody.model.exact_space`). Measuring them as meshes costs a gather
+over every volume face for each body and each step, most of a batch's time.
+Lifted to the coordinates, every part is a small dense product instead:
+
+- the path points are linear in w (a GEMM against each direction's points);
+- the height is the extent of the vertices' z, linear in w;
+- the enclosed volume is a homogeneous cubic in w, ``vol = S(w, w, w)``,
+  S the symmetric (N, N, N) tensor of the directions' face terms
+  (N = 20 + K); its gradient is ``3 S(., w, w)``.
+
+The identities are exact; in float32 the lifted values agree with
+:func:`jaxbody.measurements.measure.measure` of the built mesh to about
+1e-4 mm and 1e-4 kg (tested). Building S costs an N^3 F product (about half a
+second for K = 64 on two cores), so exact mode lifts a space only for batches
+that pay for it.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from jaxbody.measurements.names import N_MEASUREMENTS
+from jaxbody.model.exact_space import ExactSpace, path_jacobian
+
+__all__ = ["SpaceMeasure", "lift", "lifted_values", "lifted_jacobian"]
+
+_FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 of them at a time)
+
+
+class SpaceMeasure(eqx.Module):
+    """A body space's measurements as functions of its coordinates w (:func:`lift`).
+
+    points: (N, P, 3) each direction's path points (metres per unit);
+    heights: (N, V) each direction's vertex heights; volume: (N, N, N) the
+    symmetric cubic of the enclosed volume (m^3), directions centred on their
+    vertex mean as :func:`~jaxbody.measurements.measure.enclosed_volume`
+    centres a body.
+    """
+
+    points: Float[Array, "N P 3"]
+    heights: Float[Array, "N V"]
+    volume: Float[Array, "N N N"]
+
+
+@jax.jit
+def _cubic(dirs, faces):
+    # vol = sum_f zbar_f * (projected xy area)_f (the divergence theorem along z): zbar is linear in w and the
+    # signed area quadratic, so the tensor is sum_f Z_if A_jkf, A the area's symmetric quadratic form; only its
+    # pairs j <= k are summed (half the product), in face blocks, then made symmetric in all three indices.
+    n = dirs.shape[0]
+    centred = dirs - dirs.mean(1, keepdims=True)  # as enclosed_volume centres a body
+    a, b, c = centred[:, faces[:, 0]], centred[:, faces[:, 1]], centred[:, faces[:, 2]]
+    parts = ((a[..., 2] + b[..., 2] + c[..., 2]) / 3.0, b[..., 0] - a[..., 0], c[..., 1] - a[..., 1],
+             c[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
+    j, k = np.triu_indices(n)
+
+    def block(parts):
+        z, e, g, h, q = parts  # area = (e g - h q) / 2 of the face's xy projection
+        area = 0.25 * (e[j] * g[k] + e[k] * g[j] - h[j] * q[k] - h[k] * q[j])  # (pairs, faces)
+        return z @ area.T
+
+    pad = (-parts[0].shape[1]) % _FACE_BLOCK
+    blocks = tuple(jnp.pad(p, ((0, 0), (0, pad))).reshape(n, -1, _FACE_BLOCK).transpose(1, 0, 2) for p in parts)
+    paired = jax.lax.map(block, blocks).sum(0)  # (N, pairs)
+    pair_of = np.zeros((n, n), np.int32)
+    pair_of[j, k] = pair_of[k, j] = np.arange(len(j))
+    t = paired[:, pair_of]  # (N, N, N), symmetric in its last two indices
+    return (t + t.transpose(1, 0, 2) + t.transpose(2, 1, 0)) / 3.0
+
+
+def lift(space: ExactSpace) -> SpaceMeasure:
+    """The :class:`SpaceMeasure` of ``space`` (one compiled product, about 0.7 s for K = 64 on two cores).
+
+    A pure function of the space: build it once and pass it to every exact-mode call that shares the space
+    (:func:`jaxbody.online.exact.exact_vertices`'s ``lifted``)."""
+    d = space.definition
+    n_v = space.directions.shape[1]
+    dirs = jnp.concatenate([jnp.reshape(space.offset, (1, n_v, 3)), space.directions])  # (N, V, 3)
+    points = jnp.einsum("pk,npkd->npd", d.point_weights, dirs[:, d.point_vertices])
+    return SpaceMeasure(points, dirs[..., 2], _cubic(dirs, d.volume_faces))
+
+
+def _signed_volume_parts(lifted: SpaceMeasure, w):
+    """The signed volume S(w, w, w) (m^3) and its gradient 3 S(., w, w) (S symmetric)."""
+    sww = jnp.tensordot(lifted.volume, w, axes=([2], [0])) @ w  # S(., w, w)
+    return jnp.dot(sww, w), 3.0 * sww
+
+
+def _points(lifted, w):
+    return jnp.tensordot(w, lifted.points, axes=1)
+
+
+def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
+    """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them."""
+    d = space.definition
+    points = _points(lifted, w)
+    seg = points[d.point_next] - points
+    sq = jnp.sum(seg * seg, -1)
+    seg_len = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
+    lengths = jax.ops.segment_sum(seg_len, d.point_measurement, num_segments=N_MEASUREMENTS)
+    z = w @ lifted.heights
+    vol, _ = _signed_volume_parts(lifted, w)
+    out = []
+    for i, kind in enumerate(d.kinds):
+        out.append({"open": lengths[i] * 1000.0, "closed": lengths[i] * 1000.0,
+                    "vertical_extent": (jnp.max(z) - jnp.min(z)) * 1000.0,
+                    "volume": jnp.abs(vol) * d.density}[kind])
+    return jnp.stack(out)
+
+
+def lifted_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"],
+                    height_softness: float) -> Float[Array, "19 U"]:
+    """(19, U) d measurements / d w[1:] (mm and kg per unit), as exact mode's mesh Jacobian builds it."""
+    d = space.definition
+    points = _points(lifted, w)
+    seg = points[d.point_next] - points
+    length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
+    tangent = jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
+    d_len = path_jacobian(space.segment_index, space.segment_directions, tangent)
+    _, grad = _signed_volume_parts(lifted, w)
+    d_weight = grad[1:] * (d.density * space.winding)
+    z = w @ lifted.heights
+    top = jax.nn.softmax((z - jnp.max(z)) / height_softness)
+    bottom = jax.nn.softmax((jnp.min(z) - z) / height_softness)
+    d_height = lifted.heights[1:] @ (top - bottom)
+    rows = []
+    for i, kind in enumerate(d.kinds):
+        rows.append({"open": d_len[i] * 1000.0, "closed": d_len[i] * 1000.0, "vertical_extent": d_height * 1000.0,
+                     "volume": d_weight}[kind])
+    return jnp.stack(rows)

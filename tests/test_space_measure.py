@@ -1,0 +1,101 @@
+"""Exact mode's measurements lifted to the body space's coordinates (jaxbody.model.space_measure), and the
+per-measurement path blocks of its Jacobian (jaxbody.model.exact_space)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxbody.measurements import measure_batch
+from jaxbody.measurements.measure import measure
+from jaxbody.model.exact_space import path_blocks, path_jacobian
+from jaxbody.model.space_measure import lift, lifted_jacobian, lifted_values
+from jaxbody.online import exact
+
+
+def _coordinates(space, n, seed, scale=1.0):
+    rng = np.random.default_rng(seed)
+    return np.concatenate([np.ones((n, 1)), rng.normal(size=(n, space.directions.shape[0])) * scale],
+                          1).astype(np.float32)
+
+
+def _mesh(space, w):
+    n_v = space.directions.shape[1]
+    return np.asarray(space.offset).reshape(n_v, 3) + np.tensordot(w[1:], np.asarray(space.directions), 1)
+
+
+def test_lifted_values_are_the_built_mesh_measured(mini_model):
+    space = mini_model.exact_spaces["local_all"]
+    lifted = lift(space)
+    w = _coordinates(space, 6, 0, scale=1.5)
+    # a translated body (the floor's shift) measures the same: the lifted volume is centred as a mesh's is
+    bodies = np.stack([_mesh(space, wi) for wi in w]) + np.array([0.3, -0.2, 0.9], np.float32)
+    expected = measure_batch(space.definition, bodies)
+    got = np.asarray(jax.vmap(lambda wi: lifted_values(lifted, space, wi))(jnp.asarray(w)))
+    np.testing.assert_allclose(got[:, 1:], expected[:, 1:], atol=0.01)  # mm
+    np.testing.assert_allclose(got[:, 0], expected[:, 0], atol=0.002)  # kg
+    assert np.ptp(expected[:, 0]) > 5.0  # the bodies differ: the agreement is not one body's
+
+
+def test_lifted_jacobian_is_the_derivative(mini_model):
+    space = mini_model.exact_spaces["local_all"]
+    lifted = lift(space)
+    w = jnp.asarray(_coordinates(space, 1, 1)[0])
+    got = np.asarray(lifted_jacobian(lifted, space, w, exact.HEIGHT_SOFTNESS))
+    # Independent: forward-mode derivative of measure() of the built mesh along each direction.
+    body = lambda u: jnp.asarray(_mesh(space, np.asarray(w))) + jnp.tensordot(u, space.directions, 1)  # noqa: E731
+    truth = np.asarray(jax.jacfwd(lambda u: measure(space.definition, body(u)))(jnp.zeros(len(w) - 1)))
+    paths = [i for i, k in enumerate(space.definition.kinds) if k in ("open", "closed", "volume")]
+    scale = np.abs(truth[paths]).max(1, keepdims=True)
+    np.testing.assert_allclose(got[paths], truth[paths], atol=1e-3 * float(scale.max()))
+    # the height row is the softened top and bottom (HEIGHT_SOFTNESS), the same as the mesh Jacobian's
+    v = body(jnp.zeros(len(w) - 1))
+    mesh = np.asarray(exact._jacobian(space.definition, v, space.directions, space.segment_index,
+                                      space.segment_directions, space.incident, space.winding))
+    np.testing.assert_allclose(got, mesh, atol=2e-3 * float(np.abs(mesh).max()))
+
+
+def test_path_blocks_sum_each_measurement_as_a_one_hot_product():
+    rng = np.random.default_rng(3)
+    owner = np.sort(rng.integers(2, 19, 200))
+    owner[:5] = 18
+    index = path_blocks(owner, len(owner))
+    assert sorted(index[index < len(owner)].tolist()) == list(range(len(owner)))  # each point once
+    tangent = rng.normal(size=(len(owner), 3)).astype(np.float32)
+    motion = rng.normal(size=(7, len(owner), 3)).astype(np.float32)  # (U, P, 3)
+    padded = np.concatenate([motion, np.zeros((7, 1, 3), np.float32)], 1)
+    blocks = padded[:, index].reshape(7, 19, -1).transpose(1, 2, 0)
+    expected = np.einsum("pm,pd,upd->mu", np.eye(19)[owner], tangent, motion)
+    np.testing.assert_allclose(np.asarray(path_jacobian(jnp.asarray(index), jnp.asarray(blocks),
+                                                        jnp.asarray(tangent))), expected, atol=1e-4)
+    assert np.all(expected[:2] == 0)
+
+
+def test_a_lift_passed_in_is_used_for_a_small_batch(mini_model, monkeypatch):
+    space = mini_model.exact_spaces["local_all"]
+    lifted = lift(space)
+    calls = []
+    monkeypatch.setattr(exact, "lift", lambda s: calls.append(s) or lift(s))
+    rows = np.asarray(mini_model.test_measurements)[:3]
+    passed = exact.exact_vertices(mini_model, rows, lifted=lifted)
+    assert calls == []  # fewer than LIFT_FROM requests, and a lift given: none built
+    alone = exact.exact_vertices(mini_model, rows)
+    np.testing.assert_allclose(np.asarray(passed.vertices), np.asarray(alone.vertices), atol=2e-5)
+
+
+@pytest.mark.slow
+def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
+    truth = np.asarray(mini_model.test_measurements)
+    rng = np.random.default_rng(0)
+    rows = truth[rng.integers(0, len(truth), exact.LIFT_FROM)]
+    meet = np.zeros(rows.shape, bool)
+    meet[:, [0, 1, 3]] = True
+    rows = np.asarray(mini_model.imputer.impute(np.where(meet, rows, np.nan)).values)
+    lifted = exact.exact_vertices(mini_model, rows, meet=meet)  # a batch of LIFT_FROM: lifted
+    monkeypatch.setattr(exact, "LIFT_FROM", 10**9)
+    mesh = exact.exact_vertices(mini_model, rows, meet=meet)
+    np.testing.assert_allclose(np.asarray(lifted.vertices), np.asarray(mesh.vertices), atol=2e-5)  # metres
+    measured = measure_batch(mini_model.definition, np.asarray(lifted.vertices))
+    assert (np.abs(measured - rows)[meet.nonzero()] / np.broadcast_to(exact.UNITS, rows.shape)[meet.nonzero()]
+            ).max() <= exact.TOLERANCE
+    np.testing.assert_allclose(np.asarray(lifted.measured), measured, atol=0.02)
