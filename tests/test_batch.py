@@ -131,6 +131,7 @@ def test_a_table_in_another_unit_is_refused_before_ray_starts_naming_its_rows_an
     assert table_rows(table, units=("cm",))[0] == ("p0", {"height": 1600.0, "weight": 60.0, "chest": 900.0})
 
 
+@pytest.mark.slow  # 25 s: Ray workers writing rigged GLBs
 def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_model_path, capsys):
     from jaxbody.data.rig import load_rig
     from jaxbody.deformation.named_poses import posed

@@ -317,6 +317,7 @@ def original(mini_model, mini_model_path):
     return _Original(mini_model, mini_model_path)
 
 
+@pytest.mark.slow  # 30 s: each example writes and reads a whole model file
 @SLOW_FUZZ
 @given(st.sampled_from(HEADER_FIELDS), header_lies, st.booleans())
 @example("imputer_n", 100, False)  # the Imputer's correlations are its Gram matrix over this count

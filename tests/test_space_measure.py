@@ -42,12 +42,16 @@ def test_lifted_jacobian_is_the_derivative(mini_model):
     lifted = lift(space)
     w = jnp.asarray(_coordinates(space, 1, 1)[0])
     got = np.asarray(lifted_jacobian(lifted, space, w, exact.HEIGHT_SOFTNESS))
-    # Independent: forward-mode derivative of measure() of the built mesh along each direction.
+    # Independent: forward-mode derivatives of measure() of the built mesh along random combinations of the
+    # directions (a full jacfwd pushes every direction through the mesh: seconds).
     body = lambda u: jnp.asarray(_mesh(space, np.asarray(w))) + jnp.tensordot(u, space.directions, 1)  # noqa: E731
-    truth = np.asarray(jax.jacfwd(lambda u: measure(space.definition, body(u)))(jnp.zeros(len(w) - 1)))
+    combos = np.random.default_rng(2).normal(size=(6, len(w) - 1)).astype(np.float32)
+    zero = jnp.zeros(len(w) - 1)
+    truth = np.stack([np.asarray(jax.jvp(lambda u: measure(space.definition, body(u)), (zero,), (jnp.asarray(c),))[1])
+                      for c in combos], 1)  # (19, 6)
     paths = [i for i, k in enumerate(space.definition.kinds) if k in ("open", "closed", "volume")]
-    scale = np.abs(truth[paths]).max(1, keepdims=True)
-    np.testing.assert_allclose(got[paths], truth[paths], atol=1e-3 * float(scale.max()))
+    along = got @ combos.T
+    np.testing.assert_allclose(along[paths], truth[paths], atol=1e-3 * float(np.abs(truth[paths]).max()))
     # the height row is the softened top and bottom (HEIGHT_SOFTNESS), the same as the mesh Jacobian's
     v = body(jnp.zeros(len(w) - 1))
     mesh = np.asarray(exact._jacobian(space.definition, v, space.directions, space.segment_index,
