@@ -28,7 +28,7 @@ def test_lifted_values_are_the_built_mesh_measured(mini_model):
     space = mini_model.exact_spaces["local_all"]
     lifted = lift(space)
     w = _coordinates(space, 6, 0, scale=1.5)
-    # a translated body (the floor's shift) measures the same: the lifted volume is centred as a mesh's is
+    # the bodies translated (the floor's shift): their measurements do not move, and the lifted ones match
     bodies = np.stack([_mesh(space, wi) for wi in w]) + np.array([0.3, -0.2, 0.9], np.float32)
     expected = measure_batch(space.definition, bodies)
     got = np.asarray(jax.vmap(lambda wi: lifted_values(lifted, space, wi))(jnp.asarray(w)))
@@ -95,7 +95,10 @@ def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
     meet = np.zeros(rows.shape, bool)
     meet[:, [0, 1, 3]] = True
     rows = np.asarray(mini_model.imputer.impute(np.where(meet, rows, np.nan)).values)
+    calls = []
+    monkeypatch.setattr(exact, "lift", lambda s: calls.append(s) or lift(s))
     lifted = exact.exact_vertices(mini_model, rows, meet=meet)  # a batch of LIFT_FROM: lifted
+    assert len(calls) == 1
     monkeypatch.setattr(exact, "LIFT_FROM", 10**9)
     mesh = exact.exact_vertices(mini_model, rows, meet=meet)
     np.testing.assert_allclose(np.asarray(lifted.vertices), np.asarray(mesh.vertices), atol=2e-5)  # metres
@@ -103,3 +106,16 @@ def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
     assert (np.abs(measured - rows)[meet.nonzero()] / np.broadcast_to(exact.UNITS, rows.shape)[meet.nonzero()]
             ).max() <= exact.TOLERANCE
     np.testing.assert_allclose(np.asarray(lifted.measured), measured, atol=0.02)
+
+
+def test_a_foreign_lift_and_an_open_surface_are_refused(mini_model):
+    import dataclasses
+
+    rows = np.asarray(mini_model.test_measurements)[:2]
+    with pytest.raises(ValueError, match="not the lift of this model's 'local_all' space"):
+        exact.exact_vertices(mini_model, rows, lifted=lift(mini_model.exact_spaces["rfe"]))
+    space = mini_model.exact_spaces["local_all"]
+    d = space.definition
+    opened = dataclasses.replace(space, definition=dataclasses.replace(d, volume_faces=d.volume_faces[1:]))
+    with pytest.raises(ValueError, match="do not close"):
+        lift(opened)

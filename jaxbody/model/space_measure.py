@@ -7,16 +7,21 @@ over every volume face for each body and each step, most of a batch's time.
 Lifted to the coordinates, every part is a small dense product instead:
 
 - the path points are linear in w (a GEMM against each direction's points);
-- the height is the extent of the vertices' z, linear in w;
+- the height is the extent (max - min) of the vertices' z, which are linear
+  in w;
 - the enclosed volume is a homogeneous cubic in w, ``vol = S(w, w, w)``,
   S the symmetric (N, N, N) tensor of the directions' face terms
   (N = 20 + K); its gradient is ``3 S(., w, w)``.
 
-The identities are exact; in float32 the lifted values agree with
-:func:`jaxbody.measurements.measure.measure` of the built mesh to about
-1e-4 mm and 1e-4 kg (tested). Building S costs an N^3 F product (about half a
-second for K = 64 on two cores), so exact mode lifts a space only for batches
-that pay for it.
+The identities are exact for a closed surface (:func:`lift` checks that the
+volume faces close); in float32 the lifted values agree with
+:func:`jaxbody.measurements.measure.measure` of the built mesh to within
+0.01 mm and 0.002 kg (tested; about 1e-3 mm seen). Building S costs about
+N^2 (N + 1) / 2 F multiply-adds (0.3 s for K = 64 on two cores), so exact
+mode lifts a space only for batches that pay for it. The products run at
+full float32 precision (``HIGHEST``): the offset's absolute coordinates pass
+through them, which an accelerator's reduced-precision matmul would blur by
+millimetres.
 """
 
 from __future__ import annotations
@@ -30,9 +35,10 @@ from jaxtyping import Array, Float
 from jaxbody.measurements.names import N_MEASUREMENTS
 from jaxbody.model.exact_space import ExactSpace, path_jacobian
 
-__all__ = ["SpaceMeasure", "lift", "lifted_values", "lifted_jacobian"]
+__all__ = ["SpaceMeasure", "lift", "check_lift", "lifted_values", "lifted_jacobian"]
 
-_FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 of them at a time)
+_FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
+_EXACT = jax.lax.Precision.HIGHEST
 
 
 class SpaceMeasure(eqx.Module):
@@ -40,7 +46,7 @@ class SpaceMeasure(eqx.Module):
 
     points: (N, P, 3) each direction's path points (metres per unit);
     heights: (N, V) each direction's vertex heights; volume: (N, N, N) the
-    symmetric cubic of the enclosed volume (m^3), directions centred on their
+    symmetric cubic of the signed enclosed volume (m^3; its sign is the faces' winding), directions centred on their
     vertex mean as :func:`~jaxbody.measurements.measure.enclosed_volume`
     centres a body.
     """
@@ -65,7 +71,7 @@ def _cubic(dirs, faces):
     def block(parts):
         z, e, g, h, q = parts  # area = (e g - h q) / 2 of the face's xy projection
         area = 0.25 * (e[j] * g[k] + e[k] * g[j] - h[j] * q[k] - h[k] * q[j])  # (pairs, faces)
-        return z @ area.T
+        return jnp.dot(z, area.T, precision=_EXACT)
 
     pad = (-parts[0].shape[1]) % _FACE_BLOCK
     blocks = tuple(jnp.pad(p, ((0, 0), (0, pad))).reshape(n, -1, _FACE_BLOCK).transpose(1, 0, 2) for p in parts)
@@ -77,25 +83,41 @@ def _cubic(dirs, faces):
 
 
 def lift(space: ExactSpace) -> SpaceMeasure:
-    """The :class:`SpaceMeasure` of ``space`` (one compiled product, about 0.7 s for K = 64 on two cores).
+    """The :class:`SpaceMeasure` of ``space`` (one compiled product, about 0.3 s for K = 64 on two cores).
 
     A pure function of the space: build it once and pass it to every exact-mode call that shares the space
     (:func:`jaxbody.online.exact.exact_vertices`'s ``lifted``)."""
     d = space.definition
+    faces = np.asarray(d.volume_faces)
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = lambda e: np.unique(e[:, 0].astype(np.int64) * d.n_vertices + e[:, 1])  # noqa: E731
+    forward, backward = key(directed), key(directed[:, ::-1])
+    if len(forward) != len(directed) or not np.array_equal(forward, backward):
+        raise ValueError("the definition's volume faces do not close into one consistently wound surface: the "
+                         "lifted volume would not be the mesh's")
     n_v = space.directions.shape[1]
     dirs = jnp.concatenate([jnp.reshape(space.offset, (1, n_v, 3)), space.directions])  # (N, V, 3)
-    points = jnp.einsum("pk,npkd->npd", d.point_weights, dirs[:, d.point_vertices])
+    points = jnp.einsum("pk,npkd->npd", d.point_weights, dirs[:, d.point_vertices], precision=_EXACT)
     return SpaceMeasure(points, dirs[..., 2], _cubic(dirs, d.volume_faces))
+
+
+def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:
+    """Refuse a :class:`SpaceMeasure` that is not :func:`lift` of ``space`` (another method's or model's)."""
+    shape = (1 + space.directions.shape[0], space.directions.shape[1])
+    if lifted.heights.shape != shape or not np.allclose(np.asarray(lifted.heights[1]),
+                                                        np.asarray(space.directions[0, :, 2]), atol=1e-7):
+        raise ValueError(f"lifted is not the lift of this model's {method!r} space: pass "
+                         f"jaxbody.model.space_measure.lift(model.exact_spaces[{method!r}])")
 
 
 def _signed_volume_parts(lifted: SpaceMeasure, w):
     """The signed volume S(w, w, w) (m^3) and its gradient 3 S(., w, w) (S symmetric)."""
-    sww = jnp.tensordot(lifted.volume, w, axes=([2], [0])) @ w  # S(., w, w)
+    sww = jnp.dot(jnp.tensordot(lifted.volume, w, axes=([2], [0]), precision=_EXACT), w, precision=_EXACT)
     return jnp.dot(sww, w), 3.0 * sww
 
 
 def _points(lifted, w):
-    return jnp.tensordot(w, lifted.points, axes=1)
+    return jnp.tensordot(w, lifted.points, axes=1, precision=_EXACT)
 
 
 def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
@@ -106,7 +128,7 @@ def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]
     sq = jnp.sum(seg * seg, -1)
     seg_len = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
     lengths = jax.ops.segment_sum(seg_len, d.point_measurement, num_segments=N_MEASUREMENTS)
-    z = w @ lifted.heights
+    z = jnp.dot(w, lifted.heights, precision=_EXACT)
     vol, _ = _signed_volume_parts(lifted, w)
     out = []
     for i, kind in enumerate(d.kinds):
@@ -127,7 +149,7 @@ def lifted_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N
     d_len = path_jacobian(space.segment_index, space.segment_directions, tangent)
     _, grad = _signed_volume_parts(lifted, w)
     d_weight = grad[1:] * (d.density * space.winding)
-    z = w @ lifted.heights
+    z = jnp.dot(w, lifted.heights, precision=_EXACT)
     top = jax.nn.softmax((z - jnp.max(z)) / height_softness)
     bottom = jax.nn.softmax((jnp.min(z) - z) / height_softness)
     d_height = lifted.heights[1:] @ (top - bottom)

@@ -23,7 +23,9 @@ gradient, the height's top and bottom) against precomputed motions of the
 path segments, not from pushing 19 + K full meshes through the measurement;
 measurements are near-linear in the body, so one Jacobian serves a few chord
 steps (SCHEDULE), and what those leave short is solved again with a fresh one
-every step. The last residual is checked, never assumed.
+every step. The last residual is checked, never assumed (for a batch measured
+in the lifted space, :mod:`jaxbody.model.space_measure`, on its lifted
+measurements: the mesh's to within 0.01 mm and 0.002 kg).
 
 With ``meet`` only some values are constraints (the ones a user gave); the
 others follow the body, which moves as little as it can.
@@ -49,7 +51,7 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
 from jaxbody.model.exact_space import ExactSpace, path_jacobian
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
-from jaxbody.model.space_measure import SpaceMeasure, lift, lifted_jacobian, lifted_values
+from jaxbody.model.space_measure import SpaceMeasure, check_lift, lift, lifted_jacobian, lifted_values
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
 from jaxbody.persistent_jit import persistent_jit
 
@@ -110,7 +112,8 @@ def _jacobian(definition, vertices, directions, segment_index, segment_direction
     Built from the parts of :func:`measure` rather than by differentiating it
     along all U directions, which would push U full meshes through it: a path
     length moves with its segments' unit tangents along ``segment_directions``
-    (each direction's motion of every segment, precomputed), the volume with
+    (each direction's motion of each measurement's segments, precomputed in
+    blocks: :func:`~jaxbody.model.exact_space.path_blocks`), the volume with
     its gradient, the height with its top and bottom vertices.
     """
     from jaxbody.measurements.measure import path_points
@@ -284,6 +287,8 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
     targets, meets = flat_t, flat_m
     if lifted is None and len(targets) >= LIFT_FROM:
         lifted = lift(space)
+    elif lifted is not None:
+        check_lift(lifted, space, method)
     out = in_chunks(lambda t, m: _solve(space, t, m, schedule, lifted), targets, meets)
     short = np.nonzero(out.residual > TOLERANCE)[0]
     if len(short) and schedule == SCHEDULE:
