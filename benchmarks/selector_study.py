@@ -1,7 +1,9 @@
 """Selector study: which per-facet selection earns its place (writes docs/selector.md).
 
-On the default model's own population (its training bodies to fit, its seeded held-out bodies to test), every
-variant below is fitted as a per-facet affine map Q(x) = Q0 + x W on the 19 standardized features, collapsed to
+On the default model's own population, every variant below is fitted on its training bodies less a seeded
+validation split (VALIDATION_FRACTION of them), chosen by its figures on that validation split, and reported on
+the model's seeded held-out bodies as well (the bodies behind `docs/results.md`, which take no part in the
+choice). Every variant is fitted as a per-facet affine map Q(x) = Q0 + x W on the 19 standardized features, collapsed to
 a vertex basis like the shipped methods, and measured the same way:
 
 - ``rfe det Q, k=9``: the paper's Selector (RFE on a linear regression of det Q), 9 measurements per facet;
@@ -16,10 +18,10 @@ a vertex basis like the shipped methods, and measured the same way:
   locality prior from the body's parts added to the data's choice;
 - the two baselines as the release builds them, ``spring`` and ``global``.
 
-Reported per variant: the paper's Table 2 on the held-out bodies (all 19 given; length average, weight,
-per measurement, vertex error), and locality on ten edits from the mean body with the other 18 inputs held
-(the paper's protocol): the share of the edit the mesh reaches, the change leaking into the other 17 lengths,
-and the share of the displacement that falls outside the edited measurement's region (the vertices within
+Reported per variant: the paper's Table 2 on the validation and on the held-out bodies (all 19 given; length
+average, weight, per measurement, vertex error), and locality on ten edits from the mean body with the other 18
+inputs held (the paper's protocol): the share of the edit the mesh reaches, the change leaking into the other 17
+lengths, and the share of the displacement that falls outside the edited measurement's region (the vertices within
 REGION_M of its path on the mean body). Also how many of the facets along each path keep that measurement
 (the paper's masks keep each measurement on 90-100 % of them), and pictures of the masks on the body.
 
@@ -67,6 +69,7 @@ PICTURED = ("chest", "gluteal_hip", "neck", "knee")
 # The study's variants that jaxbody ships as methods.
 SHIPPED = {"no selection": "local_all", "rfe det Q, k=9 (paper)": "rfe", "spring (release)": "spring",
            "global (release)": "global"}
+VALIDATION_FRACTION = 0.15  # of the model's training bodies: what the choice is made on
 FALLBACK_REACH = 0.90  # without a variant meeting every goal: the most accurate that reaches this much of every edit
 N_IDX = MEASUREMENT_NAMES.index
 
@@ -113,13 +116,16 @@ def study(sex: str, log=print) -> dict:
         raise SystemExit(f"the {sex} population is not the model's: retrain the default model")
     tcfg = cfg["train"]
     tr, te = split(len(ds), float(tcfg["test_fraction"]), int(tcfg["split_seed"]))
+    fit_part, val_part = split(len(tr), VALIDATION_FRACTION, int(tcfg["split_seed"]) + 1)
+    tr, va = tr[fit_part], tr[val_part]
     definition, faces = model.definition, np.asarray(model.faces)
-    train_v, test_v = ds.vertices[tr], ds.vertices[te]
-    meas_tr, meas_te = measure_batch(definition, train_v), measure_batch(definition, test_v)
+    train_v, val_v, test_v = ds.vertices[tr], ds.vertices[va], ds.vertices[te]
+    meas_tr, meas_va, meas_te = (measure_batch(definition, v) for v in (train_v, val_v, test_v))
     x = np.asarray(features_of(model, meas_tr), np.float64)
     template = np.asarray(model.template)
     q = deformation_gradients_batch(train_v, template, faces)
-    log(f"[{sex}] {len(tr)} training, {len(te)} held-out bodies; deformations ({time.perf_counter() - t0:.0f} s)")
+    log(f"[{sex}] {len(tr)} fitting, {len(va)} validation, {len(te)} held-out bodies; deformations "
+        f"({time.perf_counter() - t0:.0f} s)")
 
     rank_det = rfe_ranking(x, np.linalg.det(q), k=1)
     rank_q = rfe_ranking(x, q.reshape(len(q), q.shape[1], 9), k=1)
@@ -157,13 +163,15 @@ def study(sex: str, log=print) -> dict:
     del q
     log(f"[{sex}] {len(variants)} variants fitted and collapsed ({time.perf_counter() - t0:.0f} s)")
 
-    # Table 2 on the held-out bodies, all 19 given.
-    x_te = np.asarray(features_of(model, meas_te))
-    table = {}
-    for name, maps in fitted.items():
-        v = bodies(maps, x_te)
-        mae = np.abs(measure_batch(definition, v) - meas_te).mean(0)
-        table[name] = dict(mae=mae, length_average=float(mae[LENGTHS].mean()), vertex=vertex_errors(v, test_v))
+    # Table 2, all 19 given: on the validation bodies (the choice) and on the held-out bodies (the report).
+    tables = {}
+    for split_name, meas, truth in (("validation", meas_va, val_v), ("held-out", meas_te, test_v)):
+        x_eval, tables[split_name] = np.asarray(features_of(model, meas)), {}
+        for name, maps in fitted.items():
+            v = bodies(maps, x_eval)
+            mae = np.abs(measure_batch(definition, v) - meas).mean(0)
+            tables[split_name][name] = dict(mae=mae, length_average=float(mae[LENGTHS].mean()),
+                                            vertex=vertex_errors(v, truth))
 
     # Locality: one edit at a time from the mean body, the other 18 inputs held.
     base = meas_tr.mean(0)
@@ -196,8 +204,8 @@ def study(sex: str, log=print) -> dict:
                           for n in MEASUREMENT_NAMES[2:] if (owner == N_IDX(n)).any()}
     figure = _mask_figure(ref, faces, {k: masks_of[k] for k in ("rfe det Q, k=9 (paper)", "rfe 9 entries, k=9")})
     log(f"[{sex}] evaluated ({time.perf_counter() - t0:.0f} s)")
-    return dict(table=table, locality=locality, coverage=coverage, figure=figure, best_k=best_k, ridge=ridge,
-                n_train=len(tr), n_test=len(te))
+    return dict(table=tables["validation"], held_out=tables["held-out"], locality=locality, coverage=coverage,
+                figure=figure, best_k=best_k, ridge=ridge, n_train=len(tr), n_val=len(va), n_test=len(te))
 
 
 def _near(points: np.ndarray, targets: np.ndarray, radius: float) -> np.ndarray:
@@ -224,18 +232,20 @@ def report(results: dict, out: Path) -> None:
     lines = ["# Selector study", "",
              "Generated by `python benchmarks/selector_study.py`: every variant is fitted on the default model's "
              "training bodies (the default population: Anny's closest body to each real person, "
-             "`docs/real_people.md`) and measured on its seeded held-out bodies; see the script's docstring for "
-             "the variants and the metrics. Bodies and their measurements are Anny's, so these figures are a best "
+             "`docs/real_people.md`) less a seeded validation split, measured on that validation split (the "
+             "tables below and the choice at the end) and on the model's seeded held-out bodies (the last "
+             "column only: the bodies of `docs/results.md`, no part of the choice); see the script's docstring "
+             "for the variants and the metrics. Bodies and their measurements are Anny's, so these figures are a best "
              "case: `docs/real_people.md` has the same methods judged on real people's measurements.", ""]
     for sex, r in results.items():
         nselect = {k: v for k, v in results[sex]["coverage"].items()}
-        lines += [f"## {sex}: {r['n_train']} training, {r['n_test']} held-out bodies", "",
+        lines += [f"## {sex}: {r['n_train']} fitting, {r['n_val']} validation, {r['n_test']} held-out bodies", "",
                   f"Cross-validation chose k per facet with median {np.median(r['best_k']):.0f} (quartiles "
                   f"{np.percentile(r['best_k'], 25):.0f} to {np.percentile(r['best_k'], 75):.0f}) and a ridge of "
                   f"{r['ridge']} for the all-19 map.", "",
                   "| variant | length avg (mm) | weight (kg) | vertex mean (mm) | vertex p95 (mm) | edit reached, "
                   "mean (min) | leakage mean (max) (mm) | displacement outside region | path facets keeping "
-                  "their measurement |", "|---|---|---|---|---|---|---|---|---|"]
+                  "their measurement | held-out length avg (mm) |", "|---|---|---|---|---|---|---|---|---|---|"]
         for name in names:
             t, loc = r["table"][name], r["locality"][name]
             reached = [x["reached"] for x in loc]
@@ -244,8 +254,9 @@ def report(results: dict, out: Path) -> None:
                          f"{t['vertex'][1]:.1f} | {100 * np.mean(reached):.0f} % ({100 * min(reached):.0f} %) | "
                          f"{np.mean([x['leak_mean'] for x in loc]):.1f} ({max(x['leak_max'] for x in loc):.1f}) | "
                          f"{100 * np.mean([x['outside'] for x in loc]):.0f} % | "
-                         f"{'-' if cov is None else f'{100 * np.mean(list(cov.values())):.0f} %'} |")
-        lines += ["", "Per measurement, held-out MAE (mm, weight kg):", "",
+                         f"{'-' if cov is None else f'{100 * np.mean(list(cov.values())):.0f} %'} | "
+                         f"{r['held_out'][name]['length_average']:.2f} |")
+        lines += ["", "Per measurement, validation MAE (mm, weight kg):", "",
                   "| measurement | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
         for i, n in enumerate(MEASUREMENT_NAMES):
             lines.append(f"| {n} | " + " | ".join(f"{r['table'][v]['mae'][i]:.2f}" for v in names) + " |")
@@ -283,7 +294,7 @@ def _choice(results: dict) -> list[str]:
                     and np.mean([x["leak_mean"] for x in loc[name]]) <= leak_free)
             if good:
                 ok.add(name)
-        lines.append(f"- {sex}: variants that beat SPRING, global and no selection on the held-out length average, "
+        lines.append(f"- {sex}: variants that beat SPRING, global and no selection on the validation length average, "
                      f"reach at least 95 % of every edit and leak no more than no selection: "
                      f"{', '.join(sorted(ok)) if ok else 'none'}.")
         winners = ok if winners is None else winners & ok
@@ -301,7 +312,7 @@ def _choice(results: dict) -> list[str]:
         best = min(reach, key=accuracy) if reach else None
         lines.append("- No variant meets every goal on both sexes: the tables above show the trade-off each makes "
                      "(accuracy against the share of an edit reached and the leakage). The rule that decides then: "
-                     f"the lowest held-out length average among the variants that reach at least "
+                     f"the lowest validation length average among the variants that reach at least "
                      f"{100 * FALLBACK_REACH:.0f} % of every edit on both sexes"
                      + (f": **{best}**." if best else ": none does."))
         if best:
