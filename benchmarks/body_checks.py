@@ -11,7 +11,10 @@ seeded random draw, beside the same random draw uncorrected and the same
 number drawn from the synthetic distribution (config source `anny`). Each
 body is tested for parts sunk into other parts with the generalized winding
 number (`jaxbody.data.intersection`, every 8th vertex, 2 mm outside it along
-its normal) and for creases (`jaxbody.data.creases`).
+its normal), for creases (`jaxbody.data.creases`) and for rings round the torso (`jaxbody.data.rings`: bands
+of unusual vertical curvature against Anny's bodies of the same measurements, the limit set on another draw of
+Anny's own bodies), beside the same random people with their local changes set to zero and the shipped models'
+answers (their mean body, a typical request, a small man and a short heavy woman).
 Writes docs/body_checks.md, docs/heavy_bodies.png (the furthest
 extrapolated bodies of each sex, front and side, to look at) and
 docs/corrected_bodies.png (the most corrected bodies, before and after) and
@@ -65,7 +68,7 @@ def main():
              "| sex | bodies | with a sunk vertex | sunk vertices per such body (median / max) | where (share of "
              "sunk vertices) | crease score (median / max) |", "|---|---|---|---|---|---|"]
     anny_f = anny_faces()
-    pictures, corrected_pictures, largest, scores = [], [], {}, {}
+    pictures, corrected_pictures, largest, scores, ring_lines = [], [], {}, {}, []
     t0 = time.perf_counter()
     for sex in ("female", "male"):
         pheno, local, fitted = real_parameters(sex)
@@ -94,6 +97,7 @@ def main():
                                                  for pair in zip(before, after) for v in pair for a in (0, 90)]))
         sets["synthetic distribution, random"] = synthesize(sex, k, seed=77, progress=False).vertices
         sets["Anny's own average body (all sliders 0.5, no local change)"] = mean_body(sex)[None]
+        ring_lines += ring_section(sex, kind, sets, groups["random"], k)
         reference = mean_body(sex)
         furthest = sets["calibrated and corrected, weight slider furthest past Anny's end"][:4]
         pictures.append(contact_sheet([render(v, anny_f, height_px=360, azimuth_deg=a) for v in furthest
@@ -153,11 +157,71 @@ def main():
                   f"{sex} {r['height'] / 10:.0f} cm, {r['weight']:.0f} kg" for sex, r in TYPICAL.items())
               + "), then two of Anny's own bodies (`jaxbody.synthesize(sex, 2, seed=3)`); each whole, front and "
               "side, and its torso close up, where a step ring above the crotch would show."]
+    lines += ["", "## Rings: bands of unusual vertical curvature on the torso", "",
+              "A ring (a band round the lower abdomen where the skin's vertical profile kinks in and out, the "
+              "calibration's local changes at their bounds: `../shared/pictures/`) folds no edge, so the crease "
+              "score does not see it. The ring score (`jaxbody.data.rings`) does: each torso vertex's vertical "
+              "profile curvature against the " + f"{RING_NEAREST} of {RING_REFERENCE} of Anny's own bodies "
+              "(`synthesize(sex, " + f"{RING_REFERENCE}, seed={RING_SEED})`) nearest in the 19 measurements, in "
+              "their robust std, averaged along the horizontal edges so that a band counts and a single vertex "
+              "does not; the score is the largest band. The limit is the 95th percentile of another draw of "
+              f"{RING_VALIDATION} of Anny's own bodies (seed {RING_VALIDATION_SEED}): by construction about 5 % of "
+              "Anny's bodies lie over it.", ""] + ring_lines
     (ROOT / "docs" / "body_checks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
 TYPICAL = {"female": {"height": 1650.0, "weight": 60.0}, "male": {"height": 1780.0, "weight": 78.0}}
+# Requests a new user tried that came out ragged (issue 27): a small man and a short, heavy woman.
+EXTREME = {"female": {"height": 1600.0, "weight": 130.0}, "male": {"height": 1400.0, "weight": 35.0}}
+RING_REFERENCE, RING_SEED, RING_NEAREST = 300, 91, 30
+RING_VALIDATION, RING_VALIDATION_SEED = 100, 78
+
+
+def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray, k: int) -> list[str]:
+    """The ring scores of one sex's body groups, the same random people with their local changes set to zero,
+    and the shipped model's answers, against the limit set on Anny's own bodies: markdown lines."""
+    from jaxbody.data.rings import K_NEAREST, ring_reference, ring_scores
+    from jaxbody.data.synth import anny_faces, mean_body, synthesize, synthesize_parameters
+    from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure_batch
+    from jaxbody.measurements.real_people import real_parameters
+    from jaxbody.model.file import load_model, shipped_model_path
+
+    assert K_NEAREST == RING_NEAREST
+    definition = load_definition("anny", sex=sex)
+    reference = synthesize(sex, RING_REFERENCE, seed=RING_SEED, progress=False).vertices
+    ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body(sex),
+                          np.isin(kind, ["chest", "abdomen", "hip"]))
+    score = lambda v: ring_scores(v, measure_batch(definition, v), ring)  # noqa: E731
+    limit = float(np.percentile(score(synthesize(sex, RING_VALIDATION, seed=RING_VALIDATION_SEED,
+                                                 progress=False).vertices), 95))
+    pheno, local, _ = real_parameters(sex)
+    rows = np.sort(random_rows)
+    groups = dict(sets)
+    groups["the same random people, their local changes set to zero"] = synthesize_parameters(
+        sex, pheno[rows], np.zeros_like(local[rows]), progress=False).vertices
+    model = load_model(shipped_model_path(sex))
+    mean = dict(zip(MEASUREMENT_NAMES, np.asarray(model.train_measurements, np.float64).mean(0).tolist()))
+    answered = {"the model's mean body": mean, "typical request " + _request(TYPICAL[sex]): TYPICAL[sex],
+                "request " + _request(EXTREME[sex]): EXTREME[sex]}
+    for label, request in answered.items():
+        groups[f"answered (default call): {label}"] = np.asarray(model.reshape(request).vertices)[None]
+    out = [f"{sex}: limit {limit:.1f}.", "", "| bodies | n | ring score median | max | over the limit |",
+           "|---|---|---|---|---|"]
+    for label, bodies in groups.items():
+        s = score(np.asarray(bodies))
+        out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} |")
+        print(out[-1])
+    paired = score(sets["calibrated and corrected, random"]) - score(
+        groups["the same random people, their local changes set to zero"])
+    out += ["", f"{sex}: the {len(paired)} random calibrated people against themselves with no local change: "
+            f"score higher with the local changes for {int((paired > 0).sum())} of {len(paired)}, by "
+            f"{np.median(paired):+.1f} in the median.", ""]
+    return out
+
+
+def _request(values: dict) -> str:
+    return f"({values['height'] / 10:.0f} cm, {values['weight']:.0f} kg)"
 
 
 def ordinary_bodies() -> np.ndarray:

@@ -1,0 +1,161 @@
+"""Does a body's torso bend as Anny's own bodies of its measurements do? Bands of unusual vertical curvature.
+
+A shape blend pushed to the end of its range can leave a *ring*: a band round
+the lower abdomen where the skin's vertical profile kinks in and out over a
+row or two of faces. No edge of it folds (the crease score,
+:mod:`jaxbody.data.creases`, does not see it) and each vertex alone stays
+within what some of Anny's bodies have there (a heavy body's belly fold), so
+neither a crease count nor a per-vertex curvature outlier against Anny's whole
+population finds it. Two things do:
+
+- the curvature of the vertical profile (the *meridian curvature*: the second
+  difference of each vertex with the neighbours straight above and below it,
+  along its normal, 1/m), compared with Anny's bodies *of the same
+  measurements* (the K_NEAREST of a reference population nearest in the 19
+  standardized measurements), so a slim man is judged against slim men;
+- a ring runs round the body: the deviations (in robust std of those bodies)
+  are averaged along the horizontal edges SMOOTHING times, which keeps a band
+  and averages away single vertices.
+
+The ring score of a body is the largest absolute smoothed deviation over the
+scored vertices (the torso). On the default population's men
+(``docs/body_checks.md``) it separates calibrated men from the same men with
+their local changes set to zero; ``benchmarks/body_checks.py`` sets the limit
+on a validation draw of Anny's own bodies and reports the population and the
+answered bodies against it. Numpy and scipy, bodies on one topology.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from jaxtyping import Bool, Float, Int
+
+from jaxbody.data.mesh_graph import edges, vertex_normals
+
+__all__ = ["RingReference", "ring_reference", "ring_scores", "meridian_curvature", "K_NEAREST", "SMOOTHING"]
+
+K_NEAREST = 30  # reference bodies a body is judged against (its nearest in the 19 measurements)
+SMOOTHING = 6  # rounds of averaging along the horizontal edges: a band survives, a vertex does not
+_VERTICAL = 0.8  # |cos| to the vertical of an edge taken as a vertex's up or down neighbour
+_HORIZONTAL = 0.35  # |cos| to the vertical below which an edge is horizontal
+_MAD_SCALE = 1.4826  # a normal distribution's std per median absolute deviation
+_MIN_SPREAD = 0.25  # of the median vertex's spread: the least spread a vertex is given
+
+
+@dataclass(frozen=True)
+class RingReference:
+    """What a ring score compares with (:func:`ring_reference`).
+
+    scored: (S,) the scored vertices; up, down: (S,) each one's neighbour straight above and below;
+    horizontal: (S, S) the averaging along horizontal edges (scipy CSR, rows sum to one); curvatures: (N, S) the
+    reference bodies' meridian curvatures (1/m); measurements: (N, 19) theirs (mm, kg); scale: (19,) their std.
+    """
+
+    faces: np.ndarray
+    scored: np.ndarray
+    up: np.ndarray
+    down: np.ndarray
+    horizontal: object
+    curvatures: np.ndarray
+    measurements: np.ndarray
+    scale: np.ndarray
+
+
+def _neighbours(template, faces):
+    """Each vertex's most nearly vertical neighbour above and below (-1 where no edge is within _VERTICAL of the
+    vertical), and the horizontal edges, on the template."""
+    n = len(template)
+    e = edges(faces, n)
+    d = template[e[:, 1]] - template[e[:, 0]]
+    cos = d[:, 2] / np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    a, b, c = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]], np.r_[cos, -cos]  # each edge from both ends
+
+    def most(score, ok):  # per vertex, the neighbour of the largest score among the ok edges
+        aa, bb, ss = a[ok], b[ok], score[ok]
+        order = np.lexsort((ss, aa))
+        aa, bb = aa[order], bb[order]
+        last = np.r_[aa[1:] != aa[:-1], True]
+        out = np.full(n, -1)
+        out[aa[last]] = bb[last]
+        return out
+
+    return most(c, c > _VERTICAL), most(-c, c < -_VERTICAL), e[np.abs(cos) < _HORIZONTAL]
+
+
+def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.ndarray, "N 19"],
+                   faces: Int[np.ndarray, "F 3"], template: Float[np.ndarray, "V 3"],
+                   scored: Bool[np.ndarray, " V"]) -> RingReference:
+    """A :class:`RingReference` from Anny's own ``bodies`` (at least 2 K_NEAREST of them) and their measurements.
+
+    ``template`` (a body of the topology, upright) says which neighbours lie above, below and beside each
+    vertex; ``scored`` which vertices to score (the torso).
+    """
+    import scipy.sparse as sp
+
+    bodies, faces, template = np.asarray(bodies), np.asarray(faces), np.asarray(template, np.float64)
+    measurements, scored = np.asarray(measurements, np.float64), np.asarray(scored, bool)
+    if bodies.ndim != 3 or len(bodies) < 2 * K_NEAREST:
+        raise ValueError(f"a reference needs (N, V, 3) bodies with N >= {2 * K_NEAREST}, got shape {bodies.shape}")
+    if measurements.shape != (len(bodies), 19):
+        raise ValueError(f"measurements must be ({len(bodies)}, 19), got {measurements.shape}")
+    if template.shape != bodies.shape[1:] or scored.shape != (len(template),):
+        raise ValueError(f"template {template.shape} and scored {scored.shape} must match the bodies' (V, 3)")
+    up, down, flat = _neighbours(template, faces)
+    keep = np.nonzero(scored & (up >= 0) & (down >= 0))[0]
+    if len(keep) == 0:
+        raise ValueError("no scored vertex has neighbours straight above and below it on the template")
+    where = np.full(len(template), -1)
+    where[keep] = np.arange(len(keep))
+    a, b = where[flat[:, 0]], where[flat[:, 1]]
+    inside = (a >= 0) & (b >= 0)
+    n = len(keep)
+    adjacency = sp.coo_matrix((np.ones(2 * inside.sum()), (np.r_[a[inside], b[inside]], np.r_[b[inside], a[inside]])),
+                              shape=(n, n)).tocsr() + sp.eye(n, format="csr")
+    horizontal = sp.diags(1.0 / np.asarray(adjacency.sum(1)).ravel()) @ adjacency
+    shape = RingReference(faces, keep, up[keep], down[keep], horizontal.tocsr(), np.zeros((0, n), np.float32),
+                          measurements, np.maximum(measurements.std(0), 1e-9))
+    return dataclasses.replace(shape, curvatures=meridian_curvature(bodies, shape).astype(np.float32))
+
+
+def meridian_curvature(vertices: Float[np.ndarray, "*B V 3"], reference: RingReference) -> Float[np.ndarray, "*B S"]:
+    """Per scored vertex, the curvature of the body's vertical profile there (1/m; positive where the profile
+    bends inward, a concave band): the second difference with its up and down neighbours along its normal, over
+    their mean squared distance."""
+    v = np.asarray(vertices, np.float64)
+    if v.ndim < 2 or v.shape[-1] != 3 or not np.all(np.isfinite(v)):
+        raise ValueError(f"vertices must be finite, of shape (..., V, 3), got {v.shape}")
+    flat = v.reshape((-1,) + v.shape[-2:])
+    s, u, d = reference.scored, reference.up, reference.down
+    out = np.empty((len(flat), len(s)))
+    for i, body in enumerate(flat):  # one body at a time: its normals need the whole mesh
+        normal = vertex_normals(body, reference.faces)[s]
+        above, below, here = body[u], body[d], body[s]
+        l2 = 0.5 * (((above - here) ** 2).sum(1) + ((below - here) ** 2).sum(1))
+        out[i] = ((above + below - 2.0 * here) * normal).sum(1) / np.maximum(l2, 1e-18)
+    return out.reshape(v.shape[:-2] + (len(s),))
+
+
+def ring_scores(vertices: Float[np.ndarray, "*B V 3"], measurements: Float[np.ndarray, "*B 19"],
+                reference: RingReference) -> Float[np.ndarray, "*B"]:
+    """Per body, the largest band of unusual vertical curvature on the scored vertices: robust std from the
+    K_NEAREST reference bodies of its measurements, averaged SMOOTHING times along the horizontal edges."""
+    curvature = meridian_curvature(vertices, reference)
+    lead = curvature.shape[:-1]
+    curvature = curvature.reshape(-1, curvature.shape[-1])
+    q = np.asarray(measurements, np.float64).reshape(-1, 19)
+    if len(q) != len(curvature):
+        raise ValueError(f"{len(curvature)} bodies but {len(q)} rows of measurements")
+    out = np.empty(len(curvature))
+    for i in range(len(curvature)):
+        nearest = np.argsort(np.linalg.norm((reference.measurements - q[i]) / reference.scale, axis=1))[:K_NEAREST]
+        like = reference.curvatures[nearest]
+        median = np.median(like, 0)
+        spread = _MAD_SCALE * np.median(np.abs(like - median), 0)
+        z = (curvature[i] - median) / np.maximum(spread, _MIN_SPREAD * np.median(spread))
+        for _ in range(SMOOTHING):
+            z = reference.horizontal @ z
+        out[i] = np.abs(z).max()
+    return out.reshape(lead)

@@ -1,0 +1,91 @@
+"""The ring score (jaxbody.data.rings): the vertical profile's curvature, and bands of it against a reference."""
+
+import numpy as np
+import pytest
+
+from jaxbody.data.rings import K_NEAREST, meridian_curvature, ring_reference, ring_scores
+
+ROWS, AROUND, DZ = 60, 48, 0.01  # a tube 0.6 m tall, rows 1 cm apart
+
+
+def tube(radius_of_z):
+    """A tube whose radius follows ``radius_of_z`` (metres), faces wound outward: (V, 3), (F, 3)."""
+    z = np.arange(ROWS) * DZ
+    theta = np.arange(AROUND) * 2 * np.pi / AROUND
+    r = np.asarray(radius_of_z(z), np.float64)[:, None] * np.ones(AROUND)
+    v = np.stack([r * np.cos(theta), r * np.sin(theta), np.broadcast_to(z[:, None], r.shape)], -1).reshape(-1, 3)
+    idx = np.arange(ROWS * AROUND).reshape(ROWS, AROUND)
+    a, b = idx[:-1], np.roll(idx[:-1], -1, axis=1)
+    c, d = idx[1:], np.roll(idx[1:], -1, axis=1)
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([b, d, c], -1).reshape(-1, 3)])
+    return v, faces
+
+
+def sphere_zone(radius):
+    return lambda z: np.sqrt(radius ** 2 - (z - 0.3) ** 2)
+
+
+def bulge(amplitude, centre=0.3, width=0.08):
+    return lambda z: 0.15 + amplitude * np.exp(-0.5 * ((z - centre) / width) ** 2)
+
+
+def step(depth, at=0.3):
+    return lambda z: 0.15 - depth * (z >= at)  # the profile steps in by ``depth`` between two rows
+
+
+def _reference(seed=0, n=2 * K_NEAREST):
+    """Tubes with smooth bulges of random amplitude; their 'measurements' the amplitude and radius repeated."""
+    rng = np.random.default_rng(seed)
+    amps = rng.uniform(-0.02, 0.03, n)
+    bodies = np.stack([tube(bulge(a))[0] for a in amps])
+    _, faces = tube(bulge(0.0))
+    meas = np.repeat(amps[:, None], 19, 1) * 1000.0
+    scored = np.ones(ROWS * AROUND, bool)
+    scored[:AROUND * 2] = scored[-AROUND * 2:] = False  # the rims have no neighbour above or below
+    return ring_reference(bodies, meas, faces, tube(bulge(0.0))[0], scored), faces
+
+
+def test_meridian_curvature_is_the_profiles_curvature():
+    v, faces = tube(sphere_zone(0.4))
+    ref, _ = _reference()
+    got = meridian_curvature(v, ref)
+    middle = np.abs(v[ref.scored, 2] - 0.3) < 0.1
+    # a sphere's profile bends outward (convex): -1/R; a straight tube's not at all
+    np.testing.assert_allclose(got[middle], -1 / 0.4, rtol=0.03)
+    straight, _ = tube(lambda z: np.full_like(z, 0.15))
+    np.testing.assert_allclose(meridian_curvature(straight, ref), 0.0, atol=1e-6)
+    # a batch is each body on its own
+    np.testing.assert_allclose(meridian_curvature(np.stack([v, straight]), ref)[0], got)
+
+
+def test_a_step_ring_scores_far_above_a_smooth_bulge_of_the_references_kind():
+    ref, _ = _reference()
+    meas = lambda a: np.full(19, a * 1000.0)  # noqa: E731
+    smooth = ring_scores(tube(bulge(0.01))[0], meas(0.01), ref)
+    ringed = ring_scores(tube(step(0.004))[0], meas(0.0), ref)
+    assert smooth < 3.0
+    assert ringed > 5 * max(smooth, 1.0)
+    # the same depth at one vertex only is averaged away along the row: far below the ring
+    dent, _ = tube(bulge(0.0))
+    dent[30 * AROUND] *= (0.15 - 0.004) / 0.15
+    assert ring_scores(dent, meas(0.0), ref) < ringed / 2
+    # measurements pick the reference bodies: a body is judged against the tubes of its own bulge
+    big = ring_scores(tube(bulge(0.03))[0], meas(0.03), ref)
+    assert big < 3.0
+
+
+def test_bad_input_is_refused():
+    ref, faces = _reference()
+    v = tube(bulge(0.0))[0]
+    with pytest.raises(ValueError, match="N >= 60"):
+        ring_reference(v[None].repeat(10, 0), np.zeros((10, 19)), faces, v, np.ones(len(v), bool))
+    with pytest.raises(ValueError, match="measurements must be"):
+        ring_reference(v[None].repeat(60, 0), np.zeros((60, 18)), faces, v, np.ones(len(v), bool))
+    with pytest.raises(ValueError, match="no scored vertex"):
+        ring_reference(v[None].repeat(60, 0), np.zeros((60, 19)), faces, v, np.zeros(len(v), bool))
+    bad = v.copy()
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        ring_scores(bad, np.zeros(19), ref)
+    with pytest.raises(ValueError, match="2 bodies but 1 rows"):
+        ring_scores(np.stack([v, v]), np.zeros(19), ref)
