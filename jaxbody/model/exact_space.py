@@ -38,7 +38,7 @@ def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     return table
 
 
-def path_blocks(point_measurement: np.ndarray, n_points: int) -> np.ndarray:
+def path_blocks(point_measurement: Int[np.ndarray, " P"], n_points: int) -> Int[np.ndarray, "19 Kp"]:
     """(19, Kp) each measurement's path points, padded with ``n_points`` (a row of zeros appended to the points).
 
     A measurement's length moves with its own segments only; gathered into a block per measurement, the
@@ -101,7 +101,7 @@ def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], t
     linear = np.asarray(maps.linear, np.float32).reshape(19, -1, 3)
     directions = np.concatenate([linear, np.asarray(residual_modes, np.float32)])  # (U, V, 3)
     pv, pw, nxt = np.asarray(d.point_vertices), np.asarray(d.point_weights, np.float32), np.asarray(d.point_next)
-    index = path_blocks(d.point_measurement, len(pv))
+    index = path_blocks(np.asarray(d.point_measurement), len(pv))
 
     def blocks(dirs):  # (U, V, 3) -> (19, 3 Kp, U): each direction's motion of each measurement's segments
         moved = np.einsum("pk,upkd->upd", pw, dirs[:, pv])
