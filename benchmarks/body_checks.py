@@ -198,7 +198,8 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
     pheno, local, _ = real_parameters(sex)
     rows = np.sort(random_rows)
     groups = dict(sets)
-    groups["the same random people, their local changes set to zero"] = synthesize_parameters(
+    groups["the same random people, Anny's closest bodies with their local changes set to zero"] = \
+        synthesize_parameters(
         sex, pheno[rows], np.zeros_like(local[rows]), progress=False).vertices
     model = load_model(shipped_model_path(sex))
     mean = dict(zip(MEASUREMENT_NAMES, np.asarray(model.train_measurements, np.float64).mean(0).tolist()))
@@ -212,9 +213,10 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
         s = score(np.asarray(bodies))
         out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} |")
         print(out[-1])
-    paired = score(sets["calibrated and corrected, random"]) - score(
-        groups["the same random people, their local changes set to zero"])
-    out += ["", f"{sex}: the {len(paired)} random calibrated people against themselves with no local change: "
+    paired = score(sets["calibrated, uncorrected (Anny's closest bodies), random"]) - score(
+        groups["the same random people, Anny's closest bodies with their local changes set to zero"])
+    out += ["", f"{sex}: the {len(paired)} random people's closest Anny bodies against the same bodies with no local "
+            "change: "
             f"score higher with the local changes for {int((paired > 0).sum())} of {len(paired)}, by "
             f"{np.median(paired):+.1f} in the median.", ""]
     return out

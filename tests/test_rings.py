@@ -50,8 +50,8 @@ def test_meridian_curvature_is_the_profiles_curvature():
     ref, _ = _reference()
     got = meridian_curvature(v, ref)
     middle = np.abs(v[ref.scored, 2] - 0.3) < 0.1
-    # a sphere's profile bends outward (convex): -1/R; a straight tube's not at all
-    np.testing.assert_allclose(got[middle], -1 / 0.4, rtol=0.03)
+    # a sphere's profile bends outward (convex): 1/R; a straight tube's not at all
+    np.testing.assert_allclose(got[middle], 1 / 0.4, rtol=0.01)
     straight, _ = tube(lambda z: np.full_like(z, 0.15))
     np.testing.assert_allclose(meridian_curvature(straight, ref), 0.0, atol=1e-6)
     # a batch is each body on its own
@@ -81,7 +81,7 @@ def test_bad_input_is_refused():
         ring_reference(v[None].repeat(10, 0), np.zeros((10, 19)), faces, v, np.ones(len(v), bool))
     with pytest.raises(ValueError, match="measurements must be"):
         ring_reference(v[None].repeat(60, 0), np.zeros((60, 18)), faces, v, np.ones(len(v), bool))
-    with pytest.raises(ValueError, match="no scored vertex"):
+    with pytest.raises(ValueError, match="no scored vertex has the three edges"):
         ring_reference(v[None].repeat(60, 0), np.zeros((60, 19)), faces, v, np.zeros(len(v), bool))
     bad = v.copy()
     bad[5] = np.nan
@@ -89,3 +89,29 @@ def test_bad_input_is_refused():
         ring_scores(bad, np.zeros(19), ref)
     with pytest.raises(ValueError, match="2 bodies but 1 rows"):
         ring_scores(np.stack([v, v]), np.zeros(19), ref)
+
+
+@pytest.mark.slow
+def test_the_correction_of_real_men_raises_their_ring_score():
+    """The rings of ../shared/pictures/calibrated_men.png (the same draw of five calibrated men) are what the
+    score sees: each man's corrected body scores higher than Anny's closest body to him before the correction,
+    and the two most ringed over the 95th percentile of Anny's own men."""
+    pytest.importorskip("anny")
+    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize
+    from jaxbody.measurements import load_definition, measure_batch
+    from jaxbody.training.body_parts import PART_NAMES, anny_vertex_parts
+    from jaxbody.training.pipeline import real_population
+
+    m = anny_model()
+    part = anny_vertex_parts(list(m.bone_labels), m.vertex_bone_indices.numpy(), m.vertex_bone_weights.numpy())
+    kind = np.array([PART_NAMES[p] if p < 4 else PART_NAMES[4 + (p - 4) // 2] for p in range(16)])[part]
+    definition = load_definition("anny", sex="male")
+    reference = synthesize("male", 300, seed=91, progress=False).vertices
+    ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body("male"),
+                          np.isin(kind, ["chest", "abdomen", "hip"]))
+    score = lambda v: ring_scores(v, measure_batch(definition, v), ring)  # noqa: E731
+    own = np.percentile(score(synthesize("male", 40, seed=78, progress=False).vertices), 95)
+    corrected = score(real_population("male", n=5, seed=11, progress=False).vertices)
+    closest = score(real_population("male", n=5, seed=11, progress=False, corrected=False).vertices)
+    assert np.all(corrected > closest)
+    assert np.sort(corrected)[-2] > own > np.max(closest)

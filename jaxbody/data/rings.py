@@ -8,9 +8,9 @@ within what some of Anny's bodies have there (a heavy body's belly fold), so
 neither a crease count nor a per-vertex curvature outlier against Anny's whole
 population finds it. Two things do:
 
-- the curvature of the vertical profile (the *meridian curvature*: the second
-  difference of each vertex with the neighbours straight above and below it,
-  along its normal, 1/m), compared with Anny's bodies *of the same
+- the curvature of the vertical profile (the *meridian curvature*: the
+  vertical term of each vertex's second fundamental form, fitted to its
+  edges' normal curvatures, 1/m), compared with Anny's bodies *of the same
   measurements* (the K_NEAREST of a reference population nearest in the 19
   standardized measurements), so a slim man is judged against slim men;
 - a ring runs round the body: the deviations (in robust std of those bodies)
@@ -18,11 +18,13 @@ population finds it. Two things do:
   and averages away single vertices.
 
 The ring score of a body is the largest absolute smoothed deviation over the
-scored vertices (the torso). On the default population's men
-(``docs/body_checks.md``) it separates calibrated men from the same men with
-their local changes set to zero; ``benchmarks/body_checks.py`` sets the limit
-on a validation draw of Anny's own bodies and reports the population and the
-answered bodies against it. Numpy and scipy, bodies on one topology.
+scored vertices (the torso). On five calibrated men (the draw of
+``../shared/pictures/calibrated_men.png``) it is higher after their
+correction than on Anny's closest bodies before it, for all five (the
+correction's ridges at the sides and back above the seat; tested);
+``benchmarks/body_checks.py`` sets the limit on a validation draw of Anny's
+own bodies and reports the population and the answered bodies against it.
+Numpy and scipy, bodies on one topology.
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ __all__ = ["RingReference", "ring_reference", "ring_scores", "meridian_curvature
 
 K_NEAREST = 30  # reference bodies a body is judged against (its nearest in the 19 measurements)
 SMOOTHING = 6  # rounds of averaging along the horizontal edges: a band survives, a vertex does not
-_VERTICAL = 0.8  # |cos| to the vertical of an edge taken as a vertex's up or down neighbour
 _HORIZONTAL = 0.35  # |cos| to the vertical below which an edge is horizontal
 _MAD_SCALE = 1.4826  # a normal distribution's std per median absolute deviation
 _MIN_SPREAD = 0.25  # of the median vertex's spread: the least spread a vertex is given
@@ -49,40 +50,26 @@ _MIN_SPREAD = 0.25  # of the median vertex's spread: the least spread a vertex i
 class RingReference:
     """What a ring score compares with (:func:`ring_reference`).
 
-    scored: (S,) the scored vertices; up, down: (S,) each one's neighbour straight above and below;
+    scored: (S,) the scored vertices; edges: (E, 2) the mesh's edges;
     horizontal: (S, S) the averaging along horizontal edges (scipy CSR, rows sum to one); curvatures: (N, S) the
     reference bodies' meridian curvatures (1/m); measurements: (N, 19) theirs (mm, kg); scale: (19,) their std.
     """
 
     faces: np.ndarray
     scored: np.ndarray
-    up: np.ndarray
-    down: np.ndarray
+    edges: np.ndarray
     horizontal: object
     curvatures: np.ndarray
     measurements: np.ndarray
     scale: np.ndarray
 
 
-def _neighbours(template, faces):
-    """Each vertex's most nearly vertical neighbour above and below (-1 where no edge is within _VERTICAL of the
-    vertical), and the horizontal edges, on the template."""
-    n = len(template)
-    e = edges(faces, n)
+def _edges(template, faces):
+    """The mesh's edges, and those horizontal on the template."""
+    e = edges(faces, len(template))
     d = template[e[:, 1]] - template[e[:, 0]]
     cos = d[:, 2] / np.maximum(np.linalg.norm(d, axis=1), 1e-12)
-    a, b, c = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]], np.r_[cos, -cos]  # each edge from both ends
-
-    def most(score, ok):  # per vertex, the neighbour of the largest score among the ok edges
-        aa, bb, ss = a[ok], b[ok], score[ok]
-        order = np.lexsort((ss, aa))
-        aa, bb = aa[order], bb[order]
-        last = np.r_[aa[1:] != aa[:-1], True]
-        out = np.full(n, -1)
-        out[aa[last]] = bb[last]
-        return out
-
-    return most(c, c > _VERTICAL), most(-c, c < -_VERTICAL), e[np.abs(cos) < _HORIZONTAL]
+    return e, e[np.abs(cos) < _HORIZONTAL]
 
 
 def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.ndarray, "N 19"],
@@ -103,10 +90,11 @@ def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.nd
         raise ValueError(f"measurements must be ({len(bodies)}, 19), got {measurements.shape}")
     if template.shape != bodies.shape[1:] or scored.shape != (len(template),):
         raise ValueError(f"template {template.shape} and scored {scored.shape} must match the bodies' (V, 3)")
-    up, down, flat = _neighbours(template, faces)
-    keep = np.nonzero(scored & (up >= 0) & (down >= 0))[0]
+    e, flat = _edges(template, faces)
+    degree = np.bincount(e.ravel(), minlength=len(template))
+    keep = np.nonzero(scored & (degree >= 3))[0]  # three edge directions at least, for the form's three terms
     if len(keep) == 0:
-        raise ValueError("no scored vertex has neighbours straight above and below it on the template")
+        raise ValueError("no scored vertex has the three edges a curvature needs")
     where = np.full(len(template), -1)
     where[keep] = np.arange(len(keep))
     a, b = where[flat[:, 0]], where[flat[:, 1]]
@@ -115,27 +103,43 @@ def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.nd
     adjacency = sp.coo_matrix((np.ones(2 * inside.sum()), (np.r_[a[inside], b[inside]], np.r_[b[inside], a[inside]])),
                               shape=(n, n)).tocsr() + sp.eye(n, format="csr")
     horizontal = sp.diags(1.0 / np.asarray(adjacency.sum(1)).ravel()) @ adjacency
-    shape = RingReference(faces, keep, up[keep], down[keep], horizontal.tocsr(), np.zeros((0, n), np.float32),
+    shape = RingReference(faces, keep, e, horizontal.tocsr(), np.zeros((0, n), np.float32),
                           measurements, np.maximum(measurements.std(0), 1e-9))
     return dataclasses.replace(shape, curvatures=meridian_curvature(bodies, shape).astype(np.float32))
 
 
 def meridian_curvature(vertices: Float[np.ndarray, "*B V 3"], reference: RingReference) -> Float[np.ndarray, "*B S"]:
-    """Per scored vertex, the curvature of the body's vertical profile there (1/m; positive where the profile
-    bends inward, a concave band): the second difference with its up and down neighbours along its normal, over
-    their mean squared distance."""
+    """Per scored vertex, the curvature of the body's vertical profile there (1/m; positive where it bulges out,
+    1/R on a sphere, 0 along a cylinder's side).
+
+    Each edge's normal curvature, (n_j - n_i) . (p_j - p_i) / |p_j - p_i|^2, is the vertex's second fundamental
+    form along the edge's direction; the form (vertical, horizontal and twist terms, in the tangent frame whose
+    first axis is the vertical's projection) is fitted to a vertex's edges by least squares, and its vertical
+    term is the profile's curvature.
+    """
     v = np.asarray(vertices, np.float64)
     if v.ndim < 2 or v.shape[-1] != 3 or not np.all(np.isfinite(v)):
         raise ValueError(f"vertices must be finite, of shape (..., V, 3), got {v.shape}")
     flat = v.reshape((-1,) + v.shape[-2:])
-    s, u, d = reference.scored, reference.up, reference.down
-    out = np.empty((len(flat), len(s)))
+    e, n_v = reference.edges, v.shape[-2]
+    tail, head = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]  # each edge from both of its ends
+    out = np.empty((len(flat), len(reference.scored)))
+    up = np.array([0.0, 0.0, 1.0])
     for i, body in enumerate(flat):  # one body at a time: its normals need the whole mesh
-        normal = vertex_normals(body, reference.faces)[s]
-        above, below, here = body[u], body[d], body[s]
-        l2 = 0.5 * (((above - here) ** 2).sum(1) + ((below - here) ** 2).sum(1))
-        out[i] = ((above + below - 2.0 * here) * normal).sum(1) / np.maximum(l2, 1e-18)
-    return out.reshape(v.shape[:-2] + (len(s),))
+        normal = vertex_normals(body, reference.faces)
+        vertical = up - normal[:, 2:] * normal  # the vertical's projection on each tangent plane
+        vertical /= np.maximum(np.linalg.norm(vertical, axis=1, keepdims=True), 1e-12)
+        across = np.cross(normal, vertical)
+        d = body[head] - body[tail]
+        kappa = ((normal[head] - normal[tail]) * d).sum(1) / np.maximum((d * d).sum(1), 1e-18)
+        x, y = (d * vertical[tail]).sum(1), (d * across[tail]).sum(1)
+        r2 = np.maximum(x * x + y * y, 1e-18)
+        basis = np.stack([x * x / r2, y * y / r2, 2 * x * y / r2], 1)  # II(t, t) = a c^2 + b s^2 + 2 c cs
+        gram = np.stack([np.bincount(tail, basis[:, j] * basis[:, k], n_v) for j in range(3) for k in range(3)],
+                        1).reshape(n_v, 3, 3)[reference.scored]
+        rhs = np.stack([np.bincount(tail, basis[:, j] * kappa, n_v) for j in range(3)], 1)[reference.scored]
+        out[i] = np.linalg.solve(gram + 1e-9 * np.eye(3), rhs[..., None])[:, 0, 0]
+    return out.reshape(v.shape[:-2] + (len(reference.scored),))
 
 
 def ring_scores(vertices: Float[np.ndarray, "*B V 3"], measurements: Float[np.ndarray, "*B 19"],
