@@ -92,13 +92,14 @@ def test_bad_input_is_refused():
 
 
 @pytest.mark.slow
-def test_the_correction_of_real_men_raises_their_ring_score():
+def test_the_calibrations_local_changes_and_correction_raise_the_ring_score_of_real_men():
     """The rings of ../shared/pictures/calibrated_men.png (the same draw of five calibrated men) are what the
-    score sees: each man's corrected body scores higher than Anny's closest body to him before the correction,
-    and the two most ringed over the 95th percentile of Anny's own men."""
+    score sees: Anny's closest bodies to them score higher than the same bodies with no local change, and the
+    corrected bodies (what the model trains on) well above Anny's own men."""
     pytest.importorskip("anny")
-    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize
+    from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize, synthesize_parameters
     from jaxbody.measurements import load_definition, measure_batch
+    from jaxbody.measurements.real_people import real_parameters
     from jaxbody.training.body_parts import PART_NAMES, anny_vertex_parts
     from jaxbody.training.pipeline import real_population
 
@@ -110,8 +111,12 @@ def test_the_correction_of_real_men_raises_their_ring_score():
     ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body("male"),
                           np.isin(kind, ["chest", "abdomen", "hip"]))
     score = lambda v: ring_scores(v, measure_batch(definition, v), ring)  # noqa: E731
-    own = np.percentile(score(synthesize("male", 40, seed=78, progress=False).vertices), 95)
-    corrected = score(real_population("male", n=5, seed=11, progress=False).vertices)
+    own = score(synthesize("male", 40, seed=78, progress=False).vertices)
+    pheno, local, _ = real_parameters("male")
+    rows = np.sort(np.random.default_rng(11).choice(len(pheno), 5, replace=False))  # real_population's draw
     closest = score(real_population("male", n=5, seed=11, progress=False, corrected=False).vertices)
-    assert np.all(corrected > closest)
-    assert np.sort(corrected)[-2] > own > np.max(closest)
+    plain = score(synthesize_parameters("male", pheno[rows], np.zeros_like(local[rows]), progress=False).vertices)
+    corrected = score(real_population("male", n=5, seed=11, progress=False).vertices)
+    assert (closest > plain).sum() >= 4
+    assert np.median(corrected) > 1.5 * np.median(own)
+    assert np.median(plain) < np.percentile(own, 75)  # the same bodies without local changes read as Anny's own

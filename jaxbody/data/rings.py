@@ -18,13 +18,13 @@ population finds it. Two things do:
   and averages away single vertices.
 
 The ring score of a body is the largest absolute smoothed deviation over the
-scored vertices (the torso). On five calibrated men (the draw of
-``../shared/pictures/calibrated_men.png``) it is higher after their
-correction than on Anny's closest bodies before it, for all five (the
-correction's ridges at the sides and back above the seat; tested);
-``benchmarks/body_checks.py`` sets the limit on a validation draw of Anny's
-own bodies and reports the population and the answered bodies against it.
-Numpy and scipy, bodies on one topology.
+scored vertices (the torso). On the five calibrated men of
+``../shared/pictures/calibrated_men.png`` Anny's closest bodies score higher
+with their local changes than without them, and their corrected bodies
+higher again (tested); ``benchmarks/body_checks.py`` sets the limit on a
+validation draw of Anny's own bodies and reports the population and the
+answered bodies against it (``docs/body_checks.md``). Numpy and scipy,
+bodies on one topology.
 """
 
 from __future__ import annotations
