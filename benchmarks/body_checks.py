@@ -193,8 +193,14 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
     ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body(sex),
                           np.isin(kind, ["chest", "abdomen", "hip"]))
     score = lambda v: ring_scores(v, measure_batch(definition, v), ring)  # noqa: E731
-    limit = float(np.percentile(score(synthesize(sex, RING_VALIDATION, seed=RING_VALIDATION_SEED,
-                                                 progress=False).vertices), 95))
+
+    def distance(v):  # each body's mean distance (std of the 19) to the reference bodies it is judged against
+        d = np.linalg.norm((measure_batch(definition, v)[:, None] - ring.measurements) / ring.scale, axis=2)
+        return np.sort(d, 1)[:, :K_NEAREST].mean(1)
+
+    validation = synthesize(sex, RING_VALIDATION, seed=RING_VALIDATION_SEED, progress=False).vertices
+    limit = float(np.percentile(score(validation), 95))
+    usual = float(np.percentile(distance(validation), 95))
     pheno, local, _ = real_parameters(sex)
     rows = np.sort(random_rows)
     groups = dict(sets)
@@ -207,12 +213,23 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
                 "request " + _request(EXTREME[sex]): EXTREME[sex]}
     for label, request in answered.items():
         groups[f"answered (default call): {label}"] = np.asarray(model.reshape(request).vertices)[None]
-    out = [f"{sex}: limit {limit:.1f}.", "", "| bodies | n | ring score median | max | over the limit |",
-           "|---|---|---|---|---|"]
+    out = [f"{sex}: limit {limit:.1f}; Anny's validation bodies lie at most {usual:.2f} std (95th percentile) "
+           "from their reference bodies.", "",
+           "| bodies | n | ring score median | max | over the limit | distance to its reference bodies, median "
+           "(std) | farther than Anny's own |", "|---|---|---|---|---|---|---|"]
+    far = {}
     for label, bodies in groups.items():
-        s = score(np.asarray(bodies))
-        out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} |")
+        s, dist = score(np.asarray(bodies)), distance(np.asarray(bodies))
+        far[label] = (dist > usual, s > limit)
+        out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} | "
+                   f"{np.median(dist):.2f} | {int((dist > usual).sum())} |")
         print(out[-1])
+    over = [(f, o) for f, o in far.values()]
+    beyond = sum(int((f & o).sum()) for f, o in over)
+    out += ["", f"{sex}: of the {sum(int(o.sum()) for _, o in over)} bodies over the limit, {beyond} lie farther "
+            "from their reference bodies than Anny's own do (heavier or otherwise beyond Anny's range): they are "
+            "judged against bodies unlike them, so their score reads that distance as well as any ring; "
+            f"the other {sum(int((~f & o).sum()) for f, o in over)} are within Anny's range."]
     paired = score(sets["calibrated, uncorrected (Anny's closest bodies), random"]) - score(
         groups["the same random people, Anny's closest bodies with their local changes set to zero"])
     out += ["", f"{sex}: the {len(paired)} random people's closest Anny bodies against the same bodies with no local "
