@@ -38,6 +38,7 @@ def main():
     from jaxbody.data.atomic import atomic_write_bytes
     from jaxbody.data.creases import CREASE_LIMIT, crease_scores
     from jaxbody.data.intersection import sunk_vertices
+    from jaxbody.data.rings import K_NEAREST
     from jaxbody.data.synth import anny_faces, anny_model, mean_body, synthesize
     from jaxbody.evaluation.figures import png
     from jaxbody.evaluation.render import contact_sheet, render
@@ -161,12 +162,12 @@ def main():
               "A ring (a band round the lower abdomen where the skin's vertical profile kinks in and out, the "
               "calibration's local changes at their bounds: `../shared/pictures/`) folds no edge, so the crease "
               "score does not see it. The ring score (`jaxbody.data.rings`) does: each torso vertex's vertical "
-              "profile curvature against the " + f"{RING_NEAREST} of {RING_REFERENCE} of Anny's own bodies "
+              "profile curvature against the " + f"{K_NEAREST} of {RING_REFERENCE} of Anny's own bodies "
               "(`synthesize(sex, " + f"{RING_REFERENCE}, seed={RING_SEED})`) nearest in the 19 measurements, in "
               "their robust std, averaged along the horizontal edges so that a band counts and a single vertex "
               "does not; the score is the largest band. The limit is the 95th percentile of another draw of "
-              f"{RING_VALIDATION} of Anny's own bodies (seed {RING_VALIDATION_SEED}): by construction about 5 % of "
-              "Anny's bodies lie over it.", ""] + ring_lines
+              f"{RING_VALIDATION} of Anny's own bodies (seed {RING_VALIDATION_SEED}): about 5 % (give or take 2) "
+              "of Anny's bodies lie over it.", ""] + ring_lines
     (ROOT / "docs" / "body_checks.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
@@ -174,7 +175,7 @@ def main():
 TYPICAL = {"female": {"height": 1650.0, "weight": 60.0}, "male": {"height": 1780.0, "weight": 78.0}}
 # Requests a new user tried that came out ragged (issue 27): a small man and a short, heavy woman.
 EXTREME = {"female": {"height": 1600.0, "weight": 130.0}, "male": {"height": 1400.0, "weight": 35.0}}
-RING_REFERENCE, RING_SEED, RING_NEAREST = 300, 91, 30
+RING_REFERENCE, RING_SEED = 300, 91
 RING_VALIDATION, RING_VALIDATION_SEED = 100, 78
 
 
@@ -187,7 +188,6 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
     from jaxbody.measurements.real_people import real_parameters
     from jaxbody.model.file import load_model, shipped_model_path
 
-    assert K_NEAREST == RING_NEAREST
     definition = load_definition("anny", sex=sex)
     reference = synthesize(sex, RING_REFERENCE, seed=RING_SEED, progress=False).vertices
     ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body(sex),
@@ -213,27 +213,21 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
                 "request " + _request(EXTREME[sex]): EXTREME[sex]}
     for label, request in answered.items():
         groups[f"answered (default call): {label}"] = np.asarray(model.reshape(request).vertices)[None]
-    out = [f"{sex}: limit {limit:.1f}; Anny's validation bodies lie at most {usual:.2f} std (95th percentile) "
-           "from their reference bodies.", "",
-           "| bodies | n | ring score median | max | over the limit | distance to its reference bodies, median "
-           "(std) | farther than Anny's own |", "|---|---|---|---|---|---|---|"]
-    far = {}
+    out = [f"{sex}: limit {limit:.1f}; 95 % of Anny's validation bodies lie within {usual:.2f} (the mean "
+           "distance to their reference bodies, in standardised units of the 19 measurements).", "",
+           "| bodies | n | ring score median | max | over the limit | of them beyond Anny's range | distance to the "
+           "reference bodies, median |", "|---|---|---|---|---|---|---|"]
     for label, bodies in groups.items():
         s, dist = score(np.asarray(bodies)), distance(np.asarray(bodies))
-        far[label] = (dist > usual, s > limit)
         out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} | "
-                   f"{np.median(dist):.2f} | {int((dist > usual).sum())} |")
+                   f"{int(((s > limit) & (dist > usual)).sum())} | {np.median(dist):.2f} |")
         print(out[-1])
-    over = [(f, o) for f, o in far.values()]
-    beyond = sum(int((f & o).sum()) for f, o in over)
-    out += ["", f"{sex}: of the {sum(int(o.sum()) for _, o in over)} bodies over the limit, {beyond} lie farther "
-            "from their reference bodies than Anny's own do (heavier or otherwise beyond Anny's range): they are "
-            "judged against bodies unlike them, so their score reads that distance as well as any ring; "
-            f"the other {sum(int((~f & o).sum()) for f, o in over)} are within Anny's range."]
+    out += ["", f"{sex}: a body beyond Anny's range (farther from its reference bodies than {usual:.2f}) is judged "
+            "against bodies unlike it, so its score reads that distance as well as any ring."]
     paired = score(sets["calibrated, uncorrected (Anny's closest bodies), random"]) - score(
         groups["the same random people, Anny's closest bodies with their local changes set to zero"])
     out += ["", f"{sex}: the {len(paired)} random people's closest Anny bodies against the same bodies with no local "
-            "change: "
+            "change (each judged against the reference bodies of its own measurements): "
             f"score higher with the local changes for {int((paired > 0).sum())} of {len(paired)}, by "
             f"{np.median(paired):+.1f} in the median.", ""]
     return out

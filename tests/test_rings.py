@@ -58,6 +58,26 @@ def test_meridian_curvature_is_the_profiles_curvature():
     np.testing.assert_allclose(meridian_curvature(np.stack([v, straight]), ref)[0], got)
 
 
+def test_a_tilted_cylinders_profile_curvature_follows_eulers_formula():
+    """The twist term: a cylinder tilted by alpha about x has, along the vertical's projection t, the normal
+    curvature (1/r) (t . e_around)^2 (Euler), zero on the sides facing the tilt, largest on the others."""
+    ref, _ = _reference()
+    radius, alpha = 0.15, np.radians(25)
+    v, _ = tube(lambda z: np.full_like(z, radius))
+    tilt = np.array([[1, 0, 0], [0, np.cos(alpha), -np.sin(alpha)], [0, np.sin(alpha), np.cos(alpha)]])
+    tilted = v @ tilt.T
+    got = meridian_curvature(tilted, ref)
+    theta = np.arctan2(v[ref.scored, 1], v[ref.scored, 0])
+    # on the tilted tube, the around direction (-sin, cos, 0) rotated; t the vertical's unit tangent projection
+    around = np.stack([-np.sin(theta), np.cos(theta), np.zeros_like(theta)], 1) @ tilt.T
+    normal = np.stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)], 1) @ tilt.T
+    t = np.array([0.0, 0.0, 1.0]) - normal[:, 2:] * normal
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    expected = (t * around).sum(1) ** 2 / radius
+    assert np.ptp(expected) > 1.0  # the twist matters here
+    np.testing.assert_allclose(got, expected, atol=0.05 * expected.max())
+
+
 def test_a_step_ring_scores_far_above_a_smooth_bulge_of_the_references_kind():
     ref, _ = _reference()
     meas = lambda a: np.full(19, a * 1000.0)  # noqa: E731
@@ -69,9 +89,15 @@ def test_a_step_ring_scores_far_above_a_smooth_bulge_of_the_references_kind():
     dent, _ = tube(bulge(0.0))
     dent[30 * AROUND] *= (0.15 - 0.004) / 0.15
     assert ring_scores(dent, meas(0.0), ref) < ringed / 2
-    # measurements pick the reference bodies: a body is judged against the tubes of its own bulge
+    # measurements pick the reference bodies: a body is judged against the tubes of its own bulge, and the same
+    # body given another bulge's measurements is judged against tubes unlike it
     big = ring_scores(tube(bulge(0.03))[0], meas(0.03), ref)
     assert big < 3.0
+    assert ring_scores(tube(bulge(0.03))[0], meas(-0.02), ref) > 2 * big
+    # a batch of any shape is each body on its own
+    pair = np.stack([tube(bulge(0.01))[0], tube(step(0.004))[0]])
+    np.testing.assert_allclose(ring_scores(pair[None], np.stack([meas(0.01), meas(0.0)])[None], ref),
+                               [[smooth, ringed]])
 
 
 def test_bad_input_is_refused():
@@ -81,14 +107,18 @@ def test_bad_input_is_refused():
         ring_reference(v[None].repeat(10, 0), np.zeros((10, 19)), faces, v, np.ones(len(v), bool))
     with pytest.raises(ValueError, match="measurements must be"):
         ring_reference(v[None].repeat(60, 0), np.zeros((60, 18)), faces, v, np.ones(len(v), bool))
-    with pytest.raises(ValueError, match="no scored vertex has the three edges"):
+    with pytest.raises(ValueError, match="no scored vertex has a tangent vertical"):
         ring_reference(v[None].repeat(60, 0), np.zeros((60, 19)), faces, v, np.zeros(len(v), bool))
     bad = v.copy()
     bad[5] = np.nan
     with pytest.raises(ValueError, match="finite"):
         ring_scores(bad, np.zeros(19), ref)
-    with pytest.raises(ValueError, match="2 bodies but 1 rows"):
-        ring_scores(np.stack([v, v]), np.zeros(19), ref)
+    with pytest.raises(ValueError, match=r"shape \(2, 19\)"):
+        ring_scores(np.stack([v, v]), np.zeros(38), ref)
+    with pytest.raises(ValueError, match="measurements must be finite"):
+        ring_scores(v, np.full(19, np.nan), ref)
+    with pytest.raises(ValueError, match="finite"):
+        ring_reference(v[None].repeat(60, 0), np.full((60, 19), np.nan), faces, v, np.ones(len(v), bool))
 
 
 @pytest.mark.slow

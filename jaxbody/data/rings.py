@@ -18,13 +18,15 @@ population finds it. Two things do:
   and averages away single vertices.
 
 The ring score of a body is the largest absolute smoothed deviation over the
-scored vertices (the torso). On the five calibrated men of
-``../shared/pictures/calibrated_men.png`` Anny's closest bodies score higher
-with their local changes than without them, and their corrected bodies
-higher again (tested); ``benchmarks/body_checks.py`` sets the limit on a
-validation draw of Anny's own bodies and reports the population and the
-answered bodies against it (``docs/body_checks.md``). Numpy and scipy,
-bodies on one topology.
+scored vertices (the torso, less the vertices whose normal is near the
+vertical and those with no horizontal neighbour). On the five calibrated men
+of ``../shared/pictures/calibrated_men.png`` Anny's closest bodies score
+higher with their local changes than without them (four of five at least)
+and the corrected bodies well above Anny's own men (tested);
+``benchmarks/body_checks.py`` sets the limit on a validation draw of Anny's
+own bodies and reports the population and the answered bodies against it
+(``docs/body_checks.md``). A body that is itself among the reference bodies
+is judged partly against itself. Numpy and scipy, bodies on one topology.
 """
 
 from __future__ import annotations
@@ -44,13 +46,17 @@ SMOOTHING = 6  # rounds of averaging along the horizontal edges: a band survives
 _HORIZONTAL = 0.35  # |cos| to the vertical below which an edge is horizontal
 _MAD_SCALE = 1.4826  # a normal distribution's std per median absolute deviation
 _MIN_SPREAD = 0.25  # of the median vertex's spread: the least spread a vertex is given
+_LEAST_SPREAD = 0.01  # 1/m (a 100 m radius): the least spread at all, where the reference bodies agree exactly
+_MAX_NORMAL_Z = 0.9  # |n_z| above which a vertex's tangent plane has no vertical direction to speak of
+_MIN_CONDITION = 0.02  # the least eigenvalue ratio of a vertex's edge fit: three distinct directions
 
 
 @dataclass(frozen=True)
 class RingReference:
     """What a ring score compares with (:func:`ring_reference`).
 
-    scored: (S,) the scored vertices; edges: (E, 2) the mesh's edges;
+    faces: (F, 3) the topology; scored: (S,) the indices of the vertices scored (see :func:`ring_reference`);
+    edges: (E, 2) the mesh's edges;
     horizontal: (S, S) the averaging along horizontal edges (scipy CSR, rows sum to one); curvatures: (N, S) the
     reference bodies' meridian curvatures (1/m); measurements: (N, 19) theirs (mm, kg); scale: (19,) their std.
     """
@@ -72,6 +78,30 @@ def _edges(template, faces):
     return e, e[np.abs(cos) < _HORIZONTAL]
 
 
+def _frame_basis(body, normal, tail, head):
+    """Per directed edge, its direction's (c^2, s^2, 2 c s) in its tail's frame (vertical projection, across)."""
+    vertical = np.array([0.0, 0.0, 1.0]) - normal[:, 2:] * normal  # the vertical's projection on the tangent plane
+    vertical /= np.maximum(np.linalg.norm(vertical, axis=1, keepdims=True), 1e-12)
+    across = np.cross(normal, vertical)
+    d = body[head] - body[tail]
+    x, y = (d * vertical[tail]).sum(1), (d * across[tail]).sum(1)
+    r2 = np.maximum(x * x + y * y, 1e-18)
+    return np.stack([x * x / r2, y * y / r2, 2 * x * y / r2], 1), d
+
+
+def _gram(basis, tail, n_v):
+    return np.stack([np.bincount(tail, basis[:, j] * basis[:, k], n_v) for j in range(3) for k in range(3)],
+                    1).reshape(n_v, 3, 3)
+
+
+def _conditioning(template, faces, e):
+    """Per vertex, the smallest over the largest eigenvalue of its edges' fit on the template (0: degenerate)."""
+    tail, head = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
+    basis, _ = _frame_basis(template, vertex_normals(template, faces), tail, head)
+    eig = np.linalg.eigvalsh(_gram(basis, tail, len(template)))
+    return eig[:, 0] / np.maximum(eig[:, -1], 1e-18)
+
+
 def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.ndarray, "N 19"],
                    faces: Int[np.ndarray, "F 3"], template: Float[np.ndarray, "V 3"],
                    scored: Bool[np.ndarray, " V"]) -> RingReference:
@@ -90,11 +120,21 @@ def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.nd
         raise ValueError(f"measurements must be ({len(bodies)}, 19), got {measurements.shape}")
     if template.shape != bodies.shape[1:] or scored.shape != (len(template),):
         raise ValueError(f"template {template.shape} and scored {scored.shape} must match the bodies' (V, 3)")
+    if not (np.all(np.isfinite(bodies)) and np.all(np.isfinite(measurements)) and np.all(np.isfinite(template))):
+        raise ValueError("bodies, measurements and template must be finite")
     e, flat = _edges(template, faces)
-    degree = np.bincount(e.ravel(), minlength=len(template))
-    keep = np.nonzero(scored & (degree >= 3))[0]  # three edge directions at least, for the form's three terms
+    # Scored: a vertex whose normal is not near the vertical (where the vertical has no direction in the tangent
+    # plane, its frame would swing), whose edges span the form's three terms (a well-conditioned fit on the
+    # template) and with a horizontal neighbour to average along.
+    normal_z = np.abs(vertex_normals(template, faces)[:, 2])
+    conditioned = _conditioning(template, faces, e) > _MIN_CONDITION
+    candidate = scored & (normal_z < _MAX_NORMAL_Z) & conditioned
+    ends = np.zeros(len(template), int)
+    both = candidate[flat[:, 0]] & candidate[flat[:, 1]]
+    np.add.at(ends, flat[both].ravel(), 1)
+    keep = np.nonzero(candidate & (ends > 0))[0]
     if len(keep) == 0:
-        raise ValueError("no scored vertex has the three edges a curvature needs")
+        raise ValueError("no scored vertex has a tangent vertical, three edge directions and a horizontal neighbour")
     where = np.full(len(template), -1)
     where[keep] = np.arange(len(keep))
     a, b = where[flat[:, 0]], where[flat[:, 1]]
@@ -110,7 +150,7 @@ def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.nd
 
 def meridian_curvature(vertices: Float[np.ndarray, "*B V 3"], reference: RingReference) -> Float[np.ndarray, "*B S"]:
     """Per scored vertex, the curvature of the body's vertical profile there (1/m; positive where it bulges out,
-    1/R on a sphere, 0 along a cylinder's side).
+    1/R on a sphere away from its poles, 0 along an upright cylinder's side).
 
     Each edge's normal curvature, (n_j - n_i) . (p_j - p_i) / |p_j - p_i|^2, is the vertex's second fundamental
     form along the edge's direction; the form (vertical, horizontal and twist terms, in the tangent frame whose
@@ -118,25 +158,19 @@ def meridian_curvature(vertices: Float[np.ndarray, "*B V 3"], reference: RingRef
     term is the profile's curvature.
     """
     v = np.asarray(vertices, np.float64)
-    if v.ndim < 2 or v.shape[-1] != 3 or not np.all(np.isfinite(v)):
-        raise ValueError(f"vertices must be finite, of shape (..., V, 3), got {v.shape}")
+    n_ref = int(reference.edges.max()) + 1
+    if v.ndim < 2 or v.shape[-1] != 3 or v.shape[-2] < n_ref or not np.all(np.isfinite(v)):
+        raise ValueError(f"vertices must be finite, of shape (..., V, 3) on the reference's topology (V >= {n_ref}), "
+                         f"got {v.shape}")
     flat = v.reshape((-1,) + v.shape[-2:])
     e, n_v = reference.edges, v.shape[-2]
     tail, head = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]  # each edge from both of its ends
     out = np.empty((len(flat), len(reference.scored)))
-    up = np.array([0.0, 0.0, 1.0])
     for i, body in enumerate(flat):  # one body at a time: its normals need the whole mesh
         normal = vertex_normals(body, reference.faces)
-        vertical = up - normal[:, 2:] * normal  # the vertical's projection on each tangent plane
-        vertical /= np.maximum(np.linalg.norm(vertical, axis=1, keepdims=True), 1e-12)
-        across = np.cross(normal, vertical)
-        d = body[head] - body[tail]
+        basis, d = _frame_basis(body, normal, tail, head)  # II(t, t) = a c^2 + b s^2 + 2 c cs
         kappa = ((normal[head] - normal[tail]) * d).sum(1) / np.maximum((d * d).sum(1), 1e-18)
-        x, y = (d * vertical[tail]).sum(1), (d * across[tail]).sum(1)
-        r2 = np.maximum(x * x + y * y, 1e-18)
-        basis = np.stack([x * x / r2, y * y / r2, 2 * x * y / r2], 1)  # II(t, t) = a c^2 + b s^2 + 2 c cs
-        gram = np.stack([np.bincount(tail, basis[:, j] * basis[:, k], n_v) for j in range(3) for k in range(3)],
-                        1).reshape(n_v, 3, 3)[reference.scored]
+        gram = _gram(basis, tail, n_v)[reference.scored]
         rhs = np.stack([np.bincount(tail, basis[:, j] * kappa, n_v) for j in range(3)], 1)[reference.scored]
         out[i] = np.linalg.solve(gram + 1e-9 * np.eye(3), rhs[..., None])[:, 0, 0]
     return out.reshape(v.shape[:-2] + (len(reference.scored),))
@@ -149,16 +183,17 @@ def ring_scores(vertices: Float[np.ndarray, "*B V 3"], measurements: Float[np.nd
     curvature = meridian_curvature(vertices, reference)
     lead = curvature.shape[:-1]
     curvature = curvature.reshape(-1, curvature.shape[-1])
-    q = np.asarray(measurements, np.float64).reshape(-1, 19)
-    if len(q) != len(curvature):
-        raise ValueError(f"{len(curvature)} bodies but {len(q)} rows of measurements")
+    q = np.asarray(measurements, np.float64)
+    if q.shape != lead + (19,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"measurements must be finite, of shape {lead + (19,)} (the bodies' 19), got {q.shape}")
+    q = q.reshape(-1, 19)
     out = np.empty(len(curvature))
     for i in range(len(curvature)):
         nearest = np.argsort(np.linalg.norm((reference.measurements - q[i]) / reference.scale, axis=1))[:K_NEAREST]
         like = reference.curvatures[nearest]
         median = np.median(like, 0)
         spread = _MAD_SCALE * np.median(np.abs(like - median), 0)
-        z = (curvature[i] - median) / np.maximum(spread, _MIN_SPREAD * np.median(spread))
+        z = (curvature[i] - median) / np.maximum(spread, max(_MIN_SPREAD * np.median(spread), _LEAST_SPREAD))
         for _ in range(SMOOTHING):
             z = reference.horizontal @ z
         out[i] = np.abs(z).max()
