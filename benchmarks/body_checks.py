@@ -192,15 +192,14 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
     reference = synthesize(sex, RING_REFERENCE, seed=RING_SEED, progress=False).vertices
     ring = ring_reference(reference, measure_batch(definition, reference), anny_faces(), mean_body(sex),
                           np.isin(kind, ["chest", "abdomen", "hip"]))
-    score = lambda v: ring_scores(v, measure_batch(definition, v), ring)  # noqa: E731
-
-    def distance(v):  # each body's mean distance (std of the 19) to the reference bodies it is judged against
-        d = np.linalg.norm((measure_batch(definition, v)[:, None] - ring.measurements) / ring.scale, axis=2)
-        return np.sort(d, 1)[:, :K_NEAREST].mean(1)
+    def score(v):  # each body's ring score and its mean distance (standardised 19) to its reference bodies
+        q = measure_batch(definition, v)
+        d = np.linalg.norm((q[:, None] - ring.measurements) / ring.scale, axis=2)
+        return ring_scores(v, q, ring), np.sort(d, 1)[:, :K_NEAREST].mean(1)
 
     validation = synthesize(sex, RING_VALIDATION, seed=RING_VALIDATION_SEED, progress=False).vertices
-    limit = float(np.percentile(score(validation), 95))
-    usual = float(np.percentile(distance(validation), 95))
+    validation_scores, validation_distances = score(validation)
+    limit, usual = float(np.percentile(validation_scores, 95)), float(np.percentile(validation_distances, 95))
     pheno, local, _ = real_parameters(sex)
     rows = np.sort(random_rows)
     groups = dict(sets)
@@ -218,14 +217,14 @@ def ring_section(sex: str, kind: np.ndarray, sets: dict, random_rows: np.ndarray
            "| bodies | n | ring score median | max | over the limit | of them beyond Anny's range | distance to the "
            "reference bodies, median |", "|---|---|---|---|---|---|---|"]
     for label, bodies in groups.items():
-        s, dist = score(np.asarray(bodies)), distance(np.asarray(bodies))
+        s, dist = score(np.asarray(bodies))
         out.append(f"| {label} | {len(s)} | {np.median(s):.1f} | {s.max():.1f} | {int((s > limit).sum())} | "
                    f"{int(((s > limit) & (dist > usual)).sum())} | {np.median(dist):.2f} |")
         print(out[-1])
     out += ["", f"{sex}: a body beyond Anny's range (farther from its reference bodies than {usual:.2f}) is judged "
             "against bodies unlike it, so its score reads that distance as well as any ring."]
-    paired = score(sets["calibrated, uncorrected (Anny's closest bodies), random"]) - score(
-        groups["the same random people, Anny's closest bodies with their local changes set to zero"])
+    paired = score(sets["calibrated, uncorrected (Anny's closest bodies), random"])[0] - score(
+        groups["the same random people, Anny's closest bodies with their local changes set to zero"])[0]
     out += ["", f"{sex}: the {len(paired)} random people's closest Anny bodies against the same bodies with no local "
             "change (each judged against the reference bodies of its own measurements): "
             f"score higher with the local changes for {int((paired > 0).sum())} of {len(paired)}, by "

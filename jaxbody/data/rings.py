@@ -94,10 +94,10 @@ def _gram(basis, tail, n_v):
                     1).reshape(n_v, 3, 3)
 
 
-def _conditioning(template, faces, e):
+def _conditioning(template, normal, e):
     """Per vertex, the smallest over the largest eigenvalue of its edges' fit on the template (0: degenerate)."""
     tail, head = np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]]
-    basis, _ = _frame_basis(template, vertex_normals(template, faces), tail, head)
+    basis, _ = _frame_basis(template, normal, tail, head)
     eig = np.linalg.eigvalsh(_gram(basis, tail, len(template)))
     return eig[:, 0] / np.maximum(eig[:, -1], 1e-18)
 
@@ -126,9 +126,9 @@ def ring_reference(bodies: Float[np.ndarray, "N V 3"], measurements: Float[np.nd
     # Scored: a vertex whose normal is not near the vertical (where the vertical has no direction in the tangent
     # plane, its frame would swing), whose edges span the form's three terms (a well-conditioned fit on the
     # template) and with a horizontal neighbour to average along.
-    normal_z = np.abs(vertex_normals(template, faces)[:, 2])
-    conditioned = _conditioning(template, faces, e) > _MIN_CONDITION
-    candidate = scored & (normal_z < _MAX_NORMAL_Z) & conditioned
+    normal = vertex_normals(template, faces)
+    conditioned = _conditioning(template, normal, e) > _MIN_CONDITION
+    candidate = scored & (np.abs(normal[:, 2]) < _MAX_NORMAL_Z) & conditioned
     ends = np.zeros(len(template), int)
     both = candidate[flat[:, 0]] & candidate[flat[:, 1]]
     np.add.at(ends, flat[both].ravel(), 1)

@@ -25,7 +25,8 @@ from jaxtyping import Array, Float, Int
 from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS
 
-__all__ = ["measure", "measure_batch", "path_points", "enclosed_volume", "as_dict", "check_vertices"]
+__all__ = ["measure", "measure_batch", "path_points", "path_lengths", "by_kind", "enclosed_volume", "as_dict",
+           "check_vertices"]
 
 _TAPE_DIRECTIONS = 512  # Cauchy-formula quadrature; error below 1e-4 relative.
 BATCH = 128  # bodies per compiled chunk of measure_batch
@@ -56,9 +57,17 @@ def _safe_norm(x):
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
 
-def _path_lengths(definition, points):
+def path_lengths(definition: MeasurementDefinition, points: Float[Array, "P 3"]) -> Float[Array, "19"]:
+    """Each measurement's path length (metres) from its path points (:func:`path_points`); 0 for the others."""
     seg = _safe_norm(points[definition.point_next] - points)
     return jax.ops.segment_sum(seg, definition.point_measurement, num_segments=N_MEASUREMENTS)
+
+
+def by_kind(definition: MeasurementDefinition, lengths, extent, weight) -> Array:
+    """The 19 rows in MEASUREMENT_NAMES order from each kind's part: ``lengths[i]`` for a path, ``extent`` for
+    the height, ``weight`` for the volume (values or their derivatives: any trailing shape the parts share)."""
+    return jnp.stack([lengths[i] if kind in ("open", "closed") else extent if kind == "vertical_extent" else weight
+                      for i, kind in enumerate(definition.kinds)])
 
 
 def _tape_lengths(definition, points):
@@ -101,22 +110,14 @@ def measure(
         vertices = vertices - vertices.mean(axis=0)
     vertices = jnp.asarray(vertices, dtype=jnp.float32)
     points = path_points(definition, vertices)
-    lengths = _path_lengths(definition, points)
+    lengths = path_lengths(definition, points)
     if tape:
         closed = jnp.array([k == "closed" for k in definition.kinds])
         lengths = jnp.where(closed, _tape_lengths(definition, points), lengths)
     z = vertices[:, 2]
     extent = jnp.max(z) - jnp.min(z)
     weight = enclosed_volume(definition.volume_faces, vertices) * definition.density
-    out = []
-    for i, kind in enumerate(definition.kinds):
-        if kind in ("open", "closed"):
-            out.append(lengths[i] * 1000.0)
-        elif kind == "vertical_extent":
-            out.append(extent * 1000.0)
-        else:
-            out.append(weight)
-    return jnp.stack(out)
+    return by_kind(definition, lengths * 1000.0, extent * 1000.0, weight)
 
 
 def measure_batch(

@@ -12,6 +12,7 @@ trained or loaded (:func:`build_exact_space`), and are part of the model.
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
@@ -20,7 +21,8 @@ from jaxbody.measurements.definition import MeasurementDefinition
 from jaxbody.model.maps import MethodMaps
 from jaxbody.precision import device_array
 
-__all__ = ["ExactSpace", "build_exact_space", "incident_corners", "path_blocks", "path_jacobian"]
+__all__ = ["ExactSpace", "build_exact_space", "incident_corners", "path_blocks", "path_jacobian",
+           "segment_tangents", "height_jacobian"]
 
 
 def incident_corners(faces: np.ndarray, n_vertices: int) -> np.ndarray:
@@ -60,6 +62,23 @@ def path_jacobian(index: Int[Array, "19 Kp"], blocks: Float[Array, "19 Kp3 U"],
     direction's motion of each measurement's segments (:func:`build_exact_space`)."""
     padded = jnp.concatenate([tangent, jnp.zeros((1, 3), tangent.dtype)])[index]  # (19, Kp, 3)
     return jnp.einsum("mk,mku->mu", padded.reshape(19, -1), blocks)
+
+
+def segment_tangents(definition: MeasurementDefinition, points: Float[Array, "P 3"]) -> Float[Array, "P 3"]:
+    """Each path segment's unit tangent (zero for a path's end, linked to itself)."""
+    seg = points[definition.point_next] - points
+    length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
+    return jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
+
+
+def height_jacobian(z: Float[Array, " V"], heights: Float[Array, "U V"], softness: float) -> Float[Array, " U"]:
+    """d (max z - min z) / d u for vertex heights moving by ``heights`` per unit (metres per unit).
+
+    The top and bottom vertices change as the body moves (a flat crown, a flat sole): their motion is averaged
+    over the vertices within about ``softness`` metres of each, so a step anticipates the switch."""
+    top = jax.nn.softmax((z - jnp.max(z)) / softness)
+    bottom = jax.nn.softmax((jnp.min(z) - z) / softness)
+    return heights @ (top - bottom)
 
 
 class ExactSpace(eqx.Module):

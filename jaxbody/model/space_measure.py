@@ -32,8 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from jaxbody.measurements.names import N_MEASUREMENTS
-from jaxbody.model.exact_space import ExactSpace, path_jacobian
+from jaxbody.measurements.measure import by_kind, path_lengths
+from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 
 __all__ = ["SpaceMeasure", "lift", "check_lift", "lifted_values", "lifted_jacobian"]
 
@@ -123,38 +123,17 @@ def _points(lifted, w):
 def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
     """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them."""
     d = space.definition
-    points = _points(lifted, w)
-    seg = points[d.point_next] - points
-    sq = jnp.sum(seg * seg, -1)
-    seg_len = jnp.where(sq > 0, jnp.sqrt(jnp.where(sq > 0, sq, 1.0)), 0.0)
-    lengths = jax.ops.segment_sum(seg_len, d.point_measurement, num_segments=N_MEASUREMENTS)
     z = jnp.dot(w, lifted.heights, precision=_EXACT)
     vol, _ = _signed_volume_parts(lifted, w)
-    out = []
-    for i, kind in enumerate(d.kinds):
-        out.append({"open": lengths[i] * 1000.0, "closed": lengths[i] * 1000.0,
-                    "vertical_extent": (jnp.max(z) - jnp.min(z)) * 1000.0,
-                    "volume": jnp.abs(vol) * d.density}[kind])
-    return jnp.stack(out)
+    return by_kind(d, path_lengths(d, _points(lifted, w)) * 1000.0, (jnp.max(z) - jnp.min(z)) * 1000.0,
+                   jnp.abs(vol) * d.density)
 
 
 def lifted_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"],
                     height_softness: float) -> Float[Array, "19 U"]:
     """(19, U) d measurements / d w[1:] (mm and kg per unit), as exact mode's mesh Jacobian builds it."""
     d = space.definition
-    points = _points(lifted, w)
-    seg = points[d.point_next] - points
-    length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
-    tangent = jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
-    d_len = path_jacobian(space.segment_index, space.segment_directions, tangent)
+    d_len = path_jacobian(space.segment_index, space.segment_directions, segment_tangents(d, _points(lifted, w)))
     _, grad = _signed_volume_parts(lifted, w)
-    d_weight = grad[1:] * (d.density * space.winding)
-    z = jnp.dot(w, lifted.heights, precision=_EXACT)
-    top = jax.nn.softmax((z - jnp.max(z)) / height_softness)
-    bottom = jax.nn.softmax((jnp.min(z) - z) / height_softness)
-    d_height = lifted.heights[1:] @ (top - bottom)
-    rows = []
-    for i, kind in enumerate(d.kinds):
-        rows.append({"open": d_len[i] * 1000.0, "closed": d_len[i] * 1000.0, "vertical_extent": d_height * 1000.0,
-                     "volume": d_weight}[kind])
-    return jnp.stack(rows)
+    d_height = height_jacobian(jnp.dot(w, lifted.heights, precision=_EXACT), lifted.heights[1:], height_softness)
+    return by_kind(d, d_len * 1000.0, d_height * 1000.0, grad[1:] * (d.density * space.winding))

@@ -49,7 +49,7 @@ from jaxbody.errors import ConvergenceError
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
-from jaxbody.model.exact_space import ExactSpace, path_jacobian
+from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
 from jaxbody.model.space_measure import SpaceMeasure, check_lift, lift, lifted_jacobian, lifted_values
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
@@ -116,26 +116,14 @@ def _jacobian(definition, vertices, directions, segment_index, segment_direction
     blocks: :func:`~jaxbody.model.exact_space.path_blocks`), the volume with
     its gradient, the height with its top and bottom vertices.
     """
-    from jaxbody.measurements.measure import path_points
+    from jaxbody.measurements.measure import by_kind, path_points
 
-    points = path_points(definition, vertices)
-    seg = points[definition.point_next] - points
-    length = jnp.linalg.norm(seg, axis=-1, keepdims=True)
-    tangent = jnp.where(length > 0, seg / jnp.where(length > 0, length, 1.0), 0.0)
+    tangent = segment_tangents(definition, path_points(definition, vertices))
     d_len = path_jacobian(segment_index, segment_directions, tangent)  # (19, U) metres per unit
     grad_vol = _volume_gradient(definition.volume_faces, incident, vertices)
     d_weight = jnp.tensordot(directions, grad_vol, axes=([1, 2], [0, 1])) * (definition.density * winding)
-    # The height's top and bottom vertices change as the body moves (a flat crown, a flat sole): their motion
-    # is averaged over the vertices within about HEIGHT_SOFTNESS of each, so a step anticipates the switch.
-    z = vertices[:, 2]
-    top = jax.nn.softmax((z - jnp.max(z)) / HEIGHT_SOFTNESS)
-    bottom = jax.nn.softmax((jnp.min(z) - z) / HEIGHT_SOFTNESS)
-    d_height = directions[:, :, 2] @ (top - bottom)
-    rows = []
-    for i, kind in enumerate(definition.kinds):
-        rows.append({"open": d_len[i] * 1000.0, "closed": d_len[i] * 1000.0, "vertical_extent": d_height * 1000.0,
-                     "volume": d_weight}[kind])
-    return jnp.stack(rows)
+    d_height = height_jacobian(vertices[:, 2], directions[:, :, 2], HEIGHT_SOFTNESS)
+    return by_kind(definition, d_len * 1000.0, d_height * 1000.0, d_weight)
 
 
 def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure | None = None):
