@@ -37,6 +37,7 @@ import numpy as np
 from jaxbody.data.mesh_io import read_obj
 from jaxbody.errors import ConvergenceError, ScanError
 from jaxbody.evaluation.scans import scan_body
+from jaxbody.evaluation.warps import WARPS, warp
 from jaxbody.inverse.fit import fit_scan
 from jaxbody.inverse.uncertainty import MISMATCH_FILE, RESIDUAL_REFERENCE, calibration, measurement_std, mismatch
 from jaxbody.measurements import MEASUREMENT_NAMES, load_definition, measure
@@ -46,42 +47,8 @@ ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("whole", "back half removed", "single view", "two views")
 NOT_CARRIED = ("wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")
 LARGE_GIRTHS = ("chest", "belly_button_waist", "gluteal_hip", "natural_waist", "maximum_hip")
-WARPS = ("taller and slimmer", "fuller belly", "fuller seat", "fuller all round")
 USED = [i for i, k in enumerate(MEASUREMENT_NAMES) if k not in NOT_CARRIED and k != "weight"]
 TARGET = 0.95  # share within 2 std the mismatch terms aim at
-
-
-def warp(v: np.ndarray, name: str, rng: np.random.Generator) -> np.ndarray:
-    """A smooth, body-like change of a standing mesh (V, 3) metres, z up; amplitudes drawn from rng."""
-    z0, z1 = v[:, 2].min(), v[:, 2].max()
-    h = (v[:, 2] - z0) / (z1 - z0)
-    torso = (h > 0.45) & (h < 0.75)
-    axis = v[torso, :2].mean(0)
-    front = _front(v, h)
-    out = v.copy()
-    if name == "taller and slimmer":
-        s = rng.uniform(1.02, 1.05)
-        out[:, 2] = z0 + (v[:, 2] - z0) * s
-        out[:, :2] = axis + (v[:, :2] - axis) / np.sqrt(s)
-        return out
-    radial = v[:, :2] - axis
-    if name == "fuller all round":
-        return np.column_stack([axis + radial * rng.uniform(1.04, 1.08), v[:, 2]])
-    centre, amplitude = (0.58, rng.uniform(0.02, 0.04)) if name == "fuller belly" else (0.49, rng.uniform(0.015, 0.03))
-    side = 1.0 if name == "fuller belly" else -1.0
-    facing = np.clip(side * radial @ front / (np.linalg.norm(radial, axis=1) + 1e-9), 0.0, None)
-    near_trunk = np.exp(-0.5 * (radial @ np.array([-front[1], front[0]]) / 0.12) ** 2)
-    bump = amplitude * np.exp(-0.5 * ((h - centre) / 0.06) ** 2) * facing**2 * near_trunk
-    out[:, :2] += bump[:, None] * side * front
-    return out
-
-
-def _front(v, h):
-    """The horizontal unit direction the body faces: from the heels' side of the feet to the toes'."""
-    feet = v[h < 0.04, :2]
-    shins = v[(h > 0.1) & (h < 0.2), :2]
-    d = feet.mean(0) - shins.mean(0)
-    return d / np.linalg.norm(d)
 
 
 def fit_one(model, body, faces, kind, rng):

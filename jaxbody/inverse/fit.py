@@ -111,6 +111,8 @@ class ScanFit:
     leg_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the legs about their hips
     posterior_terms: tuple  # what the uncertainty is made of (jaxbody.inverse.uncertainty.posterior_terms)
     clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
+    gap_share: float  # share of scan points in the fitted body's gaps (jaxbody.inverse.is_body.gap_share)
+    seen_share: float  # share of the fitted body's surface the scan shows (jaxbody.inverse.is_body.seen_share)
 
 
 def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
@@ -228,8 +230,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     shares, rings = limbs(model)
     standing = unarticulate(fitted, shares, rings @ body(model, method, x, z), theta)
     own = np.asarray(measure(model.definition, standing))
-    check_is_body(model, x, own, np.asarray(fitted, np.float64),
-                  sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t)
+    gaps = check_is_body(model, x, own, np.asarray(fitted, np.float64),
+                         sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t)
     seen = check_seen(np.asarray(fitted, np.float64), faces, dense)
     change, shown = np.zeros(len(own)), np.zeros(len(own))
     if on_scan:
@@ -251,6 +253,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         vertices=scan_frame, faces=np.asarray(model.faces), residual_mm=residual_mm,
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
         converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
-        leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter,
+        leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter, gap_share=gaps,
+        seen_share=seen,
     )
     return fit

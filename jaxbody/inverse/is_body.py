@@ -5,26 +5,32 @@ box gets a body too (a 2 m, 128 kg one for an icosphere scaled to 0.4 x 0.3 x
 1.7 m). Two tests refuse such a scan, each with its reason:
 
 - gaps: a body has gaps a scan of it never fills (between the legs, between
-  the arms and the trunk, around the neck). The share of scan points inside
-  the fitted body's convex hull yet more than GAP_DISTANCE from its surface is
-  at most 0.05 % on held-out bodies' scans (2 mm noise) and 1.2 % on the
-  SPRING mean female (another body model), but 3.5 to 22 % on ellipsoids,
-  cylinders and boxes: refused above MAX_GAP_SHARE. A partial scan has no
-  points there either; loose clothing (a skirt) does, and is refused too,
-  since the fit could not measure the body under it.
+  the arms and the trunk, around the neck), which an ellipsoid, a box or a
+  cylinder fitted as a body fills: the share of scan points inside the fitted
+  body's convex hull yet more than GAP_DISTANCE from its surface is refused
+  above MAX_GAP_SHARE. A partial scan has no points there either; loose
+  clothing (a skirt) does, and is refused too, since the fit could not measure
+  the body under it.
 - the body itself: the values it is built from, or the ones it measures,
   lie more than REFUSE_DISTANCE std from real people (the refusal distance of
-  requests, :mod:`jaxbody.measurements.plausibility`): 4 to 5 on held-out bodies, 8
-  on the SPRING mean, 25 to 54 on the shapes above.
-
-The figures are from the runs written up in ``docs/reliability.md``.
+  requests, :mod:`jaxbody.measurements.plausibility`).
 
 Separately, :func:`check_seen` refuses a scan that shows too little of the
-fitted body (below MIN_SEEN of its surface) to place it: a strip of one
-side is fitted as a wrong body as often as a right one (``docs/inverse.md``).
+fitted body (below MIN_SEEN of its surface) to place it: a strip of one side
+can be fitted as a wrong body.
+
+MAX_GAP_SHARE and MIN_SEEN are read from ``scan_thresholds.npz`` beside this
+module, which ``tools/derive_scan_thresholds.py`` writes: it fits scans of
+bodies and shapes that no report uses (fresh Anny bodies, posed ones, warps of
+the SPRING means drawn with their own seed; ellipsoids, boxes and cylinders),
+sets the gap threshold between the bodies' largest share and the shapes'
+smallest and the seen threshold above every wrongly placed body, and checks
+both on a second such split (``docs/scan_thresholds.md``).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
@@ -34,16 +40,14 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
 __all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "GAP_DISTANCE", "MAX_GAP_SHARE", "MIN_SEEN",
-           "SCAN_CONTENTS_HINT"]
+           "THRESHOLDS_FILE", "SCAN_CONTENTS_HINT"]
 
 GAP_DISTANCE = 0.03  # m
-MAX_GAP_SHARE = 0.025
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
-# A strip of one side holding 12.5 % of the surface is fitted into wrong minima even from the
-# true turn (docs/inverse.md). Below this the fit refuses. Measured on the mean bodies against their own scans
-# (12 each): single views 39-54 %, strips 13-15 %; on the fitted calibration bodies of benchmarks/inverse_fit.py
-# strips read 4 to 20 % (with the legs turning too, one of twelve read 20 % and was fitted 129 mm off).
-MIN_SEEN = 0.3
+THRESHOLDS_FILE = Path(__file__).with_name("scan_thresholds.npz")
+with np.load(THRESHOLDS_FILE) as _thresholds:  # written by tools/derive_scan_thresholds.py
+    MAX_GAP_SHARE = float(_thresholds["max_gap_share"])
+    MIN_SEEN = float(_thresholds["min_seen"])
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
@@ -77,9 +81,9 @@ def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
     return float(np.mean(inside & far))
 
 
-def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> None:
+def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> float:
     """Refuse (ScanError) a fit whose scan is not a body: x the fitted features, measured its 19 values,
-    vertices the fitted body and points the scan, both in the model's frame (metres)."""
+    vertices the fitted body and points the scan, both in the model's frame (metres). Returns the gap share."""
     share = gap_share(points, vertices)
     if share > MAX_GAP_SHARE:
         raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
@@ -93,3 +97,4 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
         raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
                         f"people (refused beyond {REFUSE_DISTANCE:g}; the farthest real person is 21): is it a "
                         f"person, standing? Or {SCAN_CONTENTS_HINT}")
+    return share

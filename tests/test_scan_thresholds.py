@@ -1,0 +1,132 @@
+"""The is-body thresholds: how tools/derive_scan_thresholds.py chooses them, that fit_scan reads the shipped ones,
+and the smooth warps the choice (and docs/inverse_spring.md) scans."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tool():
+    path = ROOT / "tools" / "derive_scan_thresholds.py"
+    spec = importlib.util.spec_from_file_location("derive_scan_thresholds", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _body(gap, seen, vertex_mm=None):
+    r = {"group": "Anny body", "sex": "female", "kind": "whole", "gap": gap, "seen": seen, "distance": 5.0}
+    return r if vertex_mm is None else r | {"vertex_mm": vertex_mm}
+
+
+def _shape(gap, seen=0.5, distance=10.0):
+    return {"group": "box (not a body)", "sex": "male", "kind": "whole", "gap": gap, "seen": seen,
+            "distance": distance}
+
+
+def test_gap_threshold_lies_between_bodies_and_shapes(tool):
+    records = [_body(0.001, 1.0, 2.0), _body(0.004, 0.5, 3.0), _shape(0.016), _shape(0.2),
+               {"group": "ellipsoid (not a body)", "sex": "male", "kind": "whole", "refused": "does not fit"}]
+    gap, seen = tool.choose(records)
+    assert gap == pytest.approx(np.sqrt(0.004 * 0.016))  # the geometric mean of the largest body, smallest shape
+    assert seen == 0.5  # no body placed wrongly: the smallest share of a fitted body, rounded down
+
+
+def test_overlapping_gap_shares_misjudge_the_fewest(tool):
+    bodies = [_body(g, 1.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
+    shapes = [_shape(g) for g in (0.02, 0.03, 0.04)]
+    gap, _ = tool.choose(bodies + shapes)
+    assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
+    counts = tool.verdicts(bodies + shapes, gap, 0.0)
+    assert counts["bodies refused as no body (gaps)"] == 1 and counts["shapes the gap rule lets through"] == 0
+
+
+def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
+    records = [_body(0.0, 0.131, 900.0), _body(0.0, 0.152, 3.0), _body(0.0, 0.176, 1100.0), _body(0.0, 0.45, 2.0),
+               _shape(0.3)]
+    gap, seen = tool.choose(records)
+    assert seen == pytest.approx(0.18)  # just above the largest seen share of a fit over FAILED_MM off
+    counts = tool.verdicts(records, gap, seen)
+    assert counts["wrongly placed bodies"] == 2 and counts["wrongly placed bodies accepted"] == 0
+    assert counts["bodies refused as too little seen"] == 3  # the one placed strip at 15 % goes with them
+
+
+def test_verdicts_apply_the_refusal_distance(tool):
+    from jaxbody.measurements.plausibility import REFUSE_DISTANCE
+
+    records = [_body(0.0, 1.0, 2.0), _shape(0.001, distance=REFUSE_DISTANCE + 1), _shape(0.001, distance=1.0)]
+    counts = tool.verdicts(records, 0.01, 0.3)
+    assert counts["shapes the gap rule lets through"] == 2 and counts["shapes accepted by every rule"] == 1
+
+
+def test_choose_needs_bodies_and_shapes(tool):
+    with pytest.raises(SystemExit, match="no bodies or no shapes"):
+        tool.choose([_body(0.0, 1.0)])
+
+
+@pytest.mark.parametrize("name", ["ellipsoid", "box", "cylinder"])
+def test_shapes_are_person_sized_and_finely_meshed(tool, name):
+    v, f = tool.shape_mesh(name, np.random.default_rng(3))
+    size = np.ptp(v, axis=0)
+    assert 0.2 <= size[1] <= size[0] + 0.15 and 0.30 - 1e-9 <= size[0] <= 0.55 + 1e-9 and 1.5 <= size[2] <= 1.9
+    assert v[:, 2].min() == pytest.approx(0.0, abs=1e-9)
+    edges = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)
+    assert edges.max() <= 0.03 + 1e-9
+
+
+def test_fit_scan_reads_the_shipped_thresholds():
+    from jaxbody.inverse import is_body
+
+    with np.load(is_body.THRESHOLDS_FILE) as shipped:
+        assert is_body.MAX_GAP_SHARE == float(shipped["max_gap_share"])
+        assert is_body.MIN_SEEN == float(shipped["min_seen"])
+    assert 0.0 < is_body.MAX_GAP_SHARE < 0.5 and 0.0 < is_body.MIN_SEEN < 1.0
+
+
+def _tube(n=64, rings=60, radius=0.15, height=1.7):
+    """A closed standing tube (V, 3), faces (F, 3): rings of n vertices, capped."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    z = np.linspace(0, height, rings)
+    v = np.column_stack([np.tile(radius * np.cos(a), rings), np.tile(radius * np.sin(a), rings), np.repeat(z, n)])
+    f = []
+    for r in range(rings - 1):
+        for i in range(n):
+            j = (i + 1) % n
+            a0, a1, b0, b1 = r * n + i, r * n + j, (r + 1) * n + i, (r + 1) * n + j
+            f += [[a0, a1, b1], [a0, b1, b0]]
+    v = np.vstack([v, [[0, 0, 0], [0, 0, height]]])
+    bottom, top = len(v) - 2, len(v) - 1
+    f += [[bottom, (i + 1) % n, i] for i in range(n)]
+    f += [[top, (rings - 1) * n + i, (rings - 1) * n + (i + 1) % n] for i in range(n)]
+    return v, np.array(f)
+
+
+def test_taller_and_slimmer_keeps_the_volume():
+    import trimesh
+
+    from jaxbody.evaluation.warps import warp
+
+    v, f = _tube()
+    out = warp(v, "taller and slimmer", np.random.default_rng(0))
+    s = np.ptp(out[:, 2]) / np.ptp(v[:, 2])
+    assert 1.02 <= s <= 1.05
+    before, after = trimesh.Trimesh(v, f, process=False), trimesh.Trimesh(out, f, process=False)
+    assert after.volume == pytest.approx(before.volume, rel=1e-9)  # stretched by s, narrowed by 1/sqrt(s)
+
+
+def test_a_fuller_belly_moves_only_forward_and_only_the_belly():
+    from jaxbody.evaluation.warps import warp
+
+    v, f = _tube()
+    v[v[:, 2] < 0.05, 1] -= 0.05 * (v[v[:, 2] < 0.05, 1] < 0)  # toes: the front is -y, as jaxbody's bodies face
+    out = warp(v, "fuller belly", np.random.default_rng(0))
+    moved = np.linalg.norm(out - v, axis=1) > 1e-4
+    assert moved.any() and (out[moved, 1] < v[moved, 1]).all()  # forward (-y)
+    h = v[moved, 2] / 1.7
+    assert h.min() > 0.3 and h.max() < 0.85  # round the belly's height (0.58 of the body)
+    np.testing.assert_allclose(out[:, 2], v[:, 2])

@@ -1,0 +1,280 @@
+"""Derive the inverse mode's is-body thresholds, ``jaxbody/inverse/scan_thresholds.npz``, on scans no report uses.
+
+``fit_scan`` refuses a scan whose points fill the fitted body's gaps (over
+MAX_GAP_SHARE of them: an ellipsoid, a box, a cylinder fitted as a body) and
+one that shows too little of the fitted body to place it (under MIN_SEEN of its
+surface). Both are set here, on two splits of scans that no table of docs/
+reports, each drawn with its own seed (``--seed`` chooses, ``--seed + 1``
+checks):
+
+- bodies: fresh Anny bodies of each sex (``jaxbody.synthesize``, seeds no
+  population or report uses), scanned every way of ``jaxbody.evaluation.scans``;
+  some of them posed (``jaxbody.evaluation.poses``), whole and by one camera;
+  the SPRING release's mean of each sex under smooth warps
+  (``jaxbody.evaluation.warps``) drawn with the split's seed, whole, back half
+  removed, one camera, two (skipped when ``../shared/spring`` is absent: the
+  report says so);
+- not bodies: ellipsoids, boxes and elliptic cylinders of a person's size,
+  whole and by one camera, fitted by both sexes' models.
+
+Every scan is fitted with both thresholds open (and the refusal distance too),
+so each fit's gap share and seen share are known. MAX_GAP_SHARE is set between
+the bodies' largest gap share and the shapes' smallest (their geometric mean:
+the shares span decades); where they overlap, at the value that misjudges the
+fewest scans. MIN_SEEN is set just above the largest seen share of a wrongly
+placed body (an Anny body, posed or not, whose completed body lies over
+FAILED_MM from its own vertices on average: only those have a vertex-to-vertex
+truth, and a mean that large is a placement, not a shape the model cannot
+take); with none, at the smallest share of a fitted body (below it there is no
+evidence). The check split
+reports what the thresholds do to scans they were not set on.
+
+    python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]   # writes the file and docs/scan_thresholds.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxbody.errors import ScanError
+from jaxbody.evaluation.poses import POSES, posed_bodies
+from jaxbody.evaluation.scans import KINDS, scan_body
+from jaxbody.evaluation.warps import WARPS, warp
+from jaxbody.inverse import is_body
+from jaxbody.inverse.fit import fit_scan
+from jaxbody.measurements import MEASUREMENT_NAMES
+from jaxbody.measurements.measure import measure_batch
+from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
+from jaxbody.model.file import load_model
+
+ROOT = Path(__file__).resolve().parents[1]
+SEXES = ("female", "male")
+FAILED_MM = 20.0  # mean vertex error of a wrongly placed body: several times a placed fit's (docs/inverse.md)
+SPRING_KINDS = ("whole", "back half removed", "single view", "two views")
+SHAPE_KINDS = ("whole", "single view")
+POSED_KINDS = ("whole", "single view")
+SHAPES = ("ellipsoid", "box", "cylinder")
+
+
+@contextlib.contextmanager
+def _verdicts_open():
+    """Fits that the is-body and seen checks would refuse are returned, with their shares (restored after)."""
+    saved = is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE
+    is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE = np.inf, 0.0, np.inf
+    try:
+        yield
+    finally:
+        is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE = saved
+
+
+def shape_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A person-sized solid standing on z = 0 (width 0.30-0.55 m, depth 0.20-0.35 m, height 1.5-1.9 m)."""
+    import trimesh
+
+    w, d, h = rng.uniform(0.30, 0.55), rng.uniform(0.20, 0.35), rng.uniform(1.5, 1.9)
+    if name == "ellipsoid":
+        m = trimesh.creation.icosphere(subdivisions=5)
+        v, f = m.vertices * [w / 2, d / 2, h / 2], m.faces
+    elif name == "box":
+        m = trimesh.creation.box((w, d, h))
+        v, f = m.vertices, m.faces
+    else:
+        m = trimesh.creation.cylinder(radius=0.5, height=h, sections=96)
+        v, f = m.vertices * [w, d, 1.0], m.faces
+    v, f = trimesh.remesh.subdivide_to_size(v, f, max_edge=0.03)  # small triangles, as a scanner's mesh has
+    return v + [0, 0, h / 2], f
+
+
+def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dict:
+    """One scan of the mesh (V, 3) metres fitted with the verdicts open: its shares, and its errors where known
+    (the 19 values against ``truth`` (19,); the vertices where the mesh has the model's topology)."""
+    shares = np.zeros((2, len(v))) if shares is None else shares
+    scan = scan_body(v, f, kind, rng, arm_shares=shares)
+    rec = {"group": group, "sex": model.sex, "kind": kind}
+    t0 = time.perf_counter()
+    try:
+        with _verdicts_open():
+            fit = fit_scan(model, scan["points"], faces=scan["faces"], throw=False)
+    except ScanError as e:  # the fitted body does not fit the points at all: refused before these checks
+        return rec | {"refused": str(e)}
+    own = np.array([fit.model_measurements[k] for k in MEASUREMENT_NAMES])
+    rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "distance": distance(model.imputer, own)[0],
+            "seconds": time.perf_counter() - t0}
+    if truth is not None:
+        est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+        rec["length_mae"] = float(np.abs(est - truth)[1:].mean())
+    if v.shape == fit.vertices.shape:
+        back = (fit.vertices - scan["translation"]) @ scan["rotation"]  # into the body's own frame
+        rec["vertex_mm"] = float(np.linalg.norm(back - v, axis=1).mean() * 1000)
+    return rec
+
+
+def split_records(seed: int, n: int, spring: Path) -> list[dict]:
+    """Every fit of one split (seed): Anny bodies every way, posed ones, SPRING warps, shapes."""
+    from jaxbody.data.mesh_io import read_obj
+    from jaxbody.data.synth import synthesize
+
+    rng, out = np.random.default_rng(seed), []
+    models = {sex: load_model(sex=sex) for sex in SEXES}
+
+    def add(rec):
+        out.append(rec)
+        shown = ", ".join(f"{k} {rec[k]:.3g}" for k in ("gap", "seen", "length_mae", "vertex_mm") if k in rec)
+        print(f"  seed {seed} {rec['sex']} {rec['group']} {rec['kind']}: {shown or rec['refused'][:80]}", flush=True)
+
+    for sex, model in models.items():
+        people = synthesize(sex, n, seed=seed, progress=False)
+        truth = np.asarray(measure_batch(model.definition, people.vertices))
+        for kind in KINDS:
+            for v, t in zip(people.vertices.astype(np.float64), truth):
+                add(fit_record(model, v, people.faces, kind, rng, "Anny body", shares=np.asarray(model.arm_shares),
+                               truth=t))
+        for pose in POSES:
+            for v in posed_bodies(people.parameters[: max(1, n // 3)], pose):
+                for kind in POSED_KINDS:
+                    add(fit_record(model, v, people.faces, kind, rng, f"Anny body, {pose}"))
+        mean = spring / f"{sex}_mean.obj"
+        if mean.exists():
+            v, f = read_obj(mean)
+            for name in WARPS:
+                body = warp(np.asarray(v, np.float64), name, rng)
+                for kind in SPRING_KINDS:
+                    add(fit_record(model, body, np.asarray(f), kind, rng, "SPRING mean, warped"))
+        for name in SHAPES:
+            v, f = shape_mesh(name, rng)
+            for kind in SHAPE_KINDS:
+                add(fit_record(model, v, f, kind, rng, f"{name} (not a body)"))
+    return out
+
+
+def _is_shape(r) -> bool:
+    return r["group"].endswith("(not a body)")
+
+
+def _failed(r) -> bool:
+    return r.get("vertex_mm", 0.0) > FAILED_MM
+
+
+def choose(records) -> tuple[float, float]:
+    """(MAX_GAP_SHARE, MIN_SEEN) from the fitted records of the choosing split (see the module docstring)."""
+    fitted = [r for r in records if "gap" in r]
+    bodies = np.array([r["gap"] for r in fitted if not _is_shape(r)])
+    shapes = np.array([r["gap"] for r in fitted if _is_shape(r)])
+    if not len(bodies) or not len(shapes):
+        raise SystemExit("the choosing split fitted no bodies or no shapes: nothing to set the gap threshold on")
+    top, low = bodies.max(), shapes.min()
+    if top < low:
+        gap = float(np.sqrt(max(top, low / 100) * low))
+    else:
+        cuts = np.unique(np.concatenate([bodies, shapes]))
+        cuts = (cuts[1:] + cuts[:-1]) / 2
+        wrong = [(bodies > c).sum() + (shapes <= c).sum() for c in cuts]
+        gap = float(cuts[int(np.argmin(wrong))])
+    failed = [r["seen"] for r in fitted if _failed(r)]
+    good = [r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)]
+    seen = np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * min(good)) / 100
+    return gap, float(seen)
+
+
+def verdicts(records, gap: float, seen: float) -> dict:
+    """Counts of what the thresholds do to a split's fits."""
+    fitted = [r for r in records if "gap" in r]
+    bodies = [r for r in fitted if not _is_shape(r)]
+    shapes = [r for r in fitted if _is_shape(r)]
+
+    def accepted(r):
+        return r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE
+
+    return {
+        "bodies": len(bodies), "bodies refused as no body (gaps)": sum(r["gap"] > gap for r in bodies),
+        "bodies refused as too little seen": sum(r["seen"] < seen for r in bodies),
+        "shapes": len(shapes), "shapes the gap rule lets through": sum(r["gap"] <= gap for r in shapes),
+        "shapes accepted by every rule": sum(accepted(r) for r in shapes),
+        "wrongly placed bodies": sum(_failed(r) for r in fitted),
+        "wrongly placed bodies accepted": sum(_failed(r) and accepted(r) for r in fitted),
+        "refused before these checks (the body does not fit the points)": sum("gap" not in r for r in records),
+    }
+
+
+def _rows(records) -> list[str]:
+    lines = ["| scans | kind | fitted | gap share, max (%) | seen share, min / median (%) | length MAE, median / max "
+             "(mm) | vertex error, median / max (mm) | wrongly placed | distance from real people, max (std) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    keys = list(dict.fromkeys((r["group"], r["kind"]) for r in records))
+    for group, kind in keys:
+        rs = [r for r in records if (r["group"], r["kind"]) == (group, kind)]
+        ok = [r for r in rs if "gap" in r]
+        if not ok:
+            lines.append(f"| {group} | {kind} | 0/{len(rs)} | | | | | | |")
+            continue
+        seen = np.array([r["seen"] for r in ok]) * 100
+        mae = [r["length_mae"] for r in ok if "length_mae" in r]
+        vert = [r["vertex_mm"] for r in ok if "vertex_mm" in r]
+        err, verr = (f"{np.median(x):.1f} / {max(x):.1f}" if x else "-" for x in (mae, vert))
+        bad = sum(_failed(r) for r in ok) if vert else "-"
+        lines.append(f"| {group} | {kind} | {len(ok)}/{len(rs)} | {100 * max(r['gap'] for r in ok):.2f} | "
+                     f"{seen.min():.0f} / {np.median(seen):.0f} | {err} | {verr} | {bad} | "
+                     f"{max(r['distance'] for r in ok):.1f} |")
+    return lines
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--bodies", type=int, default=3, help="fresh Anny bodies a sex and split")
+    ap.add_argument("--seed", type=int, default=500, help="the choosing split's seed; the checking split's is +1")
+    ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
+    ap.add_argument("--out", default=str(ROOT / "jaxbody" / "inverse" / "scan_thresholds.npz"))
+    ap.add_argument("--doc", default=str(ROOT / "docs" / "scan_thresholds.md"))
+    args = ap.parse_args()
+    spring = Path(args.spring_dir)
+    t0 = time.perf_counter()
+    picked = split_records(args.seed, args.bodies, spring)
+    gap, seen = choose(picked)
+    print(f"chosen: MAX_GAP_SHARE {gap:.4f}, MIN_SEEN {seen:.2f}", flush=True)
+    checked = split_records(args.seed + 1, args.bodies, spring)
+    from jaxbody.data.atomic import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    np.savez(buffer, max_gap_share=np.float64(gap), min_seen=np.float64(seen))
+    atomic_write_bytes(Path(args.out), buffer.getvalue())
+    _write_doc(Path(args.doc), args, picked, checked, gap, seen, spring.exists(), time.perf_counter() - t0)
+
+
+def _write_doc(path, args, picked, checked, gap, seen, has_spring, seconds):
+    a, b = verdicts(picked, gap, seen), verdicts(checked, gap, seen)
+    lines = [
+        "# The inverse mode's is-body thresholds", "",
+        f"Generated by `python tools/derive_scan_thresholds.py --bodies {args.bodies} --seed {args.seed}` (one run, "
+        f"{seconds / 60:.0f} min on this 2-core CPU); it writes `jaxbody/inverse/scan_thresholds.npz`, which "
+        "`jaxbody.inverse.is_body` reads. Every scan below was fitted with the thresholds open; none of these scans "
+        "is in another report (fresh Anny bodies of seeds no population uses, warps drawn with this script's seeds, "
+        "shapes of its own).", "",
+        f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
+        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), chosen on the split of seed {args.seed}: "
+        "between the bodies' largest share and the shapes' smallest (their geometric mean), or where they overlap "
+        "the value misjudging the fewest scans.",
+        f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
+        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point: just above the largest share of a wrongly placed "
+        f"body (an Anny body whose completed body lies over {FAILED_MM:g} mm from its vertices on average), or with "
+        "none the smallest share of a fitted body.", "",
+        "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
+        *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
+    ]
+    if not has_spring:
+        lines += ["`../shared/spring` was absent: no warped SPRING means were scanned (run beside a checkout "
+                  "that has it to include them).", ""]
+    lines += [f"The refusal distance ({REFUSE_DISTANCE:g} std from real people, set with the requests' refusal in "
+              "`jaxbody.measurements.plausibility`) is the third rule; the last column shows it on these fits.", "",
+              f"## Chosen on: seed {args.seed}", "", *_rows(picked), "",
+              f"## Checked on: seed {args.seed + 1}", "", *_rows(checked), ""]
+    path.write_text("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
