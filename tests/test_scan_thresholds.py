@@ -21,7 +21,7 @@ def tool():
 
 def _body(gap, seen, vertex_mm=None):
     r = {"group": "Anny body", "sex": "female", "kind": "whole", "gap": gap, "seen": seen, "distance": 5.0}
-    return r if vertex_mm is None else r | {"vertex_mm": vertex_mm}
+    return r if vertex_mm is None else r | {"vertex_mm": vertex_mm, "vertex_median_mm": vertex_mm}
 
 
 def _shape(gap, seen=0.5, distance=10.0):
@@ -54,6 +54,11 @@ def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
     counts = tool.verdicts(records, gap, seen)
     assert counts["wrongly placed bodies"] == 2 and counts["wrongly placed bodies accepted"] == 0
     assert counts["bodies refused as too little seen"] == 3  # the one placed strip at 15 % goes with them
+
+
+def test_a_fit_missing_its_arms_is_not_a_wrong_placement(tool):
+    arms_off = _body(0.0, 0.8) | {"vertex_mm": 25.0, "vertex_median_mm": 4.0}  # arms left to the prior
+    assert not tool._failed(arms_off) and tool._failed(_body(0.0, 0.2) | {"vertex_median_mm": 300.0})
 
 
 def test_verdicts_apply_the_refusal_distance(tool):

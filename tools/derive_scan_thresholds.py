@@ -23,9 +23,9 @@ the bodies' largest gap share and the shapes' smallest (their geometric mean:
 the shares span decades); where they overlap, at the value that misjudges the
 fewest scans. MIN_SEEN is set just above the largest seen share of a wrongly
 placed body (an Anny body, posed or not, whose completed body lies over
-FAILED_MM from its own vertices on average: only those have a vertex-to-vertex
-truth, and a mean that large is a placement, not a shape the model cannot
-take); with none, at the smallest share of a fitted body (below it there is no
+FAILED_MM from its own vertices at the median: only those have a
+vertex-to-vertex truth, and a median that large is a placement, not a shape
+the model cannot take); with none, at the smallest share of a fitted body (below it there is no
 evidence). The check split
 reports what the thresholds do to scans they were not set on.
 
@@ -55,7 +55,10 @@ from jaxbody.model.file import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
 SEXES = ("female", "male")
-FAILED_MM = 20.0  # mean vertex error of a wrongly placed body: several times a placed fit's (docs/inverse.md)
+# Median vertex error of a wrongly placed body: several times a placed fit's (docs/inverse.md). The median, as a scan
+# without the arms leaves them to the prior and centimetres off on a placed fit, while a wrong placement (turned,
+# upside down, slid along the body) moves most of the body.
+FAILED_MM = 20.0
 SPRING_KINDS = ("whole", "back half removed", "single view", "two views")
 SHAPE_KINDS = ("whole", "single view")
 POSED_KINDS = ("whole", "single view")
@@ -111,7 +114,8 @@ def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dic
         rec["length_mae"] = float(np.abs(est - truth)[1:].mean())
     if v.shape == fit.vertices.shape:
         back = (fit.vertices - scan["translation"]) @ scan["rotation"]  # into the body's own frame
-        rec["vertex_mm"] = float(np.linalg.norm(back - v, axis=1).mean() * 1000)
+        d = np.linalg.norm(back - v, axis=1) * 1000
+        rec |= {"vertex_mm": float(d.mean()), "vertex_median_mm": float(np.median(d))}
     return rec
 
 
@@ -125,7 +129,8 @@ def split_records(seed: int, n: int, spring: Path) -> list[dict]:
 
     def add(rec):
         out.append(rec)
-        shown = ", ".join(f"{k} {rec[k]:.3g}" for k in ("gap", "seen", "length_mae", "vertex_mm") if k in rec)
+        keys = ("gap", "seen", "distance", "length_mae", "vertex_median_mm")
+        shown = ", ".join(f"{k} {rec[k]:.3g}" for k in keys if k in rec)
         print(f"  seed {seed} {rec['sex']} {rec['group']} {rec['kind']}: {shown or rec['refused'][:80]}", flush=True)
 
     for sex, model in models.items():
@@ -158,7 +163,7 @@ def _is_shape(r) -> bool:
 
 
 def _failed(r) -> bool:
-    return r.get("vertex_mm", 0.0) > FAILED_MM
+    return r.get("vertex_median_mm", 0.0) > FAILED_MM
 
 
 def choose(records) -> tuple[float, float]:
@@ -204,7 +209,7 @@ def verdicts(records, gap: float, seen: float) -> dict:
 
 def _rows(records) -> list[str]:
     lines = ["| scans | kind | fitted | gap share, max (%) | seen share, min / median (%) | length MAE, median / max "
-             "(mm) | vertex error, median / max (mm) | wrongly placed | distance from real people, max (std) |",
+             "(mm) | vertex error, mean: median / max (mm) | wrongly placed | distance from real people, max (std) |",
              "|---|---|---|---|---|---|---|---|---|"]
     keys = list(dict.fromkeys((r["group"], r["kind"]) for r in records))
     for group, kind in keys:
@@ -261,8 +266,8 @@ def _write_doc(path, args, picked, checked, gap, seen, has_spring, seconds):
         "the value misjudging the fewest scans.",
         f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
         f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point: just above the largest share of a wrongly placed "
-        f"body (an Anny body whose completed body lies over {FAILED_MM:g} mm from its vertices on average), or with "
-        "none the smallest share of a fitted body.", "",
+        f"body (an Anny body whose completed body lies over {FAILED_MM:g} mm from its vertices at the median), or "
+        "with none the smallest share of a fitted body.", "",
         "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
     ]
