@@ -342,7 +342,7 @@ def test_the_not_a_body_refusal_says_the_scan_may_hold_a_floor_or_a_wall(anny_bo
     bodies, _, _ = anny_bodies
     v = bodies[0]
     # The body's scan and a box of points around it (a booth, a floor and walls): many fill the body's gaps.
-    box = np.random.default_rng(0).uniform(v.min(0), v.max(0), size=(20000, 3))
+    box = np.random.default_rng(0).uniform(v.min(0), v.max(0), size=(5000, 3))
     with pytest.raises(ScanError, match=r"may hold other things than the body \(a floor, a wall, other objects\): "
                                         "crop them away"):
         check_is_body(None, None, None, v, np.concatenate([v, box]))

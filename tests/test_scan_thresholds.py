@@ -135,3 +135,24 @@ def test_a_fuller_belly_moves_only_forward_and_only_the_belly():
     h = v[moved, 2] / 1.7
     assert h.min() > 0.3 and h.max() < 0.85  # round the belly's height (0.58 of the body)
     np.testing.assert_allclose(out[:, 2], v[:, 2])
+
+
+def test_gap_share_of_a_known_cloud():
+    import trimesh
+    from scipy.spatial import Delaunay
+
+    from jaxbody.inverse.is_body import GAP_DISTANCE, gap_share
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.5).vertices
+    rng = np.random.default_rng(0)
+    centre = rng.normal(size=(100, 3)) * 0.05  # inside the hull, far from the surface: in its gaps
+    surface = ball[rng.choice(len(ball), 300)] * (1 + rng.normal(size=(300, 1)) * 0.002)
+    outside = ball[rng.choice(len(ball), 100)] * 4.0  # far, but outside the hull
+    points = np.concatenate([centre, surface, outside])
+    assert gap_share(points, ball) == pytest.approx(100 / 500)
+    assert gap_share(surface, ball) == 0.0
+    # Against the plain definition (every point located in the hull, then the far ones kept).
+    cloud = rng.uniform(-0.6, 0.6, size=(2000, 3))
+    inside = Delaunay(ball[::3]).find_simplex(cloud) >= 0
+    far = np.min(np.linalg.norm(cloud[:, None] - ball[None], axis=-1), axis=1) > GAP_DISTANCE
+    assert gap_share(cloud, ball) == pytest.approx(np.mean(inside & far))

@@ -75,10 +75,12 @@ def check_seen(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> f
 
 def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
     """The share of points (N, 3) inside the convex hull of vertices (V, 3) and over GAP_DISTANCE from them."""
-    v = np.asarray(vertices, np.float64)
-    inside = Delaunay(v[::3]).find_simplex(points) >= 0  # every 3rd vertex spans the hull's volume well
+    v, points = np.asarray(vertices, np.float64), np.asarray(points, np.float64)
     far = cKDTree(v).query(points, distance_upper_bound=GAP_DISTANCE)[0] > GAP_DISTANCE
-    return float(np.mean(inside & far))
+    if not far.any():  # a body's scan: nothing to locate in the hull (the slow step)
+        return 0.0
+    inside = Delaunay(v[::3]).find_simplex(points[far]) >= 0  # every 3rd vertex spans the hull's volume well
+    return float(inside.sum() / len(points))
 
 
 def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> float:
