@@ -39,7 +39,7 @@ def test_gap_threshold_lies_between_bodies_and_shapes(tool):
 
 def test_overlapping_gap_shares_misjudge_the_fewest(tool):
     bodies = [_body(g, 1.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
-    shapes = [_shape(g) for g in (0.02, 0.03, 0.04)]
+    shapes = [_shape(g, seen=1.0) for g in (0.02, 0.03, 0.04)]
     gap, _ = tool.choose(bodies + shapes)
     assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
     counts = tool.verdicts(bodies + shapes, gap, 0.0)
@@ -54,6 +54,21 @@ def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
     counts = tool.verdicts(records, gap, seen)
     assert counts["wrongly placed bodies"] == 2 and counts["wrongly placed bodies accepted"] == 0
     assert counts["bodies refused as too little seen"] == 3  # the one placed strip at 15 % goes with them
+
+
+def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
+    strip = _body(0.03, 0.15, 900.0)  # placed wrongly, and filling the fitted body's gaps
+    records = [strip, _body(0.002, 1.0, 2.0), _body(0.001, 0.45, 3.0), _shape(0.02), _shape(0.01, seen=0.1)]
+    gap, seen = tool.choose(records)
+    assert seen == pytest.approx(0.16)
+    assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the barely seen shape left to the seen rule
+
+
+def test_a_posed_body_is_not_judged_for_its_placement(tool):
+    posed = _body(0.0, 0.9, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
+    assert not tool._failed(posed)
+    _, seen = tool.choose([posed, _body(0.0, 0.4, 2.0), _shape(0.2)])
+    assert seen == 0.4
 
 
 def test_a_fit_missing_its_arms_is_not_a_wrong_placement(tool):

@@ -18,16 +18,17 @@ checks):
   whole and by one camera, fitted by both sexes' models.
 
 Every scan is fitted with both thresholds open (and the refusal distance too),
-so each fit's gap share and seen share are known. MAX_GAP_SHARE is set between
-the bodies' largest gap share and the shapes' smallest (their geometric mean:
-the shares span decades); where they overlap, at the value that misjudges the
-fewest scans. MIN_SEEN is set just above the largest seen share of a wrongly
-placed body (an Anny body, posed or not, whose completed body lies over
-FAILED_MM from its own vertices at the median: only those have a
-vertex-to-vertex truth, and a median that large is a placement, not a shape
-the model cannot take); with none, at the smallest share of a fitted body (below it there is no
-evidence). The check split
-reports what the thresholds do to scans they were not set on.
+so each fit's gap share and seen share are known. MIN_SEEN is set first, just
+above the largest seen share of a wrongly placed body (an unposed Anny body
+whose completed body lies over FAILED_MM from its own vertices at the median:
+those have a vertex-to-vertex truth in the model's own pose, and a median that
+large is a placement, not a shape the model cannot take); with none, at the
+smallest share of a rightly fitted body (below it there is no evidence). Of the
+scans the seen rule lets through, MAX_GAP_SHARE is then set between the
+rightly fitted bodies' largest gap share and the shapes' smallest (their
+geometric mean: the shares span decades); where they overlap, at the value that
+misjudges the fewest scans, refusing the fewest bodies among equals. The
+check split reports what the thresholds do to scans they were not set on.
 
     python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]   # writes the file and docs/scan_thresholds.md
 """
@@ -163,28 +164,37 @@ def _is_shape(r) -> bool:
 
 
 def _failed(r) -> bool:
-    return r.get("vertex_median_mm", 0.0) > FAILED_MM
+    """A wrong placement: an unposed Anny body (its pose is the model's) completed over FAILED_MM off at the
+    median. Posed bodies are not judged: the fit does not bend elbows or knees, which leaves them 10-20 mm off
+    wherever they are placed."""
+    return r["group"] == "Anny body" and r.get("vertex_median_mm", 0.0) > FAILED_MM
 
 
 def choose(records) -> tuple[float, float]:
-    """(MAX_GAP_SHARE, MIN_SEEN) from the fitted records of the choosing split (see the module docstring)."""
+    """(MAX_GAP_SHARE, MIN_SEEN) from the records of the choosing split (see the module docstring).
+
+    MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through, as fit_scan does
+    (a strip placed wrongly can fill a body's gaps, but is refused for what it shows)."""
     fitted = [r for r in records if "gap" in r]
-    bodies = np.array([r["gap"] for r in fitted if not _is_shape(r)])
-    shapes = np.array([r["gap"] for r in fitted if _is_shape(r)])
-    if not len(bodies) or not len(shapes):
-        raise SystemExit("the choosing split fitted no bodies or no shapes: nothing to set the gap threshold on")
-    top, low = bodies.max(), shapes.min()
-    if top < low:
-        gap = float(np.sqrt(max(top, low / 100) * low))
-    else:
-        cuts = np.unique(np.concatenate([bodies, shapes]))
-        cuts = (cuts[1:] + cuts[:-1]) / 2
-        wrong = [(bodies > c).sum() + (shapes <= c).sum() for c in cuts]
-        gap = float(cuts[int(np.argmin(wrong))])
     failed = [r["seen"] for r in fitted if _failed(r)]
     good = [r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)]
-    seen = np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * min(good)) / 100
-    return gap, float(seen)
+    if not good:
+        raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
+    seen = float(np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * min(good)) / 100)
+    passed = [r for r in fitted if r["seen"] >= seen]
+    bodies = np.array([r["gap"] for r in passed if not _is_shape(r) and not _failed(r)])
+    shapes = np.array([r["gap"] for r in passed if _is_shape(r)])
+    if not len(bodies) or not len(shapes):
+        raise SystemExit("the choosing split has no bodies or no shapes that the seen rule lets through: nothing "
+                         "to set the gap threshold on")
+    top, low = bodies.max(), shapes.min()
+    if top < low:
+        return float(np.sqrt(max(top, low / 100) * low)), seen
+    cuts = np.unique(np.concatenate([bodies, shapes]))
+    cuts = (cuts[1:] + cuts[:-1]) / 2
+    # The fewest scans misjudged; of those cuts, the one refusing the fewest bodies.
+    cost = [((bodies > c).sum() + (shapes <= c).sum(), (bodies > c).sum()) for c in cuts]
+    return float(cuts[min(range(len(cuts)), key=cost.__getitem__)]), seen
 
 
 def verdicts(records, gap: float, seen: float) -> dict:
@@ -222,7 +232,7 @@ def _rows(records) -> list[str]:
         mae = [r["length_mae"] for r in ok if "length_mae" in r]
         vert = [r["vertex_mm"] for r in ok if "vertex_mm" in r]
         err, verr = (f"{np.median(x):.1f} / {max(x):.1f}" if x else "-" for x in (mae, vert))
-        bad = sum(_failed(r) for r in ok) if vert else "-"
+        bad = sum(_failed(r) for r in ok) if group == "Anny body" else "-"
         lines.append(f"| {group} | {kind} | {len(ok)}/{len(rs)} | {100 * max(r['gap'] for r in ok):.2f} | "
                      f"{seen.min():.0f} / {np.median(seen):.0f} | {err} | {verr} | {bad} | "
                      f"{max(r['distance'] for r in ok):.1f} |")
@@ -260,14 +270,15 @@ def _write_doc(path, args, picked, checked, gap, seen, has_spring, seconds):
         "`jaxbody.inverse.is_body` reads. Every scan below was fitted with the thresholds open; none of these scans "
         "is in another report (fresh Anny bodies of seeds no population uses, warps drawn with this script's seeds, "
         "shapes of its own).", "",
-        f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
-        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), chosen on the split of seed {args.seed}: "
-        "between the bodies' largest share and the shapes' smallest (their geometric mean), or where they overlap "
-        "the value misjudging the fewest scans.",
         f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
-        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point: just above the largest share of a wrongly placed "
-        f"body (an Anny body whose completed body lies over {FAILED_MM:g} mm from its vertices at the median), or "
-        "with none the smallest share of a fitted body.", "",
+        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: just "
+        f"above the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
+        f"{FAILED_MM:g} mm from its vertices at the median), or with none the smallest share of a rightly fitted "
+        "body.",
+        f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
+        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split's scans that the seen rule "
+        "lets through: between the rightly fitted bodies' largest share and the shapes' smallest (their geometric "
+        "mean), or where they overlap the value misjudging the fewest scans.", "",
         "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
     ]
