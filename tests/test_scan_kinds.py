@@ -302,5 +302,9 @@ def test_seen_share_of_half_a_sphere():
     assert seen_share(v, f, pts) > 0.99
     assert abs(seen_share(v, f, pts[pts[:, 0] > 0]) - 0.5) < 0.03
     assert check_seen(v, f, pts[pts[:, 0] > 0]) > MIN_SEEN
-    with pytest.raises(ScanError, match="shows only 1[0-9] % of the body's surface"):
-        check_seen(v, f, pts[pts[:, 0] > 0.35])
+    # A cap of half the least share accepted (a cap above x holds (1 - x / r) / 2 of a sphere's area).
+    cap = pts[pts[:, 0] > 0.5 * (1 - MIN_SEEN)]
+    got = seen_share(v, f, cap)
+    assert abs(got - MIN_SEEN / 2) < 0.03  # within SEEN_DISTANCE of the cap's rim counts as seen too
+    with pytest.raises(ScanError, match=f"shows only {100 * got:.0f} % of the body's surface"):
+        check_seen(v, f, cap)
