@@ -43,7 +43,7 @@ def test_overlapping_gap_shares_misjudge_the_fewest(tool):
     gap, _ = tool.choose(bodies + shapes)
     assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
     counts = tool.verdicts(bodies + shapes, gap, 0.0)
-    assert counts["bodies refused as no body (gaps)"] == 1 and counts["shapes the gap rule lets through"] == 0
+    assert counts["of those, refused as no body (gaps)"] == 1 and counts["of those, let through by the gap rule"] == 0
 
 
 def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
@@ -52,8 +52,10 @@ def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
     gap, seen = tool.choose(records)
     assert seen == pytest.approx(0.18)  # just above the largest seen share of a fit over FAILED_MM off
     counts = tool.verdicts(records, gap, seen)
-    assert counts["wrongly placed bodies"] == 2 and counts["wrongly placed bodies accepted"] == 0
-    assert counts["bodies refused as too little seen"] == 3  # the one placed strip at 15 % goes with them
+    assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
+    assert counts["of those, accepted by every rule"] == 0
+    assert counts["bodies fitted rightly"] == 2
+    assert counts["of those, refused as too little seen"] == 1  # the placed strip at 15 % goes with the wrong ones
 
 
 def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
@@ -81,7 +83,9 @@ def test_verdicts_apply_the_refusal_distance(tool):
 
     records = [_body(0.0, 1.0, 2.0), _shape(0.001, distance=REFUSE_DISTANCE + 1), _shape(0.001, distance=1.0)]
     counts = tool.verdicts(records, 0.01, 0.3)
-    assert counts["shapes the gap rule lets through"] == 2 and counts["shapes accepted by every rule"] == 1
+    assert counts["of those, let through by the gap rule"] == 2
+    assert counts["of those, accepted by every rule as bodies"] == 1
+    assert tool._accepted_shapes(records, 0.01, 0.3) == "box, whole (male model)"
 
 
 def test_choose_needs_bodies_and_shapes(tool):

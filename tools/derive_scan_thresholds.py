@@ -198,23 +198,41 @@ def choose(records) -> tuple[float, float]:
 
 
 def verdicts(records, gap: float, seen: float) -> dict:
-    """Counts of what the thresholds do to a split's fits."""
+    """Counts of what the thresholds do to a split's fits: the rightly fitted bodies, which every rule should
+    accept; the wrongly placed ones and the shapes, which some rule should refuse."""
     fitted = [r for r in records if "gap" in r]
-    bodies = [r for r in fitted if not _is_shape(r)]
+    right = [r for r in fitted if not _is_shape(r) and not _failed(r)]
+    wrong = [r for r in fitted if _failed(r)]
     shapes = [r for r in fitted if _is_shape(r)]
 
     def accepted(r):
         return r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE
 
     return {
-        "bodies": len(bodies), "bodies refused as no body (gaps)": sum(r["gap"] > gap for r in bodies),
-        "bodies refused as too little seen": sum(r["seen"] < seen for r in bodies),
-        "shapes": len(shapes), "shapes the gap rule lets through": sum(r["gap"] <= gap for r in shapes),
-        "shapes accepted by every rule": sum(accepted(r) for r in shapes),
-        "wrongly placed bodies": sum(_failed(r) for r in fitted),
-        "wrongly placed bodies accepted": sum(_failed(r) and accepted(r) for r in fitted),
-        "refused before these checks (the body does not fit the points)": sum("gap" not in r for r in records),
+        "bodies fitted rightly": len(right),
+        "of those, refused as no body (gaps)": sum(r["gap"] > gap for r in right),
+        "of those, refused as too little seen": sum(r["seen"] < seen for r in right),
+        "of those, refused as far from real people": sum(r["distance"] > REFUSE_DISTANCE for r in right),
+        f"bodies placed wrongly (unposed, over {FAILED_MM:g} mm at the median)": len(wrong),
+        "of those, accepted by every rule": sum(accepted(r) for r in wrong),
+        "shapes fitted": len(shapes),
+        "of those, let through by the gap rule": sum(r["gap"] <= gap for r in shapes),
+        "of those, accepted by every rule as bodies": sum(accepted(r) for r in shapes),
+        "scans refused before these checks (the body does not fit the points)": sum("gap" not in r for r in records),
     }
+
+
+def _accepted_shapes(records, gap, seen) -> str:
+    """Which shapes every rule accepts, as 'kind (sex)' items, or 'none'."""
+    hits = [f"{r['group'].split(' (')[0]}, {r['kind']} ({r['sex']} model)" for r in records if _is_shape(r)
+            and "gap" in r and r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE]
+    return "; ".join(hits) or "none"
+
+
+def _fresh_anny(records) -> str:
+    """The length-average error of whole scans of fresh Anny bodies: median and range (mm)."""
+    mae = [r["length_mae"] for r in records if r["group"] == "Anny body" and r["kind"] == "whole" and "length_mae" in r]
+    return f"{np.median(mae):.1f} mm (from {min(mae):.1f} to {max(mae):.1f}, {len(mae)} bodies)" if mae else "-"
 
 
 def _rows(records) -> list[str]:
@@ -282,6 +300,14 @@ def _write_doc(path, args, picked, checked, gap, seen, has_spring, seconds):
         "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
     ]
+    both = picked + checked
+    lines += [f"Shapes every rule accepts (both splits): {_accepted_shapes(both, gap, seen)}. The gap share cannot "
+              "tell these from a body: a single view of a smooth solid fills few gaps.", "",
+              "The fresh Anny bodies (drawn by `jaxbody.synthesize` from Anny's own distribution, not the calibrated "
+              "population the models learned) are fitted from whole scans with a length-average error of "
+              f"{_fresh_anny(both)}, against the model's own held-out bodies in `docs/inverse.md`: outside the "
+              "population, the fitted body space does not take them, and the conformed surface does not make up "
+              "the difference.", ""]
     if not has_spring:
         lines += ["`../shared/spring` was absent: no warped SPRING means were scanned (run beside a checkout "
                   "that has it to include them).", ""]
