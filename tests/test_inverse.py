@@ -93,9 +93,9 @@ def test_fit_scan_end_to_end(scanned):
     d = np.linalg.norm(fit.vertices - placed, axis=1) * 1000  # completion, in the scan's frame
     assert d.mean() < 2.5
     assert all(np.isfinite(v) and v >= 0 for v in fit.uncertainty.values())
-    # The verdicts' figures, as the checks computed them: none of a body's scan in its gaps, all of it seen.
+    # The verdicts' figures, as the checks computed them: (almost) none of a body's scan in its gaps, all seen.
     from jaxbody.inverse.is_body import MAX_GAP_SHARE, seen_share
-    assert 0.0 <= fit.gap_share < MAX_GAP_SHARE
+    assert fit.gap_share < min(1e-3, MAX_GAP_SHARE)  # every point of a body's own scan lies on its surface
     assert fit.seen_share > 0.95
     assert fit.seen_share == pytest.approx(seen_share(fit.vertices, fit.faces, scan), abs=0.02)
     # The placement found undoes the scan's: its rotation is r's inverse, its horizontal shift -r^T t (the height

@@ -32,7 +32,7 @@ def _shape(gap, seen=0.5, distance=10.0):
 def test_gap_threshold_lies_between_bodies_and_shapes(tool):
     records = [_body(0.001, 1.0, 2.0), _body(0.004, 0.5, 3.0), _shape(0.016), _shape(0.2),
                {"group": "ellipsoid (not a body)", "sex": "male", "kind": "whole", "refused": "does not fit"}]
-    gap, seen = tool.choose(records)
+    gap, seen, _ = tool.choose(records)
     assert gap == pytest.approx(np.sqrt(0.004 * 0.016))  # the geometric mean of the largest body, smallest shape
     assert seen == 0.5  # no body placed wrongly: the smallest share of a fitted body, rounded down
 
@@ -40,28 +40,29 @@ def test_gap_threshold_lies_between_bodies_and_shapes(tool):
 def test_overlapping_gap_shares_misjudge_the_fewest(tool):
     bodies = [_body(g, 1.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
     shapes = [_shape(g, seen=1.0) for g in (0.02, 0.03, 0.04)]
-    gap, _ = tool.choose(bodies + shapes)
+    gap, _, how = tool.choose(bodies + shapes)
     assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
+    assert how.startswith("overlapping") and "(1 of 7; 1 of them bodies)" in how
     counts = tool.verdicts(bodies + shapes, gap, 0.0)
     assert counts["of those, refused as no body (gaps)"] == 1 and counts["of those, let through by the gap rule"] == 0
 
 
 def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
     records = [_body(0.0, 0.131, 900.0), _body(0.0, 0.152, 3.0), _body(0.0, 0.176, 1100.0), _body(0.0, 0.45, 2.0),
-               _shape(0.3)]
-    gap, seen = tool.choose(records)
+               _body(0.0, 0.5, 2.0), _body(0.0, 0.9, 2.0), _body(0.0, 1.0, 2.0), _shape(0.3)]
+    gap, seen, _ = tool.choose(records)
     assert seen == pytest.approx(0.18)  # just above the largest seen share of a fit over FAILED_MM off
     counts = tool.verdicts(records, gap, seen)
     assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
     assert counts["of those, accepted by every rule"] == 0
-    assert counts["bodies fitted rightly"] == 2
+    assert counts["bodies not placed wrongly"] == 5
     assert counts["of those, refused as too little seen"] == 1  # the placed strip at 15 % goes with the wrong ones
 
 
 def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
     strip = _body(0.03, 0.15, 900.0)  # placed wrongly, and filling the fitted body's gaps
     records = [strip, _body(0.002, 1.0, 2.0), _body(0.001, 0.45, 3.0), _shape(0.02), _shape(0.01, seen=0.1)]
-    gap, seen = tool.choose(records)
+    gap, seen, _ = tool.choose(records)
     assert seen == pytest.approx(0.16)
     assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the barely seen shape left to the seen rule
 
@@ -69,7 +70,7 @@ def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
 def test_a_posed_body_is_not_judged_for_its_placement(tool):
     posed = _body(0.0, 0.9, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
     assert not tool._failed(posed)
-    _, seen = tool.choose([posed, _body(0.0, 0.4, 2.0), _shape(0.2)])
+    _, seen, _ = tool.choose([posed, _body(0.0, 0.4, 2.0), _shape(0.2)])
     assert seen == 0.4
 
 
@@ -89,8 +90,18 @@ def test_verdicts_apply_the_refusal_distance(tool):
 
 
 def test_choose_needs_bodies_and_shapes(tool):
-    with pytest.raises(SystemExit, match="no bodies or no shapes"):
+    with pytest.raises(SystemExit, match="nothing to set the gap threshold on"):
         tool.choose([_body(0.0, 1.0)])
+    with pytest.raises(SystemExit, match="no body rightly"):
+        tool.choose([_body(0.0, 0.1, 900.0), _shape(0.1)])
+
+
+def test_choose_gives_up_where_the_shares_cannot_tell(tool):
+    # A whole scan placed wrongly: refusing below its share would refuse most bodies placed rightly.
+    with pytest.raises(SystemExit, match="seen share cannot tell"):
+        tool.choose([_body(0.0, 0.95, 500.0), _body(0.0, 0.5, 2.0), _body(0.0, 0.9, 2.0), _shape(0.1, seen=1.0)])
+    with pytest.raises(SystemExit, match="cannot tell bodies from shapes"):
+        tool.choose([_body(0.0, 1.0, 2.0), _shape(0.0, seen=1.0)])
 
 
 @pytest.mark.parametrize("name", ["ellipsoid", "box", "cylinder"])
@@ -175,3 +186,27 @@ def test_gap_share_of_a_known_cloud():
     inside = Delaunay(ball[::3]).find_simplex(cloud) >= 0
     far = np.min(np.linalg.norm(cloud[:, None] - ball[None], axis=-1), axis=1) > GAP_DISTANCE
     assert gap_share(cloud, ball) == pytest.approx(np.mean(inside & far))
+
+
+@pytest.mark.slow
+def test_an_unjudged_fit_says_what_the_checks_judge(mini_model):
+    """judge=False returns the fit the checks see; judged, the same scan is refused exactly when its figures
+    cross a threshold, and otherwise answered with the same figures."""
+    from jaxbody.errors import ScanError
+    from jaxbody.inverse import is_body
+    from jaxbody.inverse.fit import fit_scan
+    from jaxbody.measurements.plausibility import REFUSE_DISTANCE
+
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(4000, 3))
+    p = p / np.linalg.norm(p, axis=1, keepdims=True) * [0.2, 0.12, 0.85] + [0, 0, 0.85]  # a body-sized ellipsoid
+    fit = fit_scan(mini_model, p, judge=False, throw=False)
+    assert 0.0 <= fit.gap_share <= 1.0 and 0.0 <= fit.seen_share <= 1.0 and fit.body_distance >= 0.0
+    refused = (fit.seen_share < is_body.MIN_SEEN or fit.gap_share > is_body.MAX_GAP_SHARE
+               or fit.body_distance > REFUSE_DISTANCE)
+    if refused:
+        with pytest.raises(ScanError, match="shows only|not a body"):
+            fit_scan(mini_model, p, throw=False)
+    else:
+        judged = fit_scan(mini_model, p, throw=False)
+        assert (judged.gap_share, judged.seen_share) == (fit.gap_share, fit.seen_share)

@@ -36,8 +36,8 @@ check split reports what the thresholds do to scans they were not set on.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import io
+import os
 import time
 from pathlib import Path
 
@@ -51,7 +51,7 @@ from jaxbody.inverse import is_body
 from jaxbody.inverse.fit import fit_scan
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
-from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
+from jaxbody.measurements.plausibility import REFUSE_DISTANCE
 from jaxbody.model.file import load_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,17 +64,7 @@ SPRING_KINDS = ("whole", "back half removed", "single view", "two views")
 SHAPE_KINDS = ("whole", "single view")
 POSED_KINDS = ("whole", "single view")
 SHAPES = ("ellipsoid", "box", "cylinder")
-
-
-@contextlib.contextmanager
-def _verdicts_open():
-    """Fits that the is-body and seen checks would refuse are returned, with their shares (restored after)."""
-    saved = is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE
-    is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE = np.inf, 0.0, np.inf
-    try:
-        yield
-    finally:
-        is_body.MAX_GAP_SHARE, is_body.MIN_SEEN, is_body.REFUSE_DISTANCE = saved
+MAX_UNSEEN = 0.25  # most of the rightly fitted bodies the seen rule may refuse before the choice gives up
 
 
 def shape_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -96,20 +86,18 @@ def shape_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndar
 
 
 def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dict:
-    """One scan of the mesh (V, 3) metres fitted with the verdicts open: its shares, and its errors where known
+    """One scan of the mesh (V, 3) metres fitted unjudged: its shares and distance, and its errors where known
     (the 19 values against ``truth`` (19,); the vertices where the mesh has the model's topology)."""
     shares = np.zeros((2, len(v))) if shares is None else shares
     scan = scan_body(v, f, kind, rng, arm_shares=shares)
     rec = {"group": group, "sex": model.sex, "kind": kind}
     t0 = time.perf_counter()
     try:
-        with _verdicts_open():
-            fit = fit_scan(model, scan["points"], faces=scan["faces"], throw=False)
-    except ScanError as e:  # the fitted body does not fit the points at all: refused before these checks
+        fit = fit_scan(model, scan["points"], faces=scan["faces"], throw=False, judge=False)
+    except ScanError as e:  # the fitted body does not fit the points at all (or clutter removal left too few)
         return rec | {"refused": str(e)}
-    own = np.array([fit.model_measurements[k] for k in MEASUREMENT_NAMES])
-    rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "distance": distance(model.imputer, own)[0],
-            "seconds": time.perf_counter() - t0}
+    rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "distance": fit.body_distance,
+            "converged": fit.converged, "seconds": time.perf_counter() - t0}
     if truth is not None:
         est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
         rec["length_mae"] = float(np.abs(est - truth)[1:].mean())
@@ -170,38 +158,50 @@ def _failed(r) -> bool:
     return r["group"] == "Anny body" and r.get("vertex_median_mm", 0.0) > FAILED_MM
 
 
-def choose(records) -> tuple[float, float]:
-    """(MAX_GAP_SHARE, MIN_SEEN) from the records of the choosing split (see the module docstring).
+def choose(records) -> tuple[float, float, str]:
+    """(MAX_GAP_SHARE, MIN_SEEN, how the gap threshold was set) from the records of the choosing split.
 
     MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through, as fit_scan does
-    (a strip placed wrongly can fill a body's gaps, but is refused for what it shows)."""
+    (a strip placed wrongly can fill a body's gaps, but is refused for what it shows first)."""
     fitted = [r for r in records if "gap" in r]
     failed = [r["seen"] for r in fitted if _failed(r)]
-    good = [r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)]
-    if not good:
+    good = np.array([r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)])
+    if not len(good):
         raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
-    seen = float(np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * min(good)) / 100)
+    seen = float(np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * good.min()) / 100)
+    if np.mean(good < seen) > MAX_UNSEEN:
+        raise SystemExit(f"a wrongly placed body was seen {100 * max(failed):.0f} %: refusing below that would "
+                         f"refuse {100 * np.mean(good < seen):.0f} % of the rightly fitted bodies (at most "
+                         f"{100 * MAX_UNSEEN:.0f} %): the seen share cannot tell these placements apart")
     passed = [r for r in fitted if r["seen"] >= seen]
     bodies = np.array([r["gap"] for r in passed if not _is_shape(r) and not _failed(r)])
     shapes = np.array([r["gap"] for r in passed if _is_shape(r)])
-    if not len(bodies) or not len(shapes):
-        raise SystemExit("the choosing split has no bodies or no shapes that the seen rule lets through: nothing "
-                         "to set the gap threshold on")
+    if not len(shapes):
+        raise SystemExit("the seen rule refuses every shape of the choosing split: nothing to set the gap "
+                         "threshold on (draw more shapes)")
     top, low = bodies.max(), shapes.min()
     if top < low:
-        return float(np.sqrt(max(top, low / 100) * low)), seen
+        gap = float(np.sqrt(max(top, low / 100) * low))
+        return gap, seen, (f"separated: the geometric mean of the bodies' largest share ({100 * top:.2f} %, or a "
+                           f"hundredth of the shapes' smallest if less) and the shapes' smallest ({100 * low:.2f} %)")
     cuts = np.unique(np.concatenate([bodies, shapes]))
+    if len(cuts) < 2:
+        raise SystemExit(f"every scan the seen rule lets through reads a gap share of {100 * top:.2f} %: it "
+                         "cannot tell bodies from shapes")
     cuts = (cuts[1:] + cuts[:-1]) / 2
     # The fewest scans misjudged; of those cuts, the one refusing the fewest bodies.
     cost = [((bodies > c).sum() + (shapes <= c).sum(), (bodies > c).sum()) for c in cuts]
-    return float(cuts[min(range(len(cuts)), key=cost.__getitem__)]), seen
+    best = min(range(len(cuts)), key=cost.__getitem__)
+    return float(cuts[best]), seen, (
+        f"overlapping: bodies up to {100 * top:.2f} %, shapes from {100 * low:.2f} %; the cut misjudging the "
+        f"fewest scans ({cost[best][0]} of {len(bodies) + len(shapes)}; {cost[best][1]} of them bodies)")
 
 
 def verdicts(records, gap: float, seen: float) -> dict:
     """Counts of what the thresholds do to a split's fits: the rightly fitted bodies, which every rule should
     accept; the wrongly placed ones and the shapes, which some rule should refuse."""
     fitted = [r for r in records if "gap" in r]
-    right = [r for r in fitted if not _is_shape(r) and not _failed(r)]
+    right = [r for r in fitted if not _is_shape(r) and not _failed(r)]  # posed and SPRING ones are not judged
     wrong = [r for r in fitted if _failed(r)]
     shapes = [r for r in fitted if _is_shape(r)]
 
@@ -209,7 +209,7 @@ def verdicts(records, gap: float, seen: float) -> dict:
         return r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE
 
     return {
-        "bodies fitted rightly": len(right),
+        "bodies not placed wrongly": len(right),
         "of those, refused as no body (gaps)": sum(r["gap"] > gap for r in right),
         "of those, refused as too little seen": sum(r["seen"] < seen for r in right),
         "of those, refused as far from real people": sum(r["distance"] > REFUSE_DISTANCE for r in right),
@@ -268,46 +268,46 @@ def main():
     spring = Path(args.spring_dir)
     t0 = time.perf_counter()
     picked = split_records(args.seed, args.bodies, spring)
-    gap, seen = choose(picked)
-    print(f"chosen: MAX_GAP_SHARE {gap:.4f}, MIN_SEEN {seen:.2f}", flush=True)
+    gap, seen, how = choose(picked)
+    print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_SEEN {seen:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
     from jaxbody.data.atomic import atomic_write_bytes
 
     buffer = io.BytesIO()
     np.savez(buffer, max_gap_share=np.float64(gap), min_seen=np.float64(seen))
     atomic_write_bytes(Path(args.out), buffer.getvalue())
-    _write_doc(Path(args.doc), args, picked, checked, gap, seen, spring.exists(), time.perf_counter() - t0)
+    _write_doc(Path(args.doc), args, picked, checked, (gap, seen, how), spring.exists(), time.perf_counter() - t0)
 
 
-def _write_doc(path, args, picked, checked, gap, seen, has_spring, seconds):
+def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
+    gap, seen, how = chosen
     a, b = verdicts(picked, gap, seen), verdicts(checked, gap, seen)
+    accepted = _accepted_shapes(picked + checked, gap, seen)
     lines = [
         "# The inverse mode's is-body thresholds", "",
         f"Generated by `python tools/derive_scan_thresholds.py --bodies {args.bodies} --seed {args.seed}` (one run, "
-        f"{seconds / 60:.0f} min on this 2-core CPU); it writes `jaxbody/inverse/scan_thresholds.npz`, which "
-        "`jaxbody.inverse.is_body` reads. Every scan below was fitted with the thresholds open; none of these scans "
-        "is in another report (fresh Anny bodies of seeds no population uses, warps drawn with this script's seeds, "
-        "shapes of its own).", "",
+        f"{seconds / 60:.0f} min on this {os.cpu_count()}-core CPU); it writes `jaxbody/inverse/scan_thresholds.npz`, "
+        "which `jaxbody.inverse.is_body` reads. Every scan below was fitted unjudged (`fit_scan(..., judge=False)`). "
+        f"The Anny bodies (seeds {args.seed} and {args.seed + 1} of `jaxbody.synthesize`) and the shapes are in no "
+        "other report; the SPRING warps are of the same two release means that `docs/inverse_spring.md` scans "
+        "(other warps of them: its seeds 0 and 100, these this script's), so they are not independent of that "
+        "report's subjects, nor between this script's two splits.", "",
         f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
         f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: just "
         f"above the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
-        f"{FAILED_MM:g} mm from its vertices at the median), or with none the smallest share of a rightly fitted "
-        "body.",
+        f"{FAILED_MM:g} mm from its vertices at the median), or with none the smallest share of a body not placed "
+        "wrongly.",
         f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
         f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split's scans that the seen rule "
-        "lets through: between the rightly fitted bodies' largest share and the shapes' smallest (their geometric "
-        "mean), or where they overlap the value misjudging the fewest scans.", "",
+        f"lets through, the bodies' and the shapes' shares {how}.", "",
         "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
+        f"Shapes every rule accepts as bodies (both splits): {accepted}."
+        + (" The gap share does not tell these from a body." if accepted != "none" else ""), "",
+        "The fresh Anny bodies (drawn by `jaxbody.synthesize` from Anny's own distribution, not the calibrated "
+        "population the models learned) are fitted from whole scans with a length-average error of "
+        f"{_fresh_anny(picked + checked)}; `docs/inverse.md` has the model's own held-out bodies.", "",
     ]
-    both = picked + checked
-    lines += [f"Shapes every rule accepts (both splits): {_accepted_shapes(both, gap, seen)}. The gap share cannot "
-              "tell these from a body: a single view of a smooth solid fills few gaps.", "",
-              "The fresh Anny bodies (drawn by `jaxbody.synthesize` from Anny's own distribution, not the calibrated "
-              "population the models learned) are fitted from whole scans with a length-average error of "
-              f"{_fresh_anny(both)}, against the model's own held-out bodies in `docs/inverse.md`: outside the "
-              "population, the fitted body space does not take them, and the conformed surface does not make up "
-              "the difference.", ""]
     if not has_spring:
         lines += ["`../shared/spring` was absent: no warped SPRING means were scanned (run beside a checkout "
                   "that has it to include them).", ""]

@@ -75,7 +75,7 @@ from jaxbody.inverse.body import LIMBS, body, limbs, population_whitening
 from jaxbody.inverse.clutter import Clutter, remove_clutter
 from jaxbody.inverse.conform import conform
 from jaxbody.inverse.icp import COARSE_POINTS, HUBER_M, MAX_POINTS, PRIOR, RIGID_POINTS, SETTLED, bucket, icp, pair
-from jaxbody.inverse.is_body import SCAN_CONTENTS_HINT, check_is_body, check_seen
+from jaxbody.inverse.is_body import SCAN_CONTENTS_HINT, body_distance, check_is_body, check_seen, gap_share, seen_share
 from jaxbody.inverse.on_scan import scan_offsets
 from jaxbody.inverse.placement import distinct, rigid_starts
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
@@ -113,11 +113,12 @@ class ScanFit:
     clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
     gap_share: float  # share of scan points in the fitted body's gaps (jaxbody.inverse.is_body.gap_share)
     seen_share: float  # share of the fitted body's surface the scan shows (jaxbody.inverse.is_body.seen_share)
+    body_distance: float  # std from real people of the fitted body (jaxbody.inverse.is_body.body_distance)
 
 
 def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
              seed: int = 0, conform_surface: bool = True, on_scan: bool = False, clean: bool = True,
-             faces: np.ndarray | None = None, throw: bool = True) -> ScanFit:
+             faces: np.ndarray | None = None, throw: bool = True, judge: bool = True) -> ScanFit:
     """Fit the model to scan points; see the module docstring.
 
     Args:
@@ -137,6 +138,11 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             2 mm noise) it is no better than the conformed body, and sparser
             scans leave its medians noisy.
         clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
+        judge: refuse a scan that shows too little of the fitted body, then one
+            that is no body (:mod:`jaxbody.inverse.is_body`). False returns the
+            fit anyway, its ``seen_share``, ``gap_share`` and ``body_distance``
+            saying what the checks would have judged (how
+            ``tools/derive_scan_thresholds.py`` sets their thresholds).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
             is then sampled evenly (SURFACE_SAMPLES points), not its vertices,
             which crowd where the mesh is fine and leave large triangles bare.
@@ -230,9 +236,13 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     shares, rings = limbs(model)
     standing = unarticulate(fitted, shares, rings @ body(model, method, x, z), theta)
     own = np.asarray(measure(model.definition, standing))
-    gaps = check_is_body(model, x, own, np.asarray(fitted, np.float64),
-                         sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t)
-    seen = check_seen(np.asarray(fitted, np.float64), faces, dense)
+    # Too little seen first: a strip placed wrongly can fill the body's gaps too, and more of the scan is the advice.
+    placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
+    if judge:
+        seen = check_seen(surface, faces, dense)
+        gaps = check_is_body(model, x, own, surface, placed)
+    else:
+        seen, gaps = seen_share(surface, faces, dense), gap_share(placed, surface)
     change, shown = np.zeros(len(own)), np.zeros(len(own))
     if on_scan:
         change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
@@ -254,6 +264,6 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
         converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
         leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter, gap_share=gaps,
-        seen_share=seen,
+        seen_share=seen, body_distance=body_distance(model, x, own),
     )
     return fit

@@ -39,15 +39,25 @@ from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
-__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "GAP_DISTANCE", "MAX_GAP_SHARE", "MIN_SEEN",
-           "THRESHOLDS_FILE", "SCAN_CONTENTS_HINT"]
+__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
+           "MAX_GAP_SHARE", "MIN_SEEN", "THRESHOLDS_FILE", "SCAN_CONTENTS_HINT"]
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
 THRESHOLDS_FILE = Path(__file__).with_name("scan_thresholds.npz")
-with np.load(THRESHOLDS_FILE) as _thresholds:  # written by tools/derive_scan_thresholds.py
-    MAX_GAP_SHARE = float(_thresholds["max_gap_share"])
-    MIN_SEEN = float(_thresholds["min_seen"])
+
+
+def _thresholds(path: Path = THRESHOLDS_FILE) -> tuple[float, float]:
+    """(MAX_GAP_SHARE, MIN_SEEN) as tools/derive_scan_thresholds.py wrote them."""
+    try:
+        with np.load(path) as t:
+            return float(t["max_gap_share"]), float(t["min_seen"])
+    except (OSError, KeyError, ValueError) as e:
+        raise RuntimeError(f"the scan fit's thresholds ({path}) cannot be read ({e}): reinstall jaxbody, or "
+                           "rerun python tools/derive_scan_thresholds.py in a checkout") from None
+
+
+MAX_GAP_SHARE, MIN_SEEN = _thresholds()
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
@@ -83,6 +93,14 @@ def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
     return float(inside.sum() / len(points))
 
 
+def body_distance(model, x: np.ndarray, measured: np.ndarray) -> float:
+    """How far (std, :func:`jaxbody.measurements.plausibility.distance`) the fitted body lies from real people:
+    the farther of the values it is built from (x, the model's standardized features) and its 19 measured."""
+    raw = np.asarray(x, np.float64) * np.asarray(model.feature_std) + np.asarray(model.feature_mean)
+    built = distance(model.imputer, raw * np.where(np.arange(len(raw)) == 0, raw**2, 1.0))[0]  # weight: cbrt
+    return float(max(built, distance(model.imputer, measured)[0]))
+
+
 def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> float:
     """Refuse (ScanError) a fit whose scan is not a body: x the fitted features, measured its 19 values,
     vertices the fitted body and points the scan, both in the model's frame (metres). Returns the gap share."""
@@ -90,11 +108,9 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
     if share > MAX_GAP_SHARE:
         raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
                         f"gaps of the closest body (inside its outline, over {1000 * GAP_DISTANCE:.0f} mm from its "
-                        "surface; a body's scan has none there): is it a person, standing, in close-fitting "
-                        f"clothes? Or {SCAN_CONTENTS_HINT}")
-    raw = np.asarray(x, np.float64) * np.asarray(model.feature_std) + np.asarray(model.feature_mean)
-    built = distance(model.imputer, raw * np.where(np.arange(len(raw)) == 0, raw**2, 1.0))[0]  # weight: cbrt
-    far = max(built, distance(model.imputer, measured)[0])
+                        f"surface; a body's scan has at most {100 * MAX_GAP_SHARE:.1f} % there): is it a person, "
+                        f"standing, in close-fitting clothes? Or {SCAN_CONTENTS_HINT}")
+    far = body_distance(model, x, measured)
     if far > REFUSE_DISTANCE:
         raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
                         f"people (refused beyond {REFUSE_DISTANCE:g}; the farthest real person is 21): is it a "
