@@ -51,19 +51,20 @@ def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
     records = [_body(0.0, 0.131, 900.0), _body(0.0, 0.152, 3.0), _body(0.0, 0.176, 1100.0), _body(0.0, 0.45, 2.0),
                _body(0.0, 0.5, 2.0), _body(0.0, 0.9, 2.0), _body(0.0, 1.0, 2.0), _shape(0.3)]
     gap, seen, _ = tool.choose(records)
-    assert seen == pytest.approx(0.18)  # just above the largest seen share of a fit over FAILED_MM off
+    assert seen == pytest.approx(0.32)  # midway from the largest share of a fit over FAILED_MM off to the next
     counts = tool.verdicts(records, gap, seen)
     assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
     assert counts["of those, accepted by every rule"] == 0
     assert counts["bodies not placed wrongly"] == 5
     assert counts["of those, refused as too little seen"] == 1  # the placed strip at 15 % goes with the wrong ones
+    assert tool.choose(records[2:])[1] == pytest.approx(0.32)  # 0.176 the largest: (0.176 + 0.45) / 2, rounded up
 
 
 def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
     strip = _body(0.03, 0.15, 900.0)  # placed wrongly, and filling the fitted body's gaps
     records = [strip, _body(0.002, 1.0, 2.0), _body(0.001, 0.45, 3.0), _shape(0.02), _shape(0.01, seen=0.1)]
     gap, seen, _ = tool.choose(records)
-    assert seen == pytest.approx(0.16)
+    assert seen == pytest.approx(0.30)  # (0.15 + 0.45) / 2
     assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the barely seen shape left to the seen rule
 
 
@@ -112,15 +113,6 @@ def test_shapes_are_person_sized_and_finely_meshed(tool, name):
     assert v[:, 2].min() == pytest.approx(0.0, abs=1e-9)
     edges = np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)
     assert edges.max() <= 0.03 + 1e-9
-
-
-def test_fit_scan_reads_the_shipped_thresholds():
-    from jaxbody.inverse import is_body
-
-    with np.load(is_body.THRESHOLDS_FILE) as shipped:
-        assert is_body.MAX_GAP_SHARE == float(shipped["max_gap_share"])
-        assert is_body.MIN_SEEN == float(shipped["min_seen"])
-    assert 0.0 < is_body.MAX_GAP_SHARE < 0.5 and 0.0 < is_body.MIN_SEEN < 1.0
 
 
 def _tube(n=64, rings=60, radius=0.15, height=1.7):

@@ -1,42 +1,42 @@
-"""Derive the inverse mode's is-body thresholds, ``jaxbody/inverse/scan_thresholds.npz``, on scans no report uses.
+"""Derive the inverse mode's is-body thresholds on scans no report uses, and check them against those in use.
 
 ``fit_scan`` refuses a scan whose points fill the fitted body's gaps (over
 MAX_GAP_SHARE of them: an ellipsoid, a box, a cylinder fitted as a body) and
 one that shows too little of the fitted body to place it (under MIN_SEEN of its
-surface). Both are set here, on two splits of scans that no table of docs/
-reports, each drawn with its own seed (``--seed`` chooses, ``--seed + 1``
-checks):
+surface); both were set by hand (``jaxbody.inverse.is_body``). Here they are
+chosen on two splits of scans that no table of docs/ reports, each drawn with
+its own seed (``--seed`` chooses, ``--seed + 1`` checks, against the values in
+use too):
 
-- bodies: fresh Anny bodies of each sex (``jaxbody.synthesize``, seeds no
-  population or report uses), scanned every way of ``jaxbody.evaluation.scans``;
-  some of them posed (``jaxbody.evaluation.poses``), whole and by one camera;
-  the SPRING release's mean of each sex under smooth warps
-  (``jaxbody.evaluation.warps``) drawn with the split's seed, whole, back half
-  removed, one camera, two (skipped when ``../shared/spring`` is absent: the
-  report says so);
+- bodies: fresh Anny bodies of each sex (``jaxbody.synthesize``), scanned every
+  way of ``jaxbody.evaluation.scans``; some of them posed
+  (``jaxbody.evaluation.poses``), whole and by one camera; the SPRING release's
+  mean of each sex under smooth warps (``jaxbody.evaluation.warps``) drawn with
+  the split's seed, whole, back half removed, one camera, two (skipped when
+  ``../shared/spring`` is absent: the report says so);
 - not bodies: ellipsoids, boxes and elliptic cylinders of a person's size,
   whole and by one camera, fitted by both sexes' models.
 
-Every scan is fitted with both thresholds open (and the refusal distance too),
-so each fit's gap share and seen share are known. MIN_SEEN is set first, just
-above the largest seen share of a wrongly placed body (an unposed Anny body
-whose completed body lies over FAILED_MM from its own vertices at the median:
-those have a vertex-to-vertex truth in the model's own pose, and a median that
-large is a placement, not a shape the model cannot take); with none, at the
-smallest share of a rightly fitted body (below it there is no evidence). Of the
-scans the seen rule lets through, MAX_GAP_SHARE is then set between the
-rightly fitted bodies' largest gap share and the shapes' smallest (their
-geometric mean: the shares span decades); where they overlap, at the value that
-misjudges the fewest scans, refusing the fewest bodies among equals. The
-check split reports what the thresholds do to scans they were not set on.
+Every scan is fitted unjudged (``fit_scan(..., judge=False)``), so each fit's
+gap share, seen share and distance from real people are known. MIN_SEEN is set
+first, midway between the largest seen share of a wrongly placed body (an
+unposed Anny body whose completed body lies over FAILED_MM from its own
+vertices at the median: those have a vertex-to-vertex truth in the model's own
+pose, and a median that large is a placement, not a shape the model cannot
+take) and the smallest share above it of a body not placed wrongly; with none,
+at the smallest share of a body (below it there is no evidence). Of the scans
+the seen rule lets through, MAX_GAP_SHARE is then set between the bodies'
+largest gap share and the shapes' smallest (their geometric mean: the shares
+span decades); where they overlap, at the value that misjudges the fewest
+scans, refusing the fewest bodies among equals. The check split reports what
+the chosen thresholds and those in use do to scans neither was set on.
 
-    python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]   # writes the file and docs/scan_thresholds.md
+    python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]   # writes docs/scan_thresholds.md
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import os
 import time
 from pathlib import Path
@@ -168,7 +168,12 @@ def choose(records) -> tuple[float, float, str]:
     good = np.array([r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)])
     if not len(good):
         raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
-    seen = float(np.ceil(100 * max(failed) + 1e-9) / 100 if failed else np.floor(100 * good.min()) / 100)
+    if failed:  # midway to the next body placed rightly: a margin on both sides, as for the gap share below
+        above = good[good > max(failed)]
+        seen = float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100 if len(above)
+                     else np.ceil(100 * max(failed) + 1e-9) / 100)  # else just above it
+    else:
+        seen = float(np.floor(100 * good.min()) / 100)
     if np.mean(good < seen) > MAX_UNSEEN:
         raise SystemExit(f"a wrongly placed body was seen {100 * max(failed):.0f} %: refusing below that would "
                          f"refuse {100 * np.mean(good < seen):.0f} % of the rightly fitted bodies (at most "
@@ -262,7 +267,6 @@ def main():
     ap.add_argument("--bodies", type=int, default=3, help="fresh Anny bodies a sex and split")
     ap.add_argument("--seed", type=int, default=500, help="the choosing split's seed; the checking split's is +1")
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
-    ap.add_argument("--out", default=str(ROOT / "jaxbody" / "inverse" / "scan_thresholds.npz"))
     ap.add_argument("--doc", default=str(ROOT / "docs" / "scan_thresholds.md"))
     args = ap.parse_args()
     spring = Path(args.spring_dir)
@@ -271,37 +275,37 @@ def main():
     gap, seen, how = choose(picked)
     print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_SEEN {seen:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
-    from jaxbody.data.atomic import atomic_write_bytes
-
-    buffer = io.BytesIO()
-    np.savez(buffer, max_gap_share=np.float64(gap), min_seen=np.float64(seen))
-    atomic_write_bytes(Path(args.out), buffer.getvalue())
     _write_doc(Path(args.doc), args, picked, checked, (gap, seen, how), spring.exists(), time.perf_counter() - t0)
 
 
 def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
     gap, seen, how = chosen
-    a, b = verdicts(picked, gap, seen), verdicts(checked, gap, seen)
+    use = (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN)
+    a, b, c = verdicts(picked, gap, seen), verdicts(checked, gap, seen), verdicts(checked, *use)
     accepted = _accepted_shapes(picked + checked, gap, seen)
     lines = [
         "# The inverse mode's is-body thresholds", "",
         f"Generated by `python tools/derive_scan_thresholds.py --bodies {args.bodies} --seed {args.seed}` (one run, "
-        f"{seconds / 60:.0f} min on this {os.cpu_count()}-core CPU); it writes `jaxbody/inverse/scan_thresholds.npz`, "
-        "which `jaxbody.inverse.is_body` reads. Every scan below was fitted unjudged (`fit_scan(..., judge=False)`). "
+        f"{seconds / 60:.0f} min on this {os.cpu_count()}-core CPU). Every scan below was fitted unjudged "
+        "(`fit_scan(..., judge=False)`). "
         f"The Anny bodies (seeds {args.seed} and {args.seed + 1} of `jaxbody.synthesize`) and the shapes are in no "
         "other report; the SPRING warps are of the same two release means that `docs/inverse_spring.md` scans "
         "(other warps of them: its seeds 0 and 100, these this script's), so they are not independent of that "
         "report's subjects, nor between this script's two splits.", "",
+        f"**In use** (`jaxbody.inverse.is_body`, set by hand): MAX_GAP_SHARE {100 * use[0]:.2f} %, MIN_SEEN "
+        f"{100 * use[1]:.0f} %. **Chosen here**, not adopted (adopting means regenerating the inverse reports and "
+        "their calibration with it):", "",
         f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
-        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: just "
-        f"above the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
-        f"{FAILED_MM:g} mm from its vertices at the median), or with none the smallest share of a body not placed "
-        "wrongly.",
+        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: midway "
+        f"between the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
+        f"{FAILED_MM:g} mm from its vertices at the median) and the next share of a body not placed wrongly, or "
+        "with none the smallest share of a body.",
         f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
         f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split's scans that the seen rule "
         f"lets through, the bodies' and the shapes' shares {how}.", "",
-        "| | chosen on (seed %d) | checked on (seed %d) |" % (args.seed, args.seed + 1), "|---|---|---|",
-        *[f"| {k} | {a[k]} | {b[k]} |" for k in a], "",
+        f"| | chosen, on seed {args.seed} | chosen, checked on seed {args.seed + 1} | in use, on seed "
+        f"{args.seed + 1} |", "|---|---|---|---|",
+        *[f"| {k} | {a[k]} | {b[k]} | {c[k]} |" for k in a], "",
         f"Shapes every rule accepts as bodies (both splits): {accepted}."
         + (" The gap share does not tell these from a body." if accepted != "none" else ""), "",
         "The fresh Anny bodies (drawn by `jaxbody.synthesize` from Anny's own distribution, not the calibrated "

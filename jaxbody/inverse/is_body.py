@@ -19,18 +19,15 @@ Separately, :func:`check_seen` refuses a scan that shows too little of the
 fitted body (below MIN_SEEN of its surface) to place it: a strip of one side
 can be fitted as a wrong body.
 
-MAX_GAP_SHARE and MIN_SEEN are read from ``scan_thresholds.npz`` beside this
-module, which ``tools/derive_scan_thresholds.py`` writes: it fits scans of
-bodies and shapes that no report uses (fresh Anny bodies, posed ones, warps of
-the SPRING means drawn with their own seed; ellipsoids, boxes and cylinders),
-sets the gap threshold between the bodies' largest share and the shapes'
-smallest and the seen threshold above every wrongly placed body, and checks
-both on a second such split (``docs/scan_thresholds.md``).
+MAX_GAP_SHARE and MIN_SEEN were set by hand, on the model's own held-out
+bodies and the SPRING mean female. ``tools/derive_scan_thresholds.py`` derives
+them on scans that no report uses (fresh Anny bodies, posed ones, warps of the
+SPRING means; ellipsoids, boxes, cylinders) and checks its choice against these
+values on a second such split (``docs/scan_thresholds.md``); adopting its
+choice means regenerating the inverse reports and their calibration with it.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
@@ -40,24 +37,12 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
 __all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
-           "MAX_GAP_SHARE", "MIN_SEEN", "THRESHOLDS_FILE", "SCAN_CONTENTS_HINT"]
+           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT"]
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
-THRESHOLDS_FILE = Path(__file__).with_name("scan_thresholds.npz")
-
-
-def _thresholds(path: Path = THRESHOLDS_FILE) -> tuple[float, float]:
-    """(MAX_GAP_SHARE, MIN_SEEN) as tools/derive_scan_thresholds.py wrote them."""
-    try:
-        with np.load(path) as t:
-            return float(t["max_gap_share"]), float(t["min_seen"])
-    except (OSError, KeyError, ValueError) as e:
-        raise RuntimeError(f"the scan fit's thresholds ({path}) cannot be read ({e}): reinstall jaxbody, or "
-                           "rerun python tools/derive_scan_thresholds.py in a checkout") from None
-
-
-MAX_GAP_SHARE, MIN_SEEN = _thresholds()
+MAX_GAP_SHARE = 0.025
+MIN_SEEN = 0.3
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
