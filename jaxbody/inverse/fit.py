@@ -142,7 +142,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             the fitted body (:mod:`jaxbody.inverse.is_body`). False returns the
             fit anyway, its ``seen_share``, ``gap_share`` and ``body_distance``
             saying what the checks would have judged (how
-            ``tools/derive_scan_thresholds.py`` sets their thresholds).
+            ``tools/derive_scan_thresholds.py`` chooses their thresholds).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
             is then sampled evenly (SURFACE_SAMPLES points), not its vertices,
             which crowd where the mesh is fine and leave large triangles bare.
