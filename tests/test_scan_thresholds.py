@@ -1,5 +1,5 @@
-"""The is-body thresholds: how tools/derive_scan_thresholds.py chooses them, that fit_scan reads the shipped ones,
-and the smooth warps the choice (and docs/inverse_spring.md) scans."""
+"""The is-body thresholds: how tools/derive_scan_thresholds.py chooses and checks them, the gap share, fit_scan's
+unjudged fit, and the smooth warps the choice (and docs/inverse_spring.md) scans."""
 
 import importlib.util
 from pathlib import Path

@@ -153,7 +153,7 @@ def _is_shape(r) -> bool:
 
 def _failed(r) -> bool:
     """A wrong placement: an unposed Anny body (its pose is the model's) completed over FAILED_MM off at the
-    median. Posed bodies are not judged: the fit does not bend elbows or knees, which leaves them 10-20 mm off
+    median. Posed bodies are not judged: the fit does not bend elbows or knees, which leaves them centimetres off
     wherever they are placed."""
     return r["group"] == "Anny body" and r.get("vertex_median_mm", 0.0) > FAILED_MM
 
@@ -161,8 +161,9 @@ def _failed(r) -> bool:
 def choose(records) -> tuple[float, float, str]:
     """(MAX_GAP_SHARE, MIN_SEEN, how the gap threshold was set) from the records of the choosing split.
 
-    MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through, as fit_scan does
-    (a strip placed wrongly can fill a body's gaps, but is refused for what it shows first)."""
+    MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through (a strip placed
+    wrongly can fill a body's gaps, but is refused for what it shows). fit_scan judges the gaps first today:
+    adopting the choice means turning that order too."""
     fitted = [r for r in records if "gap" in r]
     failed = [r["seen"] for r in fitted if _failed(r)]
     good = np.array([r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)])
