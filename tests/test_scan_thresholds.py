@@ -196,9 +196,38 @@ def test_an_unjudged_fit_says_what_the_checks_judge(mini_model):
     assert 0.0 <= fit.gap_share <= 1.0 and 0.0 <= fit.seen_share <= 1.0 and fit.body_distance >= 0.0
     refused = (fit.seen_share < is_body.MIN_SEEN or fit.gap_share > is_body.MAX_GAP_SHARE
                or fit.body_distance > REFUSE_DISTANCE)
-    if refused:
-        with pytest.raises(ScanError, match="shows only|not a body"):
+    if refused:  # judged in the order the thresholds are chosen in: too little seen first
+        with pytest.raises(ScanError, match="shows only" if fit.seen_share < is_body.MIN_SEEN else "not a body"):
             fit_scan(mini_model, p, throw=False)
     else:
         judged = fit_scan(mini_model, p, throw=False)
         assert (judged.gap_share, judged.seen_share) == (fit.gap_share, fit.seen_share)
+
+
+def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_back(tool, tmp_path):
+    """The tool writes what is_body reads (a round trip); the shipped file is what the package uses."""
+    import json
+
+    from jaxbody.inverse import is_body
+
+    path = tmp_path / "t.json"
+    tool.write_thresholds(path, 0.0123, 0.27, "separated", 500, 3)
+    assert is_body.read_thresholds(path) == (0.0123, 0.27)
+    assert json.loads(path.read_text())["chosen_on_seed"] == 500
+    assert is_body.read_thresholds() == (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN)
+    assert 0.0 < is_body.MAX_GAP_SHARE < 0.1 and 0.1 < is_body.MIN_SEEN < 0.6  # shares, not percentages
+
+
+@pytest.mark.parametrize("text, why", [(None, "is missing"), ("{not json", "JSONDecodeError"),
+                                       ('{"min_seen": 0.3}', "KeyError"), ('[0.02, 0.3]', "TypeError"),
+                                       ('{"max_gap_share": "x", "min_seen": 0.3}', "ValueError"),
+                                       ('{"max_gap_share": 2.5, "min_seen": 30}', "outside \\(0, 1\\)")])
+def test_a_bad_thresholds_file_is_refused_with_the_remedy(tmp_path, text, why):
+    from jaxbody.inverse import is_body
+
+    path = tmp_path / "t.json"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(ValueError, match=why) as e:
+        is_body.read_thresholds(path)
+    assert "regenerate.py --only scan_thresholds" in str(e.value)

@@ -1,12 +1,13 @@
-"""Derive the inverse mode's is-body thresholds on scans no report uses, and check them against those in use.
+"""Derive the inverse mode's is-body thresholds on scans no report uses; check them on a second split.
 
-``fit_scan`` refuses a scan whose points fill the fitted body's gaps (over
-MAX_GAP_SHARE of them: an ellipsoid, a box, a cylinder fitted as a body) and
-one that shows too little of the fitted body to place it (under MIN_SEEN of its
-surface); both were set by hand (``jaxbody.inverse.is_body``). Here they are
+``fit_scan`` refuses a scan that shows too little of the fitted body to place
+it (under MIN_SEEN of its surface) and one whose points fill the fitted body's
+gaps (over MAX_GAP_SHARE of them: an ellipsoid, a box, a cylinder fitted as a
+body). Both were set by hand until this tool chose them; ``jaxbody.inverse.is_body``
+reads what it writes (``jaxbody/inverse/scan_thresholds.json``). They are
 chosen on two splits of scans that no table of docs/ reports, each drawn with
-its own seed (``--seed`` chooses, ``--seed + 1`` checks, against the values in
-use too):
+its own seed (``--seed`` chooses, ``--seed + 1`` checks, against the former
+hand-set values too):
 
 - bodies: fresh Anny bodies of each sex (``jaxbody.synthesize``), scanned every
   way of ``jaxbody.evaluation.scans``; some of them posed
@@ -29,20 +30,23 @@ the seen rule lets through, MAX_GAP_SHARE is then set between the bodies'
 largest gap share and the shapes' smallest (their geometric mean: the shares
 span decades); where they overlap, at the value that misjudges the fewest
 scans, refusing the fewest bodies among equals. The check split reports what
-the chosen thresholds and those in use do to scans neither was set on.
+the chosen thresholds and the hand-set ones do to scans neither was set on.
 
-    python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]   # writes docs/scan_thresholds.md
+    python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]
+    # writes jaxbody/inverse/scan_thresholds.json and docs/scan_thresholds.md
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from jaxbody.data.atomic import atomic_write_bytes
 from jaxbody.errors import ScanError
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
@@ -65,6 +69,9 @@ SHAPE_KINDS = ("whole", "single view")
 POSED_KINDS = ("whole", "single view")
 SHAPES = ("ellipsoid", "box", "cylinder")
 MAX_UNSEEN = 0.25  # most of the rightly fitted bodies the seen rule may refuse before the choice gives up
+#: The values fit_scan used before this tool chose them, set by hand on the model's own held-out bodies and the SPRING
+#: mean female: (MAX_GAP_SHARE, MIN_SEEN), the check split's reference.
+HAND_SET = (0.025, 0.30)
 
 
 def shape_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -162,8 +169,7 @@ def choose(records) -> tuple[float, float, str]:
     """(MAX_GAP_SHARE, MIN_SEEN, how the gap threshold was set) from the records of the choosing split.
 
     MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through (a strip placed
-    wrongly can fill a body's gaps, but is refused for what it shows). fit_scan judges the gaps first today:
-    adopting the choice means turning that order too."""
+    wrongly can fill a body's gaps, but is refused for what it shows); fit_scan judges in the same order."""
     fitted = [r for r in records if "gap" in r]
     failed = [r["seen"] for r in fitted if _failed(r)]
     good = np.array([r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)])
@@ -269,6 +275,7 @@ def main():
     ap.add_argument("--seed", type=int, default=500, help="the choosing split's seed; the checking split's is +1")
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
     ap.add_argument("--doc", default=str(ROOT / "docs" / "scan_thresholds.md"))
+    ap.add_argument("--out", default=str(is_body.THRESHOLDS_FILE), help="the thresholds file is_body reads")
     args = ap.parse_args()
     spring = Path(args.spring_dir)
     t0 = time.perf_counter()
@@ -277,11 +284,22 @@ def main():
     print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_SEEN {seen:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
     _write_doc(Path(args.doc), args, picked, checked, (gap, seen, how), spring.exists(), time.perf_counter() - t0)
+    write_thresholds(args.out, gap, seen, how, args.seed, args.bodies)
+
+
+def write_thresholds(path, gap: float, seen: float, how: str, seed: int, bodies: int) -> None:
+    """Write the choice where ``jaxbody.inverse.is_body`` reads it, and read it back as fit_scan will."""
+    record = {"max_gap_share": gap, "min_seen": seen, "gap_rule": how, "chosen_on_seed": seed,
+              "checked_on_seed": seed + 1, "fresh_anny_bodies_per_sex": bodies,
+              "generated_by": "python tools/derive_scan_thresholds.py (docs/scan_thresholds.md)"}
+    atomic_write_bytes(path, (json.dumps(record, indent=1) + "\n").encode())
+    if is_body.read_thresholds(path) != (gap, seen):
+        raise SystemExit(f"{path} does not read back as written")
 
 
 def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
     gap, seen, how = chosen
-    use = (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN)
+    use = HAND_SET
     a, b, c = verdicts(picked, gap, seen), verdicts(checked, gap, seen), verdicts(checked, *use)
     accepted = _accepted_shapes(picked + checked, gap, seen)
     lines = [
@@ -293,9 +311,10 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         "other report; the SPRING warps are of the same two release means that `docs/inverse_spring.md` scans "
         "(other warps of them: its seeds 0 and 100, these this script's), so they are not independent of that "
         "report's subjects, nor between this script's two splits.", "",
-        f"**In use** (`jaxbody.inverse.is_body`, set by hand): MAX_GAP_SHARE {100 * use[0]:.2f} %, MIN_SEEN "
-        f"{100 * use[1]:.0f} %. **Chosen here**, not adopted (adopting means regenerating the inverse reports and "
-        "their calibration with it):", "",
+        f"**Chosen here and used**: `fit_scan` reads them from `jaxbody/inverse/scan_thresholds.json`, which this "
+        f"run wrote (`jaxbody.inverse.is_body`), and judges in the order they are chosen in: too little seen, then "
+        f"gaps, then the distance from real people. Before, they were set by hand: MAX_GAP_SHARE {100 * use[0]:.2f} "
+        f"%, MIN_SEEN {100 * use[1]:.0f} % (the last column).", "",
         f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
         f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: midway "
         f"between the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
@@ -304,7 +323,7 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
         f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split's scans that the seen rule "
         f"lets through, the bodies' and the shapes' shares {how}.", "",
-        f"| | chosen, on seed {args.seed} | chosen, checked on seed {args.seed + 1} | in use, on seed "
+        f"| | chosen, on seed {args.seed} | chosen, checked on seed {args.seed + 1} | hand-set before, on seed "
         f"{args.seed + 1} |", "|---|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} | {c[k]} |" for k in a], "",
         f"Shapes every rule accepts as bodies (both splits): {accepted}."

@@ -138,8 +138,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             2 mm noise) it is no better than the conformed body, and sparser
             scans leave its medians noisy.
         clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
-        judge: refuse a scan that is no body, then one that shows too little of
-            the fitted body (:mod:`jaxbody.inverse.is_body`). False returns the
+        judge: refuse a scan that shows too little of the fitted body, then one
+            that is no body (:mod:`jaxbody.inverse.is_body`). False returns the
             fit anyway, its ``seen_share``, ``gap_share`` and ``body_distance``
             saying what the checks would have judged (how
             ``tools/derive_scan_thresholds.py`` chooses their thresholds).
@@ -238,8 +238,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     own = np.asarray(measure(model.definition, standing))
     placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
     if judge:
+        seen = check_seen(surface, faces, dense)  # first: the order the thresholds are chosen in
         gaps = check_is_body(model, x, own, surface, placed)
-        seen = check_seen(surface, faces, dense)
     else:
         seen, gaps = seen_share(surface, faces, dense), gap_share(placed, surface)
     change, shown = np.zeros(len(own)), np.zeros(len(own))

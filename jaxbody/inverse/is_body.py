@@ -19,15 +19,20 @@ Separately, :func:`check_seen` refuses a scan that shows too little of the
 fitted body (below MIN_SEEN of its surface) to place it: a strip of one side
 can be fitted as a wrong body.
 
-MAX_GAP_SHARE and MIN_SEEN were set by hand, on the model's own held-out
-bodies and the SPRING mean female. ``tools/derive_scan_thresholds.py`` derives
-them on scans that no report uses (fresh Anny bodies, posed ones, warps of the
-SPRING means; ellipsoids, boxes, cylinders) and checks its choice against these
-values on a second such split (``docs/scan_thresholds.md``); adopting its
-choice means regenerating the inverse reports and their calibration with it.
+MIN_SEEN and MAX_GAP_SHARE are read from ``scan_thresholds.json`` beside
+this module, which ``tools/derive_scan_thresholds.py`` writes: it chooses them
+on scans that no report uses (fresh Anny bodies, posed ones, warps of the SPRING
+means; ellipsoids, boxes, cylinders), MIN_SEEN first and the gap threshold on
+the scans the seen rule lets through, and checks the choice on a second such
+split (``docs/scan_thresholds.md``). ``fit_scan`` judges in that order: too
+little seen, then gaps, then the distance from real people.
 """
 
 from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
@@ -37,12 +42,35 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
 __all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
-           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT"]
+           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds"]
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
-MAX_GAP_SHARE = 0.025
-MIN_SEEN = 0.3
+THRESHOLDS_FILE = Path(str(resources.files("jaxbody.inverse") / "scan_thresholds.json"))
+
+
+def read_thresholds(path: str | Path = THRESHOLDS_FILE) -> tuple[float, float]:
+    """``(MAX_GAP_SHARE, MIN_SEEN)``, shares in (0, 1), from a file written by tools/derive_scan_thresholds.py.
+
+    Raises:
+        ValueError: the file is missing, not JSON, or lacks either share in (0, 1).
+    """
+    remedy = "regenerate it with python benchmarks/regenerate.py --only scan_thresholds"
+    try:
+        data = json.loads(Path(path).read_text())
+        shares = tuple(float(data[k]) for k in ("max_gap_share", "min_seen"))
+    except FileNotFoundError:
+        raise ValueError(f"the scan thresholds file {path} is missing: {remedy}") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
+        raise ValueError(f"the scan thresholds file {path} is not what tools/derive_scan_thresholds.py writes "
+                         f"(a JSON object with max_gap_share and min_seen; {type(e).__name__}: {e}): "
+                         f"{remedy}") from None
+    if not all(0.0 < v < 1.0 for v in shares):
+        raise ValueError(f"the scan thresholds file {path} holds shares outside (0, 1): {shares}: {remedy}")
+    return shares
+
+
+MAX_GAP_SHARE, MIN_SEEN = read_thresholds()  # constants of the package, as the hand-set values were
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
