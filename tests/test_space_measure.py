@@ -9,7 +9,7 @@ import pytest
 from jaxbody.measurements import measure_batch
 from jaxbody.measurements.measure import measure
 from jaxbody.model.exact_space import path_blocks, path_jacobian
-from jaxbody.model.space_measure import lift, lifted_jacobian, lifted_values
+from jaxbody.model.space_measure import lift, lifted_jacobian, lifted_values, lifted_values_and_jacobian
 from jaxbody.online import exact
 
 
@@ -57,6 +57,10 @@ def test_lifted_jacobian_is_the_derivative(mini_model):
     mesh = np.asarray(exact._jacobian(space.definition, v, space.directions, space.segment_index,
                                       space.segment_directions, space.incident, space.winding))
     np.testing.assert_allclose(got, mesh, atol=2e-3 * float(np.abs(mesh).max()))
+    # exact mode's refresh rounds take both at once from shared products: the same two answers
+    values, jac = lifted_values_and_jacobian(lifted, space, w, exact.HEIGHT_SOFTNESS)
+    np.testing.assert_allclose(np.asarray(jac), got, rtol=1e-6, atol=1e-7 * float(np.abs(got).max()))
+    np.testing.assert_allclose(np.asarray(values), np.asarray(lifted_values(lifted, space, w)), rtol=1e-6)
 
 
 def test_path_blocks_sum_each_measurement_as_a_one_hot_product():

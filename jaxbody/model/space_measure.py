@@ -35,7 +35,7 @@ from jaxtyping import Array, Float
 from jaxbody.measurements.measure import by_kind, path_lengths
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 
-__all__ = ["SpaceMeasure", "lift", "check_lift", "lifted_values", "lifted_jacobian"]
+__all__ = ["SpaceMeasure", "lift", "check_lift", "lifted_values", "lifted_jacobian", "lifted_values_and_jacobian"]
 
 _FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
 _EXACT = jax.lax.Precision.HIGHEST
@@ -120,20 +120,35 @@ def _points(lifted, w):
     return jnp.tensordot(w, lifted.points, axes=1, precision=_EXACT)
 
 
+def _values(lifted, space, points, z, vol):
+    d = space.definition
+    return by_kind(d, path_lengths(d, points) * 1000.0, (jnp.max(z) - jnp.min(z)) * 1000.0, jnp.abs(vol) * d.density)
+
+
+def _jacobian(lifted, space, points, z, grad, height_softness):
+    d = space.definition
+    d_len = path_jacobian(space.segment_index, space.segment_directions, segment_tangents(d, points))
+    d_height = height_jacobian(z, lifted.heights[1:], height_softness)
+    return by_kind(d, d_len * 1000.0, d_height * 1000.0, grad[1:] * (d.density * space.winding))
+
+
 def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
     """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them."""
-    d = space.definition
-    z = jnp.dot(w, lifted.heights, precision=_EXACT)
     vol, _ = _signed_volume_parts(lifted, w)
-    return by_kind(d, path_lengths(d, _points(lifted, w)) * 1000.0, (jnp.max(z) - jnp.min(z)) * 1000.0,
-                   jnp.abs(vol) * d.density)
+    return _values(lifted, space, _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT), vol)
 
 
 def lifted_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"],
                     height_softness: float) -> Float[Array, "19 U"]:
     """(19, U) d measurements / d w[1:] (mm and kg per unit), as exact mode's mesh Jacobian builds it."""
-    d = space.definition
-    d_len = path_jacobian(space.segment_index, space.segment_directions, segment_tangents(d, _points(lifted, w)))
     _, grad = _signed_volume_parts(lifted, w)
-    d_height = height_jacobian(jnp.dot(w, lifted.heights, precision=_EXACT), lifted.heights[1:], height_softness)
-    return by_kind(d, d_len * 1000.0, d_height * 1000.0, grad[1:] * (d.density * space.winding))
+    return _jacobian(lifted, space, _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT), grad,
+                     height_softness)
+
+
+def lifted_values_and_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"],
+                               height_softness: float) -> tuple[Float[Array, "19"], Float[Array, "19 U"]]:
+    """:func:`lifted_values` and :func:`lifted_jacobian` at once, the products they share taken once."""
+    points, z = _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT)
+    vol, grad = _signed_volume_parts(lifted, w)
+    return _values(lifted, space, points, z, vol), _jacobian(lifted, space, points, z, grad, height_softness)

@@ -51,7 +51,7 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
-from jaxbody.model.space_measure import SpaceMeasure, check_lift, lift, lifted_jacobian, lifted_values
+from jaxbody.model.space_measure import SpaceMeasure, check_lift, lift, lifted_values, lifted_values_and_jacobian
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
 from jaxbody.persistent_jit import persistent_jit
 
@@ -127,28 +127,33 @@ def _jacobian(definition, vertices, directions, segment_index, segment_direction
 
 
 def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure | None = None):
-    from jaxbody.data.mesh_graph import floor_shift
     from jaxbody.measurements.features import standardize, transform
 
     units = jnp.asarray(UNITS)
     d = space.definition
     x0 = standardize(transform(target), space.feature_mean, space.feature_std)
-    n = space.directions.shape[1]
-    by_axis = (x0 @ space.linear_by_axis + space.offset_by_axis).reshape(3, n)
-    base = (x0 @ space.linear + space.offset).reshape(n, 3) - floor_shift(by_axis.min(-1), by_axis.max(-1))
     h = meet.astype(jnp.float32)
     free = jnp.diag(1.0 - h)  # rows not met: decoupled, their multipliers zero
 
-    def body(u):
-        return base + jnp.tensordot(u, space.directions, axes=1)
+    def body(u):  # off the floor: every measurement is unchanged by a translation, so only the answer is placed
+        w = jnp.concatenate([x0 + u[:19], u[19:]])
+        return jnp.reshape(space.offset, space.directions.shape[1:]) + jnp.tensordot(w, space.directions, axes=1)
 
-    u = jnp.zeros(space.directions.shape[0], jnp.float32)
-    best_u, best_m, best = u, target, jnp.inf
     def coordinates(u):  # the body's coordinates w in the lifted space (w_0 = 1: the offset)
         return jnp.concatenate([jnp.ones(1, u.dtype), x0 + u[:19], u[19:]])
 
+    u = jnp.zeros(space.directions.shape[0], jnp.float32)
+    best_u, best_m, best = u, target, jnp.inf
     for refresh in schedule + (None,):  # static: unrolled; the last round only measures
-        measured = measure(d, body(u)) if lifted is None else lifted_values(lifted, space, coordinates(u))
+        if lifted is None:
+            measured = measure(d, body(u))
+            if refresh:
+                jac = _jacobian(d, body(u), space.directions, space.segment_index, space.segment_directions,
+                                space.incident, space.winding)
+        elif refresh:  # the values and the Jacobian from the same lifted parts
+            measured, jac = lifted_values_and_jacobian(lifted, space, coordinates(u), HEIGHT_SOFTNESS)
+        else:
+            measured = lifted_values(lifted, space, coordinates(u))
         r = (measured - target) / units * h
         worst = jnp.max(jnp.abs(r))
         better = worst < best
@@ -157,9 +162,6 @@ def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure |
         if refresh is None:
             break
         if refresh:
-            jac = (_jacobian(d, body(u), space.directions, space.segment_index, space.segment_directions,
-                             space.incident, space.winding)
-                   if lifted is None else lifted_jacobian(lifted, space, coordinates(u), HEIGHT_SOFTNESS))
             jac = jac / units[:, None] * h[:, None]
             # Cholesky of J J^T, kept for the chord steps that reuse this Jacobian.
             factor = jax.scipy.linalg.cho_factor(jac @ jac.T + free + DAMPING * jnp.eye(19, dtype=u.dtype))
