@@ -61,21 +61,24 @@ def render(
     light /= np.linalg.norm(light)
     shade = 0.25 + 0.75 * np.abs(normal @ light)
 
+    # Each face sampled on a barycentric grid fine enough that its longest edge gets about two samples per pixel
+    # (or samples_per_edge on every face): faces grouped by their grid, so a few long faces do not make every
+    # face's grid as fine as theirs.
     if samples_per_edge is None:
-        # Enough samples that a face's longest edge gets about two per pixel.
-        edge_px = np.linalg.norm(tri[:, 1, :2] - tri[:, 0, :2], axis=1).max() * scale
-        samples_per_edge = int(np.clip(np.ceil(2 * edge_px), 2, 24))
-    n = samples_per_edge
-    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-    keep = i + j <= n
-    bary = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n
-
-    pts = np.einsum("sk,fkd->fsd", bary, tri).reshape(-1, 3)
-    if vertex_colors is None:
-        color = np.repeat(np.full((len(faces), 3), 0.78), len(bary), axis=0)
+        edges = np.linalg.norm(tri[:, [1, 2, 0], :2] - tri[:, :, :2], axis=2).max(1) * scale
+        per_face = np.clip(np.ceil(2 * edges), 2, 24).astype(np.int64)
     else:
-        color = np.einsum("sk,fkd->fsd", bary, np.asarray(vertex_colors)[faces]).reshape(-1, 3)
-    color = color * np.repeat(shade, len(bary))[:, None]
+        per_face = np.full(len(faces), int(samples_per_edge))
+    colors = np.full((len(faces), 3, 3), 0.78) if vertex_colors is None else np.asarray(vertex_colors)[faces]
+    pts, color = [], []
+    for n in np.unique(per_face):
+        group = np.nonzero(per_face == n)[0]
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = i + j <= n
+        bary = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n
+        pts.append(np.einsum("sk,fkd->fsd", bary, tri[group]).reshape(-1, 3))
+        color.append((np.einsum("sk,fkd->fsd", bary, colors[group]) * shade[group, None, None]).reshape(-1, 3))
+    pts, color = np.concatenate(pts), np.concatenate(color)
 
     px = ((pts[:, 0] - xmin) * scale).astype(np.int64)
     py = ((ymax - pts[:, 1]) * scale).astype(np.int64)
