@@ -327,8 +327,9 @@ def _report(results, kinds, args, outside):
               "shape and the best kept, then an ICP loop of Optimistix Levenberg-Marquardt solves over pose, the 19 "
               "features, the population's residual modes and each limb's rotation about its joint (a stiff "
               "prior holds a limb the scan has no points of), and the body is conformed to the scan along its "
-              "normals; each measurement is then taken on the scan where it shows the path "
-              "(`jaxbody.inverse.on_scan`), the body bridging the rest. The uncertainty is a Laplace posterior "
+              "normals, and measured (`fit_scan(..., on_scan=True)` takes each measurement on the scan where it "
+              "shows the path instead, `jaxbody.inverse.on_scan`: off by default and in these rows). The "
+              "uncertainty is a Laplace posterior "
               "over the body (unseen parts keep the population's spread; it counts for the share of each path the "
               "scan does not show) plus per-measurement floors; kappa and floors are fitted on other "
               "held-out bodies than these (`--calibrate`).", "",

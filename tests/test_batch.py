@@ -71,10 +71,17 @@ def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_mode
     assert summary["succeeded"] == 2 and summary["per_hour"] > 0
     (failed,) = summary["failed"]
     assert failed["input"].endswith("broken.ply") and "could not be read" in failed["error"]
+    from jaxbody.data.mesh_io import read_scan
+    from jaxbody.inverse.fit import fit_scan
+
     for i, height in enumerate((1600.0, 1720.0)):
         fit = json.loads((out / f"person{i}.json").read_text())
-        assert abs(fit["measurements"]["height"] - height) < 30
         assert (out / f"person{i}.obj").stat().st_size > 0
+        if i == 0:  # a Ray worker answers as the fit called here does: the batch adds nothing to it
+            direct = fit_scan(mini_model, read_scan(scans / "person0.xyz")[0])
+            for name, value in direct.measurements.items():
+                assert fit["measurements"][name] == pytest.approx(value, abs=0.05), name
+        assert abs(fit["measurements"]["height"] - height) < 10  # the scanned body's own height, as asked
     before = (out / "person0.json").stat().st_mtime_ns
     assert main(argv) == 3  # resumed: the two fitted scans are skipped, the broken one fails again
     summary = json.loads((out / "summary.json").read_text())
