@@ -84,18 +84,16 @@ def height_jacobian(z: Float[Array, " V"], heights: Float[Array, "U V"], softnes
 class ExactSpace(eqx.Module):
     """What exact mode needs of a model and method (:func:`build_exact_space`), shared by every call.
 
-    base: the method's collapsed map (``vertices.ravel() = x @ linear + offset``) and its coordinate-major
-    copy for the floor; directions: (U, V, 3) the body space's U = 19 + K directions; segment_index: (19, Kp)
+    offset: the method's body at x = 0 (its collapsed map is ``vertices.ravel() = x @ linear + offset``, and
+    ``linear`` is the first 19 directions); directions: (U, V, 3) the body space's U = 19 + K directions, the
+    method's 19 then the K residual modes; segment_index: (19, Kp)
     each measurement's path segments (:func:`path_blocks`); segment_directions: (19, 3 Kp, U) each direction's
     motion of those segments; fields, field_segments: the same for the L = 19 measurements' local fields,
     which exact mode adds where the body space falls short; incident: (V, D) each vertex's face corners
     (:func:`incident_corners`); winding: +1 or -1, the volume faces' orientation.
     """
 
-    linear: Float[Array, "19 VC"]  # VC = 3 V, the coordinates of the vertices
-    offset: Float[Array, " VC"]
-    linear_by_axis: Float[Array, "19 VC"]
-    offset_by_axis: Float[Array, " VC"]
+    offset: Float[Array, " VC"]  # VC = 3 V, the coordinates of the vertices
     feature_mean: Float[Array, "19"]
     feature_std: Float[Array, "19"]
     directions: Float[Array, "U V 3"]
@@ -131,7 +129,7 @@ def build_exact_space(maps: MethodMaps, residual_modes: Float[Array, "K V 3"], t
     t, f = np.asarray(template, np.float64), np.asarray(d.volume_faces)
     # enclosed_volume takes the signed volume's absolute value: the orientation is the topology's, found once.
     winding = np.sign(np.sum(t[f[:, 0]] * np.cross(t[f[:, 1]], t[f[:, 2]])))
-    return ExactSpace(maps.linear, maps.offset, maps.linear_by_axis, maps.offset_by_axis, feature_mean, feature_std,
+    return ExactSpace(maps.offset, feature_mean, feature_std,
                       device_array(directions), device_array(index), device_array(blocks(directions)),
                       device_array(fields), device_array(blocks(fields)), incident, device_array(winding, np.float32),
                       d)
