@@ -426,7 +426,11 @@ def probe_meshes(p, model, model_path, work):
              "nan.obj": (np.where(np.arange(len(v))[:, None] == 5, np.nan, v), f, "NaN"),
              "3verts.obj": (v[:3], np.array([[0, 1, 2]]), "13718")}
     for name, (verts, faces, hint) in cases.items():
-        save_mesh(work / name, verts, faces)
+        if np.isfinite(verts).all():
+            save_mesh(work / name, verts, faces)
+        else:  # save_mesh refuses to write such a mesh: the file another program could have written
+            (work / name).write_text("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in verts.tolist())
+                                     + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in faces.tolist()))
         p.cli(C, f"measure {name}", ["measure", work / name, "--json"], hint)
     (work / "big.obj").write_text("v 1e300 0 0\nv 1e999 0 0\nv 0 1 0\nf 1 2 3\n")
     (work / "quad.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
