@@ -33,6 +33,7 @@ def test_run_evaluation_miniature(mini_setup, tmp_path):
     assert all(np.isfinite(float(r["length_average_mm"])) for r in rows)
     # The table's numbers against an independent rebuild: each held-out body through the per-facet maps and the
     # reference vertex solve (the collapsed path is what the table uses), measured and compared with its truth.
+    from jaxbody.data.mesh_graph import place_on_floor
     from jaxbody.evaluation.experiments import test_split
     from jaxbody.measurements.measure import measure_batch
     from jaxbody.online.maps import features_of
@@ -48,8 +49,6 @@ def test_run_evaluation_miniature(mini_setup, tmp_path):
         assert int(row["n"]) == len(test)
         assert float(row["length_average_mm"]) == pytest.approx(mae[1:].mean(), abs=0.05)
         assert float(row["weight"]) == pytest.approx(mae[0], abs=0.01)
-        from jaxbody.data.mesh_graph import place_on_floor
-
         vertex = np.linalg.norm(ref - place_on_floor(test.vertices), axis=2).mean() * 1000  # ref is on the floor
         assert float(row["vertex_mean_mm"]) == pytest.approx(vertex, abs=0.05)
         assert float(row["length_average_mm"]) > 0.1  # a rebuild that measures, not a copy of the truth

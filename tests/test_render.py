@@ -41,7 +41,7 @@ def test_the_nearer_surface_wins_whatever_the_face_order():
 def test_per_face_sampling_covers_what_a_uniformly_dense_grid_covers(azimuth):
     import trimesh
 
-    mesh = trimesh.creation.icosphere(subdivisions=3)
+    mesh = trimesh.creation.icosphere(subdivisions=4)  # faces of 6 to 22 samples an edge here: grids differ
     v = mesh.vertices * [0.3, 0.2, 0.9] + [0, 0, 1.0]
     v[v[:, 2] > 1.5] *= [1.0, 1.0, 1.02]  # a few stretched faces beside small ones
     extent = (-0.5, 0.5, -0.05, 2.0)
@@ -49,7 +49,13 @@ def test_per_face_sampling_covers_what_a_uniformly_dense_grid_covers(azimuth):
     dense = render(v, mesh.faces, height_px=300, azimuth_deg=azimuth, extent=extent, samples_per_edge=24)
     a, b = (fast != WHITE).any(2), (dense != WHITE).any(2)
     assert b.sum() > 10_000
-    assert (a != b).sum() <= 0.01 * b.sum()  # silhouette pixels only
+    assert (a != b).sum() <= 0.01 * b.sum()
+    padded = np.pad(b, 1, constant_values=False)
+    inside = np.ones_like(b)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            inside &= padded[dy:dy + b.shape[0], dx:dx + b.shape[1]]
+    assert not ((a != b) & inside).any()  # silhouette pixels only: each beside the background
     shade = np.abs(fast.astype(int) - dense.astype(int)).max(2)[a & b]
     assert np.median(shade) <= 2  # the same faces seen, shaded alike
 

@@ -214,11 +214,42 @@ def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_bac
     tool.write_thresholds(path, 0.0123, 0.27, "separated", 500, 3)
     assert is_body.read_thresholds(path) == (0.0123, 0.27)
     assert json.loads(path.read_text())["chosen_on_seed"] == 500
-    assert is_body.read_thresholds() == (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN)
+    from importlib import resources
+
+    shipped = resources.files("jaxbody.inverse").joinpath("scan_thresholds.json")
+    assert shipped.is_file()  # package data: what an installed wheel reads
+    data = json.loads(shipped.read_text())
+    assert (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN) == (data["max_gap_share"], data["min_seen"])
     assert 0.0 < is_body.MAX_GAP_SHARE < 0.1 and 0.1 < is_body.MIN_SEEN < 0.6  # shares, not percentages
 
 
-@pytest.mark.parametrize("text, why", [(None, "is missing"), ("{not json", "JSONDecodeError"),
+def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_runs(tool, tmp_path, monkeypatch):
+    """The file is read on first use, not on import: with it missing, judging a scan says how to restore it, and
+    the tool (which imports the fit) still loads and writes a new one."""
+    import importlib.util
+
+    from jaxbody.inverse import is_body
+
+    missing = tmp_path / "missing.json"
+    monkeypatch.setattr(is_body, "THRESHOLDS_FILE", missing)
+    is_body._shipped.cache_clear()
+    try:
+        with pytest.raises(ValueError, match="is missing: restore it"):
+            is_body.check_seen(np.eye(3), np.array([[0, 1, 2]]), np.eye(3))
+        with pytest.raises(ValueError, match="is missing"):
+            is_body.MIN_SEEN  # noqa: B018
+        spec = importlib.util.spec_from_file_location("derive_again", ROOT / "tools" / "derive_scan_thresholds.py")
+        spec.loader.exec_module(importlib.util.module_from_spec(spec))  # imports fit_scan and is_body: no read
+        tool.write_thresholds(missing, 0.02, 0.3, "separated", 1, 1)
+        is_body._shipped.cache_clear()
+        assert (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN) == (0.02, 0.3)
+    finally:
+        monkeypatch.undo()
+        is_body._shipped.cache_clear()
+
+
+@pytest.mark.parametrize("text, why", [(None, "is missing"), ("dir", "could not be read"),
+                                       ("{not json", "JSONDecodeError"),
                                        ('{"min_seen": 0.3}', "KeyError"), ('[0.02, 0.3]', "TypeError"),
                                        ('{"max_gap_share": "x", "min_seen": 0.3}', "ValueError"),
                                        ('{"max_gap_share": 2.5, "min_seen": 30}', "outside \\(0, 1\\)")])
@@ -226,8 +257,10 @@ def test_a_bad_thresholds_file_is_refused_with_the_remedy(tmp_path, text, why):
     from jaxbody.inverse import is_body
 
     path = tmp_path / "t.json"
-    if text is not None:
+    if text == "dir":
+        path.mkdir()
+    elif text is not None:
         path.write_text(text)
     with pytest.raises(ValueError, match=why) as e:
         is_body.read_thresholds(path)
-    assert "regenerate.py --only scan_thresholds" in str(e.value)
+    assert "git checkout jaxbody/inverse/scan_thresholds.json" in str(e.value)

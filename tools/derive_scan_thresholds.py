@@ -283,8 +283,8 @@ def main():
     gap, seen, how = choose(picked)
     print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_SEEN {seen:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
+    write_thresholds(args.out, gap, seen, how, args.seed, args.bodies)  # first: the doc says this run wrote it
     _write_doc(Path(args.doc), args, picked, checked, (gap, seen, how), spring.exists(), time.perf_counter() - t0)
-    write_thresholds(args.out, gap, seen, how, args.seed, args.bodies)
 
 
 def write_thresholds(path, gap: float, seen: float, how: str, seed: int, bodies: int) -> None:

@@ -43,6 +43,9 @@ def render(
         vertex_colors: optional (V, 3) colours in [0, 1]; grey otherwise.
         extent: (xmin, xmax, ymin, ymax) of the view in camera metres; by default
             the mesh's bounding box with a 5 % margin.
+        samples_per_edge: the barycentric grid of every face (samples along an
+            edge); by default each face's own, about two samples per pixel along
+            its longest edge (2 to 24).
     """
     v = np.asarray(vertices, dtype=np.float64) @ _view_matrix(azimuth_deg).T
     faces = np.asarray(faces)

@@ -30,6 +30,7 @@ little seen, then gaps, then the distance from real people.
 
 from __future__ import annotations
 
+import functools
 import json
 from importlib import resources
 from pathlib import Path
@@ -42,35 +43,50 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
 
 __all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
-           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds"]
+           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds"]  # noqa: F822 (the two shares: module __getattr__)
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
 THRESHOLDS_FILE = Path(str(resources.files("jaxbody.inverse") / "scan_thresholds.json"))
+_REMEDY = ("restore it (reinstall jaxbody, or in a checkout git checkout jaxbody/inverse/scan_thresholds.json), or "
+           "derive it again: python benchmarks/regenerate.py --only scan_thresholds")
 
 
 def read_thresholds(path: str | Path = THRESHOLDS_FILE) -> tuple[float, float]:
     """``(MAX_GAP_SHARE, MIN_SEEN)``, shares in (0, 1), from a file written by tools/derive_scan_thresholds.py.
 
     Raises:
-        ValueError: the file is missing, not JSON, or lacks either share in (0, 1).
+        ValueError: the file is missing or unreadable, not JSON, or lacks either share in (0, 1).
     """
-    remedy = "regenerate it with python benchmarks/regenerate.py --only scan_thresholds"
     try:
         data = json.loads(Path(path).read_text())
         shares = tuple(float(data[k]) for k in ("max_gap_share", "min_seen"))
     except FileNotFoundError:
-        raise ValueError(f"the scan thresholds file {path} is missing: {remedy}") from None
+        raise ValueError(f"the scan thresholds file {path} is missing: {_REMEDY}") from None
+    except OSError as e:
+        raise ValueError(f"the scan thresholds file {path} could not be read ({e}): {_REMEDY}") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
         raise ValueError(f"the scan thresholds file {path} is not what tools/derive_scan_thresholds.py writes "
                          f"(a JSON object with max_gap_share and min_seen; {type(e).__name__}: {e}): "
-                         f"{remedy}") from None
+                         f"{_REMEDY}") from None
     if not all(0.0 < v < 1.0 for v in shares):
-        raise ValueError(f"the scan thresholds file {path} holds shares outside (0, 1): {shares}: {remedy}")
+        raise ValueError(f"the scan thresholds file {path} holds shares outside (0, 1): {shares}: {_REMEDY}")
     return shares
 
 
-MAX_GAP_SHARE, MIN_SEEN = read_thresholds()  # constants of the package, as the hand-set values were
+@functools.lru_cache(maxsize=1)
+def _shipped() -> tuple[float, float]:
+    return read_thresholds(THRESHOLDS_FILE)
+
+
+def __getattr__(name: str) -> float:
+    # MAX_GAP_SHARE and MIN_SEEN are read on first use, not on import: the tool that writes the file imports the
+    # fit (and so this module), and must run when the file is missing.
+    if name in ("MAX_GAP_SHARE", "MIN_SEEN"):
+        return _shipped()[("MAX_GAP_SHARE", "MIN_SEEN").index(name)]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 # A scan often holds more than the person: the floor under the feet, a wall behind, a chair or a box. Its points
 # land in the body's gaps or pull the fit off the body, and nothing here can tell them from a body that is not one,
 # so every refusal of a scan as no body says so (jaxbody.inverse.fit's too).
@@ -88,10 +104,10 @@ def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> f
 
 def check_seen(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
     """Refuse (ScanError) a scan that shows too little of the fitted body to place it; returns the share seen."""
-    share = seen_share(vertices, faces, points)
-    if share < MIN_SEEN:
+    share, min_seen = seen_share(vertices, faces, points), _shipped()[1]
+    if share < min_seen:
         raise ScanError(f"the scan shows only {100 * share:.0f} % of the body's surface, too little to place "
-                        f"and measure it reliably (at least {100 * MIN_SEEN:.0f} %): scan more of the person, for "
+                        f"and measure it reliably (at least {100 * min_seen:.0f} %): scan more of the person, for "
                         "example one whole side from the front or the back")
     return share
 
@@ -117,11 +133,11 @@ def body_distance(model, x: np.ndarray, measured: np.ndarray) -> float:
 def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarray, points: np.ndarray) -> float:
     """Refuse (ScanError) a fit whose scan is not a body: x the fitted features, measured its 19 values,
     vertices the fitted body and points the scan, both in the model's frame (metres). Returns the gap share."""
-    share = gap_share(points, vertices)
-    if share > MAX_GAP_SHARE:
+    share, max_gap = gap_share(points, vertices), _shipped()[0]
+    if share > max_gap:
         raise ScanError(f"the scan is not a body the model can fit: {100 * share:.1f} % of its points lie in the "
                         f"gaps of the closest body (inside its outline, over {1000 * GAP_DISTANCE:.0f} mm from its "
-                        f"surface; a body's scan has at most {100 * MAX_GAP_SHARE:.1f} % there): is it a person, "
+                        f"surface; a body's scan has at most {100 * max_gap:.1f} % there): is it a person, "
                         f"standing, in close-fitting clothes? Or {SCAN_CONTENTS_HINT}")
     far = body_distance(model, x, measured)
     if far > REFUSE_DISTANCE:

@@ -1,8 +1,9 @@
 """What exact mode needs of a model and method: the body space's directions and their motions of the paths.
 
 Exact mode (:mod:`jaxbody.online.exact`) moves a method's body within the
-model's body space, ``v(x, z) = base(x) + [dx, z] @ directions``: the method's
-19 feature displacements and the K population residual modes. Its Jacobian
+model's body space, ``v(x, z) = offset + [x + dx, z] @ directions`` (up to
+the translation that puts it on the floor): the method's 19 feature
+displacements and the K population residual modes. Its Jacobian
 needs each direction's motion of every path segment, each vertex's face
 corners (to gather the volume's gradient) and the volume faces' winding; they
 depend on the model and method only, so they are built once, when a model is

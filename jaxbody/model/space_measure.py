@@ -120,7 +120,7 @@ def _points(lifted, w):
     return jnp.tensordot(w, lifted.points, axes=1, precision=_EXACT)
 
 
-def _values(lifted, space, points, z, vol):
+def _values(space, points, z, vol):
     d = space.definition
     return by_kind(d, path_lengths(d, points) * 1000.0, (jnp.max(z) - jnp.min(z)) * 1000.0, jnp.abs(vol) * d.density)
 
@@ -135,7 +135,7 @@ def _jacobian(lifted, space, points, z, grad, height_softness):
 def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
     """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them."""
     vol, _ = _signed_volume_parts(lifted, w)
-    return _values(lifted, space, _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT), vol)
+    return _values(space, _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT), vol)
 
 
 def lifted_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"],
@@ -151,4 +151,4 @@ def lifted_values_and_jacobian(lifted: SpaceMeasure, space: ExactSpace, w: Float
     """:func:`lifted_values` and :func:`lifted_jacobian` at once, the products they share taken once."""
     points, z = _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT)
     vol, grad = _signed_volume_parts(lifted, w)
-    return _values(lifted, space, points, z, vol), _jacobian(lifted, space, points, z, grad, height_softness)
+    return _values(space, points, z, vol), _jacobian(lifted, space, points, z, grad, height_softness)

@@ -146,9 +146,10 @@ def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure |
     best_u, best_m, best = u, target, jnp.inf
     for refresh in schedule + (None,):  # static: unrolled; the last round only measures
         if lifted is None:
-            measured = measure(d, body(u))
+            v = body(u)
+            measured = measure(d, v)
             if refresh:
-                jac = _jacobian(d, body(u), space.directions, space.segment_index, space.segment_directions,
+                jac = _jacobian(d, v, space.directions, space.segment_index, space.segment_directions,
                                 space.incident, space.winding)
         elif refresh:  # the values and the Jacobian from the same lifted parts
             measured, jac = lifted_values_and_jacobian(lifted, space, coordinates(u), HEIGHT_SOFTNESS)
