@@ -135,12 +135,12 @@ def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure |
     h = meet.astype(jnp.float32)
     free = jnp.diag(1.0 - h)  # rows not met: decoupled, their multipliers zero
 
-    def body(u):  # off the floor: every measurement is unchanged by a translation, so only the answer is placed
-        w = jnp.concatenate([x0 + u[:19], u[19:]])
-        return jnp.reshape(space.offset, space.directions.shape[1:]) + jnp.tensordot(w, space.directions, axes=1)
-
     def coordinates(u):  # the body's coordinates w in the lifted space (w_0 = 1: the offset)
         return jnp.concatenate([jnp.ones(1, u.dtype), x0 + u[:19], u[19:]])
+
+    def body(u):  # off the floor: every measurement is unchanged by a translation, so only the answer is placed
+        offset = jnp.reshape(space.offset, space.directions.shape[1:])
+        return offset + jnp.tensordot(coordinates(u)[1:], space.directions, axes=1)
 
     u = jnp.zeros(space.directions.shape[0], jnp.float32)
     best_u, best_m, best = u, target, jnp.inf
