@@ -65,6 +65,7 @@ PARTS = "configs/spring_parts.toml"
 CALIBRATION = "jaxbody/inverse/calibration.npz"
 MISMATCH = "jaxbody/inverse/mismatch.npz"
 THRESHOLDS = "jaxbody/inverse/scan_thresholds.json"  # fit_scan's is-body thresholds (jaxbody.inverse.is_body)
+REFUSE = "jaxbody/measurements/refuse_distance.json"  # the refusal distance of requests (and of fitted scans)
 #: What the default models are trained from (configs/default.toml: the calibrated population, the Anny definition,
 #: the SPRING part bindings); the held-out bodies the reports rebuild come from the same files.
 TRAINING = ("configs/default.toml", PARTS, REAL) + DEFINITIONS
@@ -110,23 +111,28 @@ STEPS = (
     # The is-body thresholds chosen on scans no report uses (fresh Anny bodies, warps of the SPRING means drawn
     # with the script's own seeds, shapes; fitted unjudged, so the choice does not read the file it writes), which
     # fit_scan then reads: every step that fits scans reads them.
+    # Every request and every fitted scan is judged against the refusal distance. The steps that read it are those
+    # whose requests or scans can lie near it (bad input, scans of shapes, synthetic batches); the others answer
+    # real people and the population, all far inside it (docs/refuse_distance.md), and do not depend on its value.
+    Step("refuse_distance", "python tools/derive_refuse_distance.py", ("docs/refuse_distance.md", REFUSE), TABLES),
     Step("scan_thresholds", "python tools/derive_scan_thresholds.py", ("docs/scan_thresholds.md", THRESHOLDS),
-         MODEL + MEAN + (SPRING + "male_mean.obj",)),
+         MODEL + MEAN + (SPRING + "male_mean.obj", REFUSE)),
     # fit_scan reads mismatch.npz too, which inverse_spring fits from inverse's calibration, so it cannot be an
     # input here: the model's own bodies leave no residual beyond its reference (jaxbody.inverse.uncertainty) and
     # the term adds nothing to their rows, but the rows of other poses do, and take the mismatch.npz present when
     # this step runs (docs/inverse.md says which).
     Step("inverse", "python benchmarks/inverse_fit.py --bodies 10 --calibration-bodies 6 --calibrate",
-         ("docs/inverse.md", CALIBRATION), MODEL + MEAN + (THRESHOLDS,)),
+         ("docs/inverse.md", CALIBRATION), MODEL + MEAN + (THRESHOLDS, REFUSE)),
     Step("inverse_spring", "python benchmarks/inverse_spring.py --seed 0 --calibrate --calibration-seed 100",
-         ("docs/inverse_spring.md", MISMATCH), MODEL + (CALIBRATION, THRESHOLDS) + MEAN + (SPRING + "male_mean.obj",)),
+         ("docs/inverse_spring.md", MISMATCH),
+         MODEL + (CALIBRATION, THRESHOLDS, REFUSE) + MEAN + (SPRING + "male_mean.obj",)),
     Step("batch", "python benchmarks/batch_throughput.py --scans 6 --people 5000 --workers 2", ("docs/batch.md",),
-         MODEL + (CALIBRATION, MISMATCH, THRESHOLDS)),
+         MODEL + (CALIBRATION, MISMATCH, THRESHOLDS, REFUSE)),
     Step("reshape_speed", "python benchmarks/reshape_speed.py", ("docs/reshape_speed.md",), MODEL),
     Step("exact_real_people", "python benchmarks/exact_real_people.py", ("docs/exact_real_people.md",),
-         MODEL + TABLES),
+         MODEL + TABLES + (REFUSE,)),
     Step("reliability", "python benchmarks/bad_input_probe.py", ("docs/reliability.md",),
-         MODEL + (CALIBRATION, THRESHOLDS, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
+         MODEL + (CALIBRATION, THRESHOLDS, REFUSE, "jaxbody/data/anny_faces.npz", "configs/quick.toml")),
     Step("app", "python benchmarks/app_screenshot.py", ("docs/app.png",), MODEL),
     # The rig reads Anny alone (its skeleton, weights and bodies); its topology file stands for the Anny build.
     Step("rig", "python tools/derive_rig.py", ("docs/rig.md", "jaxbody/data/rig.npz"),

@@ -116,10 +116,12 @@ def test_the_refusal_distance_set_on_half_the_people_accepts_the_other_half(spri
             sub = np.full_like(held, np.nan)
             sub[:, cols] = held[:, cols]
             check_request(imp, sub)
-        # The farthest held-out person (weight left out: the BMI rule would answer first), moved further out along
-        # its own direction until just past the distance, is refused by it.
+        # The farthest held-out person (weight and the geometry rules' values left out: those rules would answer
+        # first), moved further out along its own direction until just past the distance, is refused by it.
+        from jaxbody.measurements.plausibility import BELOW
+
         worst = held[int(np.argmax([distance(imp, row)[0] for row in held]))].copy()
-        worst[MEASUREMENT_NAMES.index("weight")] = np.nan
+        worst[[MEASUREMENT_NAMES.index(k) for k in {"weight"} | {n for a, b, _ in BELOW for n in (a, b)}]] = np.nan
         pushed = st.mean + (worst - st.mean) * (1.05 * REFUSE_DISTANCE / distance(imp, worst)[0])
         with pytest.raises(ValueError, match="no person has this combination"):
             check_request(imp, pushed[None])

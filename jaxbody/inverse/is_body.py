@@ -40,7 +40,8 @@ from scipy.spatial import Delaunay, cKDTree
 
 from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.inverse.scan import ScanError
-from jaxbody.measurements.plausibility import REFUSE_DISTANCE, distance
+from jaxbody.measurements import plausibility
+from jaxbody.measurements.plausibility import distance
 
 __all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
            "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds"]  # noqa: F822 (the two shares: module __getattr__)
@@ -140,8 +141,9 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
                         f"surface; a body's scan has at most {100 * max_gap:.1f} % there): is it a person, "
                         f"standing, in close-fitting clothes? Or {SCAN_CONTENTS_HINT}")
     far = body_distance(model, x, measured)
-    if far > REFUSE_DISTANCE:
+    refuse = plausibility.REFUSE_DISTANCE
+    if far > refuse:
         raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
-                        f"people (refused beyond {REFUSE_DISTANCE:g}; the farthest real person is 21): is it a "
-                        f"person, standing? Or {SCAN_CONTENTS_HINT}")
+                        f"people (refused beyond {refuse:g}, the refusal distance of requests, set above every "
+                        f"real person it was checked on): is it a person, standing? Or {SCAN_CONTENTS_HINT}")
     return share

@@ -10,7 +10,12 @@ says how rare the combination is. Real people are not Gaussian in the tails:
 among the release's 2748 people the farthest lies 20.8 std out (a woman, all
 19 given; chi-square would call that a share of 1e-80), so the refusal is a
 distance well beyond every real person, not a tail probability. The body mass
-index is bounded too, as a direct physical check. Two thresholds:
+index is bounded too, as a direct physical check. REFUSE_DISTANCE is read
+from ``refuse_distance.json`` beside this module, which
+``tools/derive_refuse_distance.py`` writes: it is chosen on one half of each
+table (the farthest person that an Imputer of a quarter of the table never saw
+lies out) and checked on the other half (``docs/refuse_distance.md``). Two
+thresholds:
 
 - warn (tail share below WARN_SHARE): the answer carries a warning (the CLI
   prints it to stderr, the app shows it);
@@ -32,17 +37,24 @@ are near 100+).
 
 from __future__ import annotations
 
+import functools
+import json
 import math
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
 from jaxbody.measurements.names import MEASUREMENT_NAMES, N_MEASUREMENTS, unit_of
 
 __all__ = ["check_request", "check_values", "check_imputed", "check_geometry", "distance", "WARN_SHARE",
-           "REFUSE_DISTANCE", "BMI_LIMITS", "HUMAN_LIMITS", "BELOW", "chi_square_tail"]
+           "REFUSE_FILE", "read_refuse_distance", "BMI_LIMITS", "HUMAN_LIMITS", "BELOW", "chi_square_tail",
+           "REFUSE_DISTANCE"]  # noqa: F822 (module __getattr__)
 
 WARN_SHARE = 1e-3  # a combination rarer than this among the population is answered with a warning
-REFUSE_DISTANCE = 30.0  # std: refused beyond (the farthest of the release's real people is 20.8)
+REFUSE_FILE = Path(str(resources.files("jaxbody.measurements") / "refuse_distance.json"))
+_REMEDY = ("restore it (reinstall jaxbody, or in a checkout git checkout jaxbody/measurements/refuse_distance.json), "
+           "or derive it again: python benchmarks/regenerate.py --only refuse_distance")
 BMI_LIMITS = (10.0, 100.0)  # kg/m^2, refused outside
 HUMAN_LIMITS = {"height": (546.0, 2720.0), "weight": (2.1, 635.0)}  # mm, kg: adult records (module docstring)
 _W, _H = MEASUREMENT_NAMES.index("weight"), MEASUREMENT_NAMES.index("height")
@@ -52,6 +64,38 @@ BELOW = (("crotch_knee_floor", "outer_natural_waist_to_floor", "the crotch lies 
          ("outer_natural_waist_to_floor", "height", "the waist lies below the crown"),
          ("neck_to_gluteal_hip", "height", "the back from neck to seat is part of the height"),
          ("maximum_thigh", "maximum_hip", "the hip girth goes round both thighs"))
+
+
+def read_refuse_distance(path: str | Path = REFUSE_FILE) -> float:
+    """REFUSE_DISTANCE (std, positive) from a file written by tools/derive_refuse_distance.py.
+
+    Raises:
+        ValueError: the file is missing or unreadable, not JSON, or lacks a positive finite refuse_distance.
+    """
+    try:
+        value = float(json.loads(Path(path).read_text())["refuse_distance"])
+    except FileNotFoundError:
+        raise ValueError(f"the refusal distance file {path} is missing: {_REMEDY}") from None
+    except OSError as e:
+        raise ValueError(f"the refusal distance file {path} could not be read ({e}): {_REMEDY}") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"the refusal distance file {path} is not what tools/derive_refuse_distance.py writes (a "
+                         f"JSON object with refuse_distance; {type(e).__name__}: {e}): {_REMEDY}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"the refusal distance file {path} holds {value!r}, not a positive distance: {_REMEDY}")
+    return value
+
+
+@functools.lru_cache(maxsize=1)
+def _refuse_distance() -> float:
+    return read_refuse_distance(REFUSE_FILE)
+
+
+def __getattr__(name: str) -> float:
+    # Read on first use, not on import: the tool that writes the file imports this module, and must run without it.
+    if name == "REFUSE_DISTANCE":
+        return _refuse_distance()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _unit(i: int) -> str:
@@ -111,7 +155,7 @@ def check_request(imputer, rows: np.ndarray) -> list[str]:
                          f"population mean of {typical:.0f} {unit_of(MEASUREMENT_NAMES[m])}")
             text = (f"the given values lie {np.sqrt(d2[f]):.1f} std from the population (Mahalanobis distance; a "
                     f"Gaussian population would have a share of {share[f]:.0e} as far out): {what}")
-            if np.sqrt(d2[f]) > REFUSE_DISTANCE:
+            if np.sqrt(d2[f]) > _refuse_distance():
                 raise ValueError(f"{_which(r, rows)}no person has this combination: {text}. Check the values and "
                                  "their units")
             found[r] = _which(r, rows) + f"far outside the population: {text}"
