@@ -38,7 +38,7 @@ from jaxbody.evaluation.experiments import test_split
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
-from jaxbody.inverse.is_body import MIN_SEEN
+from jaxbody.inverse.is_body import MIN_PLACEMENT_MARGIN
 from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std, mismatch
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
@@ -309,11 +309,12 @@ def _report(results, kinds, args, outside):
             lines.append(f"- {label}, {kind}: {len(messages)} refused: \"{messages[0]}\"")
     lines += ["", "## Goals (the scan kinds above)", ""]
     lines += _goals(summary)
-    lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) is too little to "
-              "place a body: in development, fits of such strips settled into wrong bodies as often as right ones, "
-              "even started from the true turn, and the surface the fitted body shared with the scan did not tell "
-              f"them apart, so the fit now refuses any scan that shows less than {100 * MIN_SEEN:.0f} % of the "
-              "fitted body (`jaxbody.inverse.is_body.check_seen`) instead of answering with a wrong body. *Other "
+    lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) does not place a "
+              "body: the fit's distinct placements (turned by more than a quarter turn from each other) fit such a "
+              "strip nearly equally well, so the fit refuses a scan whose second-best placement costs under "
+              f"{MIN_PLACEMENT_MARGIN:.2f} times the best's (`jaxbody.inverse.is_body.check_placed`, the threshold "
+              "chosen on other scans: `docs/scan_thresholds.md`) instead of answering with a wrong body; the rule "
+              "is the same for every kind of scan, and the refusals above say which kinds it met. *Other "
               "poses*: the "
               "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
               "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "

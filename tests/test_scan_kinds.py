@@ -261,7 +261,7 @@ def test_fit_each_scan_kind(body, kind):
     if kind == "small share, mesh":
         # 12.5 % of one side does not pin the body down (docs/inverse.md): refused with the reason,
         # through the mesh path (its faces sampled), never answered with a wrong body.
-        with pytest.raises(ScanError, match="shows only|not a body"):
+        with pytest.raises(ScanError, match="to place it|not a body"):
             fit_scan(model, scan["points"], faces=scan["faces"])
         return
     fit = fit_scan(model, scan["points"])
@@ -295,16 +295,22 @@ def test_read_scan_keeps_a_meshs_faces(tmp_path):
 
 
 def test_seen_share_of_half_a_sphere():
-    from jaxbody.inverse.is_body import MIN_SEEN, check_seen, seen_share
+    from jaxbody.inverse.is_body import seen_share
 
     v, f = icosphere(subdivisions=4, radius=0.5)
     pts = surface_points(v, f, 40000, np.random.default_rng(0))
     assert seen_share(v, f, pts) > 0.99
     assert abs(seen_share(v, f, pts[pts[:, 0] > 0]) - 0.5) < 0.03
-    assert check_seen(v, f, pts[pts[:, 0] > 0]) > MIN_SEEN
-    # A cap of half the least share accepted (a cap above x holds (1 - x / r) / 2 of a sphere's area).
-    cap = pts[pts[:, 0] > 0.5 * (1 - MIN_SEEN)]
-    got = seen_share(v, f, cap)
-    assert abs(got - MIN_SEEN / 2) < 0.03  # within SEEN_DISTANCE of the cap's rim counts as seen too
-    with pytest.raises(ScanError, match=f"shows only {100 * got:.0f} % of the body's surface"):
-        check_seen(v, f, cap)
+    cap = pts[pts[:, 0] > 0.35]  # a cap above x holds (1 - x / r) / 2 of a sphere's area: 15 %
+    assert abs(seen_share(v, f, cap) - 0.15) < 0.03  # within SEEN_DISTANCE of the cap's rim counts as seen too
+
+
+def test_the_placement_rule_refuses_below_its_margin_naming_both():
+    from jaxbody.inverse.is_body import MIN_PLACEMENT_MARGIN, check_placed
+
+    assert check_placed(MIN_PLACEMENT_MARGIN) == MIN_PLACEMENT_MARGIN and check_placed(np.inf) == np.inf
+    low = 1.0 + (MIN_PLACEMENT_MARGIN - 1.0) / 2
+    with pytest.raises(ScanError, match=f"only {low:.2f} times the best's.*at least {MIN_PLACEMENT_MARGIN:.2f}"):
+        check_placed(low)
+    with pytest.raises(ScanError, match="to place it"):
+        check_placed(float("nan"))

@@ -19,90 +19,110 @@ def tool():
     return module
 
 
-def _body(gap, seen, vertex_mm=None):
-    r = {"group": "Anny body", "sex": "female", "kind": "whole", "gap": gap, "seen": seen, "distance": 5.0}
+def _body(gap, margin, vertex_mm=None, seen=0.5):
+    r = {"group": "Anny body", "sex": "female", "kind": "whole", "gap": gap, "margin": margin, "seen": seen,
+         "distance": 5.0}
     return r if vertex_mm is None else r | {"vertex_mm": vertex_mm, "vertex_median_mm": vertex_mm}
 
 
-def _shape(gap, seen=0.5, distance=10.0):
-    return {"group": "box (not a body)", "sex": "male", "kind": "whole", "gap": gap, "seen": seen,
+def _shape(gap, margin=3.0, distance=10.0, seen=0.5):
+    return {"group": "box (not a body)", "sex": "male", "kind": "whole", "gap": gap, "margin": margin, "seen": seen,
             "distance": distance}
 
 
 def test_gap_threshold_lies_between_bodies_and_shapes(tool):
-    records = [_body(0.001, 1.0, 2.0), _body(0.004, 0.5, 3.0), _shape(0.016), _shape(0.2),
+    records = [_body(0.001, 3.0, 2.0), _body(0.004, 2.0, 3.0), _shape(0.016), _shape(0.2),
                {"group": "ellipsoid (not a body)", "sex": "male", "kind": "whole", "refused": "does not fit"}]
-    gap, seen, _ = tool.choose(records)
+    gap, least, how = tool.choose(records)
     assert gap == pytest.approx(np.sqrt(0.004 * 0.016))  # the geometric mean of the largest body, smallest shape
-    assert seen == 0.5  # no body placed wrongly: the smallest share of a fitted body, rounded down
+    assert least == 2.0  # no body placed wrongly: the smallest margin of a fitted body, rounded down
+    assert how.startswith("separated (of the scans the placement rule lets through)")
 
 
 def test_overlapping_gap_shares_misjudge_the_fewest(tool):
-    bodies = [_body(g, 1.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
-    shapes = [_shape(g, seen=1.0) for g in (0.02, 0.03, 0.04)]
+    bodies = [_body(g, 3.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
+    shapes = [_shape(g) for g in (0.02, 0.03, 0.04)]
     gap, _, how = tool.choose(bodies + shapes)
     assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
     assert how.startswith("overlapping") and "(1 of 7; 1 of them bodies)" in how
-    counts = tool.verdicts(bodies + shapes, gap, 0.0)
+    counts = tool.verdicts(bodies + shapes, gap, ("margin", 1.0))
     assert counts["of those, refused as no body (gaps)"] == 1 and counts["of those, let through by the gap rule"] == 0
 
 
-def test_seen_threshold_refuses_every_wrongly_placed_body(tool):
-    records = [_body(0.0, 0.131, 900.0), _body(0.0, 0.152, 3.0), _body(0.0, 0.176, 1100.0), _body(0.0, 0.45, 2.0),
-               _body(0.0, 0.5, 2.0), _body(0.0, 0.9, 2.0), _body(0.0, 1.0, 2.0), _shape(0.3)]
-    gap, seen, _ = tool.choose(records)
-    assert seen == pytest.approx(0.32)  # midway from the largest share of a fit over FAILED_MM off to the next
-    counts = tool.verdicts(records, gap, seen)
+def test_the_placement_margin_refuses_every_wrongly_placed_body(tool):
+    records = [_body(0.0, 1.05, 900.0), _body(0.0, 1.2, 3.0), _body(0.0, 1.4, 1100.0), _body(0.0, 2.0, 2.0),
+               _body(0.0, 2.5, 2.0), _body(0.0, 3.0, 2.0), _body(0.0, 4.0, 2.0), _shape(0.3)]
+    gap, least, _ = tool.choose(records)
+    assert least == pytest.approx(1.70)  # midway from the largest margin of a fit over FAILED_MM off to the next
+    counts = tool.verdicts(records, gap, ("margin", least))
     assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
     assert counts["of those, accepted by every rule"] == 0
     assert counts["bodies not placed wrongly"] == 5
-    assert counts["of those, refused as too little seen"] == 1  # the placed strip at 15 % goes with the wrong ones
-    assert tool.choose(records[2:])[1] == pytest.approx(0.32)  # 0.176 the largest: (0.176 + 0.45) / 2, rounded up
+    assert counts["of those, refused by the placement rule"] == 1  # the placed strip at 1.2 goes with the wrong ones
+    assert tool.choose(records[2:])[1] == pytest.approx(1.70)  # 1.4 the largest: (1.4 + 2.0) / 2
 
 
-def test_the_gap_threshold_judges_only_what_the_seen_rule_lets_through(tool):
-    strip = _body(0.03, 0.15, 900.0)  # placed wrongly, and filling the fitted body's gaps
-    records = [strip, _body(0.002, 1.0, 2.0), _body(0.001, 0.45, 3.0), _shape(0.02), _shape(0.01, seen=0.1)]
-    gap, seen, _ = tool.choose(records)
-    assert seen == pytest.approx(0.30)  # (0.15 + 0.45) / 2
-    assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the barely seen shape left to the seen rule
+def test_the_hand_set_reference_judges_the_seen_share(tool):
+    """The check split's reference column is the former rule: a share of the surface seen, not the margin."""
+    records = [_body(0.0, 3.0, 2.0, seen=0.2), _body(0.0, 1.1, 2.0, seen=0.9), _shape(0.001, margin=1.0, seen=0.9)]
+    hand = tool.verdicts(records, 0.025, ("seen", 0.3))
+    chosen = tool.verdicts(records, 0.025, ("margin", 1.5))
+    assert hand["of those, refused by the placement rule"] == chosen["of those, refused by the placement rule"] == 1
+    assert hand["of those, accepted by every rule as bodies"] == 1  # the shape, seen 90 %
+    assert chosen["of those, refused by the placement rule (shapes)"] == 1
+    assert chosen["of those, accepted by every rule as bodies"] == 0
+
+
+def test_the_gap_threshold_judges_only_what_the_placement_rule_lets_through(tool):
+    strip = _body(0.03, 1.1, 900.0)  # placed wrongly, and filling the fitted body's gaps
+    records = [strip, _body(0.002, 3.0, 2.0), _body(0.001, 2.0, 3.0), _shape(0.02), _shape(0.01, margin=1.2)]
+    gap, least, _ = tool.choose(records)
+    assert least == pytest.approx(1.55)  # (1.1 + 2.0) / 2
+    assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the ill-placed shape left to the margin
+
+
+def test_where_the_placement_rule_refuses_every_shape_the_gap_is_set_on_all_of_them(tool):
+    records = [_body(0.0, 1.1, 900.0), _body(0.002, 3.0, 2.0), _shape(0.02, margin=1.01), _shape(0.05, margin=1.0)]
+    gap, least, how = tool.choose(records)
+    assert least == pytest.approx(2.05)
+    assert gap == pytest.approx(np.sqrt(0.002 * 0.02)) and "refusing every shape, on every fitted shape" in how
 
 
 def test_a_posed_body_is_not_judged_for_its_placement(tool):
-    posed = _body(0.0, 0.9, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
+    posed = _body(0.0, 3.0, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
     assert not tool._failed(posed)
-    _, seen, _ = tool.choose([posed, _body(0.0, 0.4, 2.0), _shape(0.2)])
-    assert seen == 0.4
+    _, least, _ = tool.choose([posed, _body(0.0, 2.0, 2.0), _shape(0.2)])
+    assert least == 2.0
 
 
 def test_a_fit_missing_its_arms_is_not_a_wrong_placement(tool):
-    arms_off = _body(0.0, 0.8) | {"vertex_mm": 25.0, "vertex_median_mm": 4.0}  # arms left to the prior
-    assert not tool._failed(arms_off) and tool._failed(_body(0.0, 0.2) | {"vertex_median_mm": 300.0})
+    arms_off = _body(0.0, 3.0) | {"vertex_mm": 25.0, "vertex_median_mm": 4.0}  # arms left to the prior
+    assert not tool._failed(arms_off) and tool._failed(_body(0.0, 1.1) | {"vertex_median_mm": 300.0})
 
 
 def test_verdicts_apply_the_refusal_distance(tool):
     from jaxbody.measurements.plausibility import REFUSE_DISTANCE
 
-    records = [_body(0.0, 1.0, 2.0), _shape(0.001, distance=REFUSE_DISTANCE + 1), _shape(0.001, distance=1.0)]
-    counts = tool.verdicts(records, 0.01, 0.3)
+    records = [_body(0.0, 3.0, 2.0), _shape(0.001, distance=REFUSE_DISTANCE + 1), _shape(0.001, distance=1.0)]
+    counts = tool.verdicts(records, 0.01, ("margin", 1.5))
     assert counts["of those, let through by the gap rule"] == 2
     assert counts["of those, accepted by every rule as bodies"] == 1
-    assert tool._accepted_shapes(records, 0.01, 0.3) == "box, whole (male model)"
+    assert tool._accepted_shapes(records, 0.01, ("margin", 1.5)) == "box, whole (male model)"
 
 
 def test_choose_needs_bodies_and_shapes(tool):
     with pytest.raises(SystemExit, match="nothing to set the gap threshold on"):
-        tool.choose([_body(0.0, 1.0)])
+        tool.choose([_body(0.0, 3.0)])
     with pytest.raises(SystemExit, match="no body rightly"):
-        tool.choose([_body(0.0, 0.1, 900.0), _shape(0.1)])
+        tool.choose([_body(0.0, 1.0, 900.0), _shape(0.1)])
 
 
-def test_choose_gives_up_where_the_shares_cannot_tell(tool):
-    # A whole scan placed wrongly: refusing below its share would refuse most bodies placed rightly.
-    with pytest.raises(SystemExit, match="seen share cannot tell"):
-        tool.choose([_body(0.0, 0.95, 500.0), _body(0.0, 0.5, 2.0), _body(0.0, 0.9, 2.0), _shape(0.1, seen=1.0)])
+def test_choose_gives_up_where_the_margins_cannot_tell(tool):
+    # A whole scan placed wrongly yet clearly: refusing below its margin would refuse most bodies placed rightly.
+    with pytest.raises(SystemExit, match="placement margin cannot tell"):
+        tool.choose([_body(0.0, 3.5, 500.0), _body(0.0, 2.0, 2.0), _body(0.0, 3.0, 2.0), _shape(0.1)])
     with pytest.raises(SystemExit, match="cannot tell bodies from shapes"):
-        tool.choose([_body(0.0, 1.0, 2.0), _shape(0.0, seen=1.0)])
+        tool.choose([_body(0.0, 3.0, 2.0), _shape(0.0)])
 
 
 @pytest.mark.parametrize("name", ["ellipsoid", "box", "cylinder"])
@@ -194,14 +214,15 @@ def test_an_unjudged_fit_says_what_the_checks_judge(mini_model):
     p = p / np.linalg.norm(p, axis=1, keepdims=True) * [0.2, 0.12, 0.85] + [0, 0, 0.85]  # a body-sized ellipsoid
     fit = fit_scan(mini_model, p, judge=False, throw=False)
     assert 0.0 <= fit.gap_share <= 1.0 and 0.0 <= fit.seen_share <= 1.0 and fit.body_distance >= 0.0
-    refused = (fit.seen_share < is_body.MIN_SEEN or fit.gap_share > is_body.MAX_GAP_SHARE
-               or fit.body_distance > REFUSE_DISTANCE)
-    if refused:  # judged in the order the thresholds are chosen in: too little seen first
-        with pytest.raises(ScanError, match="shows only" if fit.seen_share < is_body.MIN_SEEN else "not a body"):
+    assert fit.placement_margin >= 1.0  # the second-best placement's cost over the best's
+    unplaced = fit.placement_margin < is_body.MIN_PLACEMENT_MARGIN
+    refused = unplaced or fit.gap_share > is_body.MAX_GAP_SHARE or fit.body_distance > REFUSE_DISTANCE
+    if refused:  # judged in the order the thresholds are chosen in: the placement first
+        with pytest.raises(ScanError, match="to place it" if unplaced else "not a body"):
             fit_scan(mini_model, p, throw=False)
     else:
         judged = fit_scan(mini_model, p, throw=False)
-        assert (judged.gap_share, judged.seen_share) == (fit.gap_share, fit.seen_share)
+        assert (judged.gap_share, judged.placement_margin) == (fit.gap_share, fit.placement_margin)
 
 
 def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_back(tool, tmp_path):
@@ -211,16 +232,17 @@ def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_bac
     from jaxbody.inverse import is_body
 
     path = tmp_path / "t.json"
-    tool.write_thresholds(path, 0.0123, 0.27, "separated", 500, 3)
-    assert is_body.read_thresholds(path) == (0.0123, 0.27)
+    tool.write_thresholds(path, 0.0123, 1.57, "separated", 500, 3)
+    assert is_body.read_thresholds(path) == (0.0123, 1.57)
     assert json.loads(path.read_text())["chosen_on_seed"] == 500
     from importlib import resources
 
     shipped = resources.files("jaxbody.inverse").joinpath("scan_thresholds.json")
     assert shipped.is_file()  # package data: what an installed wheel reads
     data = json.loads(shipped.read_text())
-    assert (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN) == (data["max_gap_share"], data["min_seen"])
-    assert 0.0 < is_body.MAX_GAP_SHARE < 0.1 and 0.1 < is_body.MIN_SEEN < 0.6  # shares, not percentages
+    assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN) == (data["max_gap_share"],
+                                                                     data["min_placement_margin"])
+    assert 0.0 < is_body.MAX_GAP_SHARE < 0.1 and 1.0 <= is_body.MIN_PLACEMENT_MARGIN < 10.0
 
 
 def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_runs(tool, tmp_path, monkeypatch):
@@ -235,14 +257,14 @@ def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_r
     is_body._shipped.cache_clear()
     try:
         with pytest.raises(ValueError, match="is missing: restore it"):
-            is_body.check_seen(np.eye(3), np.array([[0, 1, 2]]), np.eye(3))
+            is_body.check_placed(2.0)
         with pytest.raises(ValueError, match="is missing"):
-            is_body.MIN_SEEN  # noqa: B018
+            is_body.MIN_PLACEMENT_MARGIN  # noqa: B018
         spec = importlib.util.spec_from_file_location("derive_again", ROOT / "tools" / "derive_scan_thresholds.py")
         spec.loader.exec_module(importlib.util.module_from_spec(spec))  # imports fit_scan and is_body: no read
-        tool.write_thresholds(missing, 0.02, 0.3, "separated", 1, 1)
+        tool.write_thresholds(missing, 0.02, 1.5, "separated", 1, 1)
         is_body._shipped.cache_clear()
-        assert (is_body.MAX_GAP_SHARE, is_body.MIN_SEEN) == (0.02, 0.3)
+        assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN) == (0.02, 1.5)
     finally:
         monkeypatch.undo()
         is_body._shipped.cache_clear()
@@ -251,8 +273,10 @@ def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_r
 @pytest.mark.parametrize("text, why", [(None, "is missing"), ("dir", "could not be read"),
                                        ("{not json", "JSONDecodeError"),
                                        ('{"min_seen": 0.3}', "KeyError"), ('[0.02, 0.3]', "TypeError"),
-                                       ('{"max_gap_share": "x", "min_seen": 0.3}', "ValueError"),
-                                       ('{"max_gap_share": 2.5, "min_seen": 30}', "outside \\(0, 1\\)")])
+                                       ('{"max_gap_share": 0.02, "min_seen": 0.3}', "KeyError"),
+                                       ('{"max_gap_share": "x", "min_placement_margin": 1.5}', "ValueError"),
+                                       ('{"max_gap_share": 2.5, "min_placement_margin": 1.5}', "outside \\(0, 1\\)"),
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": 0.5}', "below 1")])
 def test_a_bad_thresholds_file_is_refused_with_the_remedy(tmp_path, text, why):
     from jaxbody.inverse import is_body
 

@@ -1,13 +1,15 @@
 """Derive the inverse mode's is-body thresholds on scans no report uses; check them on a second split.
 
-``fit_scan`` refuses a scan that shows too little of the fitted body to place
-it (under MIN_SEEN of its surface) and one whose points fill the fitted body's
-gaps (over MAX_GAP_SHARE of them: an ellipsoid, a box, a cylinder fitted as a
-body). Both were set by hand until this tool chose them; ``jaxbody.inverse.is_body``
-reads what it writes (``jaxbody/inverse/scan_thresholds.json``). They are
-chosen on two splits of scans that no table of docs/ reports, each drawn with
-its own seed (``--seed`` chooses, ``--seed + 1`` checks, against the former
-hand-set values too):
+``fit_scan`` refuses a scan that does not determine where the body stands in
+it (its second-best distinct placement fits under MIN_PLACEMENT_MARGIN times
+the best's cost: a strip of one side, a featureless shape) and one whose
+points fill the fitted body's gaps (over MAX_GAP_SHARE of them: an ellipsoid,
+a box, a cylinder fitted as a body); ``jaxbody.inverse.is_body`` reads what
+this tool writes (``jaxbody/inverse/scan_thresholds.json``). The placement
+rule replaced a rule on the share of the surface a scan shows (MIN_SEEN); the
+former hand-set values are the check split's reference. They are chosen on
+two splits of scans that no table of docs/ reports, each drawn with its own
+seed (``--seed`` chooses, ``--seed + 1`` checks):
 
 - bodies: fresh Anny bodies of each sex (``jaxbody.synthesize``), scanned every
   way of ``jaxbody.evaluation.scans``; some of them posed
@@ -19,18 +21,20 @@ hand-set values too):
   whole and by one camera, fitted by both sexes' models.
 
 Every scan is fitted unjudged (``fit_scan(..., judge=False)``), so each fit's
-gap share, seen share and distance from real people are known. MIN_SEEN is set
-first, midway between the largest seen share of a wrongly placed body (an
-unposed Anny body whose completed body lies over FAILED_MM from its own
-vertices at the median: those have a vertex-to-vertex truth in the model's own
-pose, and a median that large is a placement, not a shape the model cannot
-take) and the smallest share above it of a body not placed wrongly; with none,
-at the smallest share of a body (below it there is no evidence). Of the scans
-the seen rule lets through, MAX_GAP_SHARE is then set between the bodies'
-largest gap share and the shapes' smallest (their geometric mean: the shares
-span decades); where they overlap, at the value that misjudges the fewest
-scans, refusing the fewest bodies among equals. The check split reports what
-the chosen thresholds and the hand-set ones do to scans neither was set on.
+placement margin, gap share, seen share and distance from real people are
+known. MIN_PLACEMENT_MARGIN is set first, midway between the largest margin
+of a wrongly placed body (an unposed Anny body whose completed body lies over
+FAILED_MM from its own vertices at the median: those have a vertex-to-vertex
+truth in the model's own pose, and a median that large is a placement, not a
+shape the model cannot take) and the smallest margin above it of a body not
+placed wrongly; with none, at the smallest margin of a body (below it there
+is no evidence). Of the scans the placement rule lets through, MAX_GAP_SHARE
+is then set between the bodies' largest gap share and the shapes' smallest
+(their geometric mean: the shares span decades); where they overlap, at the
+value that misjudges the fewest scans, refusing the fewest bodies among
+equals; where the placement rule lets no shape through, on every fitted
+shape. The check split reports what the chosen thresholds and the hand-set
+ones do to scans neither was set on.
 
     python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]
     # writes jaxbody/inverse/scan_thresholds.json and docs/scan_thresholds.md
@@ -51,6 +55,7 @@ from jaxbody.errors import ScanError
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.evaluation.warps import WARPS, warp
+from jaxbody.inverse import fit as fit_module
 from jaxbody.inverse import is_body
 from jaxbody.inverse.fit import fit_scan
 from jaxbody.measurements import MEASUREMENT_NAMES
@@ -68,10 +73,10 @@ SPRING_KINDS = ("whole", "back half removed", "single view", "two views")
 SHAPE_KINDS = ("whole", "single view")
 POSED_KINDS = ("whole", "single view")
 SHAPES = ("ellipsoid", "box", "cylinder")
-MAX_UNSEEN = 0.25  # most of the rightly fitted bodies the seen rule may refuse before the choice gives up
-#: The values fit_scan used before this tool chose them, set by hand on the model's own held-out bodies and the SPRING
-#: mean female: (MAX_GAP_SHARE, MIN_SEEN), the check split's reference.
-HAND_SET = (0.025, 0.30)
+MAX_UNPLACED = 0.25  # most of the rightly fitted bodies the placement rule may refuse before the choice gives up
+#: The rules fit_scan used before this tool chose them, set by hand on the model's own held-out bodies and the SPRING
+#: mean female: MAX_GAP_SHARE and a share of the surface seen (MIN_SEEN), the check split's reference.
+HAND_SET = (0.025, ("seen", 0.30))
 
 
 def shape_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +108,8 @@ def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dic
         fit = fit_scan(model, scan["points"], faces=scan["faces"], throw=False, judge=False)
     except ScanError as e:  # the fitted body does not fit the points at all (or clutter removal left too few)
         return rec | {"refused": str(e)}
-    rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "distance": fit.body_distance,
+    rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "margin": fit.placement_margin,
+            "distance": fit.body_distance,
             "converged": fit.converged, "seconds": time.perf_counter() - t0}
     if truth is not None:
         est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
@@ -125,7 +131,7 @@ def split_records(seed: int, n: int, spring: Path) -> list[dict]:
 
     def add(rec):
         out.append(rec)
-        keys = ("gap", "seen", "distance", "length_mae", "vertex_median_mm")
+        keys = ("gap", "seen", "margin", "distance", "length_mae", "vertex_median_mm")
         shown = ", ".join(f"{k} {rec[k]:.3g}" for k in keys if k in rec)
         print(f"  seed {seed} {rec['sex']} {rec['group']} {rec['kind']}: {shown or rec['refused'][:80]}", flush=True)
 
@@ -166,78 +172,94 @@ def _failed(r) -> bool:
 
 
 def choose(records) -> tuple[float, float, str]:
-    """(MAX_GAP_SHARE, MIN_SEEN, how the gap threshold was set) from the records of the choosing split.
+    """(MAX_GAP_SHARE, MIN_PLACEMENT_MARGIN, how the gap threshold was set) from the records of the choosing split.
 
-    MIN_SEEN first; the gap threshold then judges the scans that the seen rule lets through (a strip placed
-    wrongly can fill a body's gaps, but is refused for what it shows); fit_scan judges in the same order."""
+    The placement margin first; the gap threshold then judges the scans that the placement rule lets through (a
+    strip placed wrongly can fill a body's gaps, but is refused for its placement); fit_scan judges in the same
+    order."""
     fitted = [r for r in records if "gap" in r]
-    failed = [r["seen"] for r in fitted if _failed(r)]
-    good = np.array([r["seen"] for r in fitted if not _is_shape(r) and not _failed(r)])
+    failed = [r["margin"] for r in fitted if _failed(r)]
+    good = np.array([r["margin"] for r in fitted if not _is_shape(r) and not _failed(r)])
     if not len(good):
         raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
     if failed:  # midway to the next body placed rightly: a margin on both sides, as for the gap share below
         above = good[good > max(failed)]
-        seen = float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100 if len(above)
-                     else np.ceil(100 * max(failed) + 1e-9) / 100)  # else just above it
+        least = float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100 if len(above)
+                      else np.ceil(100 * max(failed) + 1e-9) / 100)  # else just above it
     else:
-        seen = float(np.floor(100 * good.min()) / 100)
-    if np.mean(good < seen) > MAX_UNSEEN:
-        raise SystemExit(f"a wrongly placed body was seen {100 * max(failed):.0f} %: refusing below that would "
-                         f"refuse {100 * np.mean(good < seen):.0f} % of the rightly fitted bodies (at most "
-                         f"{100 * MAX_UNSEEN:.0f} %): the seen share cannot tell these placements apart")
-    passed = [r for r in fitted if r["seen"] >= seen]
+        least = float(np.floor(100 * min(good.min(), 1e3)) / 100)
+    least = max(least, 1.0)
+    if np.mean(good < least) > MAX_UNPLACED:
+        raise SystemExit(f"a wrongly placed body read a placement margin of {max(failed):.2f}: refusing below that "
+                         f"would refuse {100 * np.mean(good < least):.0f} % of the rightly fitted bodies (at most "
+                         f"{100 * MAX_UNPLACED:.0f} %): the placement margin cannot tell these placements apart")
+    passed = [r for r in fitted if r["margin"] >= least]
     bodies = np.array([r["gap"] for r in passed if not _is_shape(r) and not _failed(r)])
     shapes = np.array([r["gap"] for r in passed if _is_shape(r)])
+    on = "of the scans the placement rule lets through"
     if not len(shapes):
-        raise SystemExit("the seen rule refuses every shape of the choosing split: nothing to set the gap "
-                         "threshold on (draw more shapes)")
+        shapes = np.array([r["gap"] for r in fitted if _is_shape(r)])
+        on = "the placement rule refusing every shape, on every fitted shape"
+        if not len(shapes):
+            raise SystemExit("the choosing split fitted no shape: nothing to set the gap threshold on (draw more "
+                             "shapes)")
     top, low = bodies.max(), shapes.min()
     if top < low:
         gap = float(np.sqrt(max(top, low / 100) * low))
-        return gap, seen, (f"separated: the geometric mean of the bodies' largest share ({100 * top:.2f} %, or a "
-                           f"hundredth of the shapes' smallest if less) and the shapes' smallest ({100 * low:.2f} %)")
+        return gap, least, (f"separated ({on}): the geometric mean of the bodies' largest share ({100 * top:.2f} "
+                            f"%, or a hundredth of the shapes' smallest if less) and the shapes' smallest "
+                            f"({100 * low:.2f} %)")
     cuts = np.unique(np.concatenate([bodies, shapes]))
     if len(cuts) < 2:
-        raise SystemExit(f"every scan the seen rule lets through reads a gap share of {100 * top:.2f} %: it "
+        raise SystemExit(f"every scan the placement rule lets through reads a gap share of {100 * top:.2f} %: it "
                          "cannot tell bodies from shapes")
     cuts = (cuts[1:] + cuts[:-1]) / 2
     # The fewest scans misjudged; of those cuts, the one refusing the fewest bodies.
     cost = [((bodies > c).sum() + (shapes <= c).sum(), (bodies > c).sum()) for c in cuts]
     best = min(range(len(cuts)), key=cost.__getitem__)
-    return float(cuts[best]), seen, (
-        f"overlapping: bodies up to {100 * top:.2f} %, shapes from {100 * low:.2f} %; the cut misjudging the "
-        f"fewest scans ({cost[best][0]} of {len(bodies) + len(shapes)}; {cost[best][1]} of them bodies)")
+    return float(cuts[best]), least, (
+        f"overlapping ({on}): bodies up to {100 * top:.2f} %, shapes from {100 * low:.2f} %; the cut misjudging "
+        f"the fewest scans ({cost[best][0]} of {len(bodies) + len(shapes)}; {cost[best][1]} of them bodies)")
 
 
-def verdicts(records, gap: float, seen: float) -> dict:
+def _placed(r, rule) -> bool:
+    """Whether the placement rule (key, threshold) lets a fit through: the margin (chosen) or the seen share
+    (the former hand-set rule), each refusing below its threshold."""
+    key, least = rule
+    return r[key] >= least
+
+
+def _accepts(r, gap, rule) -> bool:
+    return _placed(r, rule) and r["gap"] <= gap and r["distance"] <= REFUSE_DISTANCE
+
+
+def verdicts(records, gap: float, rule: tuple[str, float]) -> dict:
     """Counts of what the thresholds do to a split's fits: the rightly fitted bodies, which every rule should
-    accept; the wrongly placed ones and the shapes, which some rule should refuse."""
+    accept; the wrongly placed ones and the shapes, which some rule should refuse. rule: the placement rule,
+    ("margin", MIN_PLACEMENT_MARGIN) or ("seen", MIN_SEEN)."""
     fitted = [r for r in records if "gap" in r]
     right = [r for r in fitted if not _is_shape(r) and not _failed(r)]  # posed and SPRING ones are not judged
     wrong = [r for r in fitted if _failed(r)]
     shapes = [r for r in fitted if _is_shape(r)]
-
-    def accepted(r):
-        return r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE
-
     return {
         "bodies not placed wrongly": len(right),
         "of those, refused as no body (gaps)": sum(r["gap"] > gap for r in right),
-        "of those, refused as too little seen": sum(r["seen"] < seen for r in right),
+        "of those, refused by the placement rule": sum(not _placed(r, rule) for r in right),
         "of those, refused as far from real people": sum(r["distance"] > REFUSE_DISTANCE for r in right),
         f"bodies placed wrongly (unposed, over {FAILED_MM:g} mm at the median)": len(wrong),
-        "of those, accepted by every rule": sum(accepted(r) for r in wrong),
+        "of those, accepted by every rule": sum(_accepts(r, gap, rule) for r in wrong),
         "shapes fitted": len(shapes),
+        "of those, refused by the placement rule (shapes)": sum(not _placed(r, rule) for r in shapes),
         "of those, let through by the gap rule": sum(r["gap"] <= gap for r in shapes),
-        "of those, accepted by every rule as bodies": sum(accepted(r) for r in shapes),
+        "of those, accepted by every rule as bodies": sum(_accepts(r, gap, rule) for r in shapes),
         "scans refused before these checks (the body does not fit the points)": sum("gap" not in r for r in records),
     }
 
 
-def _accepted_shapes(records, gap, seen) -> str:
+def _accepted_shapes(records, gap, rule) -> str:
     """Which shapes every rule accepts, as 'kind (sex)' items, or 'none'."""
     hits = [f"{r['group'].split(' (')[0]}, {r['kind']} ({r['sex']} model)" for r in records if _is_shape(r)
-            and "gap" in r and r["gap"] <= gap and r["seen"] >= seen and r["distance"] <= REFUSE_DISTANCE]
+            and "gap" in r and _accepts(r, gap, rule)]
     return "; ".join(hits) or "none"
 
 
@@ -248,22 +270,24 @@ def _fresh_anny(records) -> str:
 
 
 def _rows(records) -> list[str]:
-    lines = ["| scans | kind | fitted | gap share, max (%) | seen share, min / median (%) | length MAE, median / max "
-             "(mm) | vertex error, mean: median / max (mm) | wrongly placed | distance from real people, max (std) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| scans | kind | fitted | placement margin, min / median | gap share, max (%) | seen share, min / median "
+             "(%) | length MAE, median / max (mm) | vertex error, mean: median / max (mm) | wrongly placed | distance "
+             "from real people, max (std) |", "|---|---|---|---|---|---|---|---|---|---|"]
     keys = list(dict.fromkeys((r["group"], r["kind"]) for r in records))
     for group, kind in keys:
         rs = [r for r in records if (r["group"], r["kind"]) == (group, kind)]
         ok = [r for r in rs if "gap" in r]
         if not ok:
-            lines.append(f"| {group} | {kind} | 0/{len(rs)} | | | | | | |")
+            lines.append(f"| {group} | {kind} | 0/{len(rs)} | | | | | | | |")
             continue
         seen = np.array([r["seen"] for r in ok]) * 100
         mae = [r["length_mae"] for r in ok if "length_mae" in r]
         vert = [r["vertex_mm"] for r in ok if "vertex_mm" in r]
         err, verr = (f"{np.median(x):.1f} / {max(x):.1f}" if x else "-" for x in (mae, vert))
         bad = sum(_failed(r) for r in ok) if group == "Anny body" else "-"
-        lines.append(f"| {group} | {kind} | {len(ok)}/{len(rs)} | {100 * max(r['gap'] for r in ok):.2f} | "
+        margin = np.array([r["margin"] for r in ok])
+        lines.append(f"| {group} | {kind} | {len(ok)}/{len(rs)} | {margin.min():.2f} / {np.median(margin):.2f} | "
+                     f"{100 * max(r['gap'] for r in ok):.2f} | "
                      f"{seen.min():.0f} / {np.median(seen):.0f} | {err} | {verr} | {bad} | "
                      f"{max(r['distance'] for r in ok):.1f} |")
     return lines
@@ -280,28 +304,28 @@ def main():
     spring = Path(args.spring_dir)
     t0 = time.perf_counter()
     picked = split_records(args.seed, args.bodies, spring)
-    gap, seen, how = choose(picked)
-    print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_SEEN {seen:.2f}", flush=True)
+    gap, least, how = choose(picked)
+    print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_PLACEMENT_MARGIN {least:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
-    write_thresholds(args.out, gap, seen, how, args.seed, args.bodies)  # first: the doc says this run wrote it
-    _write_doc(Path(args.doc), args, picked, checked, (gap, seen, how), spring.exists(), time.perf_counter() - t0)
+    write_thresholds(args.out, gap, least, how, args.seed, args.bodies)  # first: the doc says this run wrote it
+    _write_doc(Path(args.doc), args, picked, checked, (gap, least, how), spring.exists(), time.perf_counter() - t0)
 
 
-def write_thresholds(path, gap: float, seen: float, how: str, seed: int, bodies: int) -> None:
+def write_thresholds(path, gap: float, least: float, how: str, seed: int, bodies: int) -> None:
     """Write the choice where ``jaxbody.inverse.is_body`` reads it, and read it back as fit_scan will."""
-    record = {"max_gap_share": gap, "min_seen": seen, "gap_rule": how, "chosen_on_seed": seed,
+    record = {"max_gap_share": gap, "min_placement_margin": least, "gap_rule": how, "chosen_on_seed": seed,
               "checked_on_seed": seed + 1, "fresh_anny_bodies_per_sex": bodies,
               "generated_by": "python tools/derive_scan_thresholds.py (docs/scan_thresholds.md)"}
     atomic_write_bytes(path, (json.dumps(record, indent=1) + "\n").encode())
-    if is_body.read_thresholds(path) != (gap, seen):
+    if is_body.read_thresholds(path) != (gap, least):
         raise SystemExit(f"{path} does not read back as written")
 
 
 def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
-    gap, seen, how = chosen
-    use = HAND_SET
-    a, b, c = verdicts(picked, gap, seen), verdicts(checked, gap, seen), verdicts(checked, *use)
-    accepted = _accepted_shapes(picked + checked, gap, seen)
+    gap, least, how = chosen
+    rule, (hand_gap, hand_rule) = ("margin", least), HAND_SET
+    a, b, c = verdicts(picked, gap, rule), verdicts(checked, gap, rule), verdicts(checked, hand_gap, hand_rule)
+    accepted = _accepted_shapes(picked + checked, gap, rule)
     lines = [
         "# The inverse mode's is-body thresholds", "",
         f"Generated by `python tools/derive_scan_thresholds.py --bodies {args.bodies} --seed {args.seed}` (one run, "
@@ -312,22 +336,26 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         "(other warps of them: its seeds 0 and 100, these this script's), so they are not independent of that "
         "report's subjects, nor between this script's two splits.", "",
         f"**Chosen here and used**: `fit_scan` reads them from `jaxbody/inverse/scan_thresholds.json`, which this "
-        f"run wrote (`jaxbody.inverse.is_body`), and judges in the order they are chosen in: too little seen, then "
-        f"gaps, then the distance from real people. Before, they were set by hand: MAX_GAP_SHARE {100 * use[0]:.2f} "
-        f"%, MIN_SEEN {100 * use[1]:.0f} % (the last column).", "",
-        f"- **MIN_SEEN = {100 * seen:.0f} %** of the fitted body's surface within "
-        f"{1000 * is_body.SEEN_DISTANCE:.0f} mm of a scan point, chosen on the split of seed {args.seed}: midway "
-        f"between the largest share of a wrongly placed body (an unposed Anny body whose completed body lies over "
-        f"{FAILED_MM:g} mm from its vertices at the median) and the next share of a body not placed wrongly, or "
-        "with none the smallest share of a body.",
+        f"run wrote (`jaxbody.inverse.is_body`), and judges in the order they are chosen in: the placement, then "
+        f"gaps, then the distance from real people. Before, the rules were set by hand: MAX_GAP_SHARE "
+        f"{100 * hand_gap:.2f} %, and a share of the fitted body's surface seen of at least "
+        f"{100 * hand_rule[1]:.0f} % (MIN_SEEN) where the placement rule now stands (the last column).", "",
+        f"- **MIN_PLACEMENT_MARGIN = {least:.2f}**: the fit tries {fit_module.SHORTLIST} distinct placements (turned "
+        "by more than a quarter turn from each other) with shape; a scan whose second-best placement's cost is "
+        "under this many times the best's could be the body placed either way and is refused. Chosen on the "
+        f"split of seed {args.seed}: midway between the largest margin of a wrongly placed body (an unposed Anny "
+        f"body whose completed body lies over {FAILED_MM:g} mm from its vertices at the median) and the next "
+        "margin of a body not placed wrongly, or with none the smallest margin of a body. The rule is the fit's "
+        "own evidence, the same for every kind of scan; the share of the surface seen is no longer judged.",
         f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
-        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split's scans that the seen rule "
-        f"lets through, the bodies' and the shapes' shares {how}.", "",
+        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split, the bodies' and the "
+        f"shapes' shares {how}.", "",
         f"| | chosen, on seed {args.seed} | chosen, checked on seed {args.seed + 1} | hand-set before, on seed "
         f"{args.seed + 1} |", "|---|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} | {c[k]} |" for k in a], "",
         f"Shapes every rule accepts as bodies (both splits): {accepted}."
-        + (" The gap share does not tell these from a body." if accepted != "none" else ""), "",
+        + (" The placement margin and the gap share do not tell these from a body." if accepted != "none" else ""),
+        "",
         "The fresh Anny bodies (drawn by `jaxbody.synthesize` from Anny's own distribution, not the calibrated "
         "population the models learned) are fitted from whole scans with a length-average error of "
         f"{_fresh_anny(picked + checked)}; `docs/inverse.md` has the model's own held-out bodies.", "",

@@ -75,7 +75,14 @@ from jaxbody.inverse.body import LIMBS, body, limbs, population_whitening
 from jaxbody.inverse.clutter import Clutter, remove_clutter
 from jaxbody.inverse.conform import conform
 from jaxbody.inverse.icp import COARSE_POINTS, HUBER_M, MAX_POINTS, PRIOR, RIGID_POINTS, SETTLED, bucket, icp, pair
-from jaxbody.inverse.is_body import SCAN_CONTENTS_HINT, body_distance, check_is_body, check_seen, gap_share, seen_share
+from jaxbody.inverse.is_body import (
+    SCAN_CONTENTS_HINT,
+    body_distance,
+    check_is_body,
+    check_placed,
+    gap_share,
+    seen_share,
+)
 from jaxbody.inverse.on_scan import scan_offsets
 from jaxbody.inverse.placement import distinct, rigid_starts
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
@@ -113,6 +120,7 @@ class ScanFit:
     clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
     gap_share: float  # share of scan points in the fitted body's gaps (jaxbody.inverse.is_body.gap_share)
     seen_share: float  # share of the fitted body's surface the scan shows (jaxbody.inverse.is_body.seen_share)
+    placement_margin: float  # second-best distinct placement's fit cost over the best's (is_body.check_placed)
     body_distance: float  # std from real people of the fitted body (jaxbody.inverse.is_body.body_distance)
 
 
@@ -138,10 +146,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             2 mm noise) it is no better than the conformed body, and sparser
             scans leave its medians noisy.
         clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
-        judge: refuse a scan that shows too little of the fitted body, then one
-            that is no body (:mod:`jaxbody.inverse.is_body`). False returns the
-            fit anyway, its ``seen_share``, ``gap_share`` and ``body_distance``
-            saying what the checks would have judged (how
+        judge: refuse a scan that does not determine the body's placement, then
+            one that is no body (:mod:`jaxbody.inverse.is_body`). False returns
+            the fit anyway, its ``placement_margin``, ``gap_share`` and
+            ``body_distance`` saying what the checks would have judged (how
             ``tools/derive_scan_thresholds.py`` chooses their thresholds).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
             is then sampled evenly (SURFACE_SAMPLES points), not its vertices,
@@ -149,8 +157,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
 
     Raises:
         ScanError: a bad scan (see :func:`check_scan`) or mesh faces, a fitted
-            body that does not fit it, a scan that shows too little of the body
-            to place it (:func:`jaxbody.inverse.is_body.check_seen`), or one that
+            body that does not fit it, a scan that fits the body nearly as well
+            placed two ways (:func:`jaxbody.inverse.is_body.check_placed`), or one that
             is not a body (:func:`jaxbody.inverse.is_body.check_is_body`).
         ConvergenceError: (with throw=True) the ICP loop ran out of rounds before its
             robust cost settled (changed by at most SETTLED between rounds with the
@@ -193,7 +201,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     # A rigid mean body cannot always tell a body's front from its back; the best
     # few distinct placements are fitted with shape, on the coarse points, and the
     # one that fits best is kept.
-    best = None
+    best, costs = None, []
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
         params, cost, _, _ = icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
@@ -201,9 +209,16 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         # Chosen by the fit's own objective, prior included: a wrong placement of a partial
         # scan can fit its points nearly as well, but only as a body nobody has.
         cost += PRIOR**2 * float(jnp.sum((whitening @ params[2]) ** 2) + jnp.sum(params[3] ** 2)) / len(coarse)
+        costs.append(cost)
         if best is None or cost < best[0]:
             best = (cost, params, upright)
     _, params, upright = best
+    # How clearly the scan places the body: a placement turned by over a quarter turn that fits nearly as well
+    # means the scan could be either (a strip of one side, a featureless shape), whatever share it shows.
+    first, second = (sorted(costs) + [np.inf])[:2]
+    margin = float(second / first) if first > 0 else float("inf")
+    if judge:
+        check_placed(margin)  # first, and before the full fit: the order the thresholds are chosen in
     sub = sub @ upright.T
 
     # Full fit: pose and shape, re-pairing each round.
@@ -237,11 +252,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     standing = unarticulate(fitted, shares, rings @ body(model, method, x, z), theta)
     own = np.asarray(measure(model.definition, standing))
     placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
-    if judge:
-        seen = check_seen(surface, faces, dense)  # first: the order the thresholds are chosen in
-        gaps = check_is_body(model, x, own, surface, placed)
-    else:
-        seen, gaps = seen_share(surface, faces, dense), gap_share(placed, surface)
+    seen = seen_share(surface, faces, dense)
+    gaps = check_is_body(model, x, own, surface, placed) if judge else gap_share(placed, surface)
     change, shown = np.zeros(len(own)), np.zeros(len(own))
     if on_scan:
         change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
@@ -263,6 +275,6 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
         converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
         leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter, gap_share=gaps,
-        seen_share=seen, body_distance=body_distance(model, x, own),
+        seen_share=seen, placement_margin=margin, body_distance=body_distance(model, x, own),
     )
     return fit

@@ -15,17 +15,24 @@ box gets a body too (a 2 m, 128 kg one for an icosphere scaled to 0.4 x 0.3 x
   lie more than REFUSE_DISTANCE std from real people (the refusal distance of
   requests, :mod:`jaxbody.measurements.plausibility`).
 
-Separately, :func:`check_seen` refuses a scan that shows too little of the
-fitted body (below MIN_SEEN of its surface) to place it: a strip of one side
-can be fitted as a wrong body.
+Before both, :func:`check_placed` refuses a scan that does not determine
+where the body stands in it: the fit tries a few distinct placements (turned
+by more than a quarter turn from each other) with shape and keeps the one that
+fits best; when the next best fits nearly as well (its cost less than
+MIN_PLACEMENT_MARGIN times the best's), the scan could be that body placed
+either way, and a strip of one side, a featureless shape or too small a patch
+reads so. This is the reason the fit measures, the same for every kind of
+scan; how much of the surface it shows is not a rule (``seen_share`` is
+reported, and each measurement's uncertainty follows what the scan shows).
 
-MIN_SEEN and MAX_GAP_SHARE are read from ``scan_thresholds.json`` beside
-this module, which ``tools/derive_scan_thresholds.py`` writes: it chooses them
-on scans that no report uses (fresh Anny bodies, posed ones, warps of the SPRING
-means; ellipsoids, boxes, cylinders), MIN_SEEN first and the gap threshold on
-the scans the seen rule lets through, and checks the choice on a second such
-split (``docs/scan_thresholds.md``). ``fit_scan`` judges in that order: too
-little seen, then gaps, then the distance from real people.
+MIN_PLACEMENT_MARGIN and MAX_GAP_SHARE are read from ``scan_thresholds.json``
+beside this module, which ``tools/derive_scan_thresholds.py`` writes: it
+chooses them on scans that no report uses (fresh Anny bodies, posed ones,
+warps of the SPRING means; ellipsoids, boxes, cylinders), the placement
+margin first and the gap threshold on the scans the placement rule lets
+through, and checks the choice on a second such split
+(``docs/scan_thresholds.md``). ``fit_scan`` judges in that order: placement,
+then gaps, then the distance from real people.
 """
 
 from __future__ import annotations
@@ -43,8 +50,9 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements import plausibility
 from jaxbody.measurements.plausibility import distance
 
-__all__ = ["check_is_body", "check_seen", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
-           "MAX_GAP_SHARE", "MIN_SEEN", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds"]  # noqa: F822 (the two shares: module __getattr__)
+__all__ = ["check_is_body", "check_placed", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
+           "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds",
+           "MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN"]  # noqa: F822 (module __getattr__)
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
@@ -54,25 +62,30 @@ _REMEDY = ("restore it (reinstall jaxbody, or in a checkout git checkout jaxbody
 
 
 def read_thresholds(path: str | Path = THRESHOLDS_FILE) -> tuple[float, float]:
-    """``(MAX_GAP_SHARE, MIN_SEEN)``, shares in (0, 1), from a file written by tools/derive_scan_thresholds.py.
+    """``(MAX_GAP_SHARE, MIN_PLACEMENT_MARGIN)`` from a file written by tools/derive_scan_thresholds.py: a share
+    in (0, 1) and a ratio of fit costs, at least 1.
 
     Raises:
-        ValueError: the file is missing or unreadable, not JSON, or lacks either share in (0, 1).
+        ValueError: the file is missing or unreadable, not JSON, or lacks either value in its range.
     """
     try:
         data = json.loads(Path(path).read_text())
-        shares = tuple(float(data[k]) for k in ("max_gap_share", "min_seen"))
+        values = tuple(float(data[k]) for k in ("max_gap_share", "min_placement_margin"))
     except FileNotFoundError:
         raise ValueError(f"the scan thresholds file {path} is missing: {_REMEDY}") from None
     except OSError as e:
         raise ValueError(f"the scan thresholds file {path} could not be read ({e}): {_REMEDY}") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
         raise ValueError(f"the scan thresholds file {path} is not what tools/derive_scan_thresholds.py writes "
-                         f"(a JSON object with max_gap_share and min_seen; {type(e).__name__}: {e}): "
+                         f"(a JSON object with max_gap_share and min_placement_margin; {type(e).__name__}: {e}): "
                          f"{_REMEDY}") from None
-    if not all(0.0 < v < 1.0 for v in shares):
-        raise ValueError(f"the scan thresholds file {path} holds shares outside (0, 1): {shares}: {_REMEDY}")
-    return shares
+    if not 0.0 < values[0] < 1.0:
+        raise ValueError(f"the scan thresholds file {path} holds a gap share outside (0, 1): {values[0]!r}: "
+                         f"{_REMEDY}")
+    if not (np.isfinite(values[1]) and values[1] >= 1.0):
+        raise ValueError(f"the scan thresholds file {path} holds a placement margin below 1 (a ratio of the "
+                         f"second-best fit's cost to the best's): {values[1]!r}: {_REMEDY}")
+    return values
 
 
 @functools.lru_cache(maxsize=1)
@@ -81,10 +94,10 @@ def _shipped() -> tuple[float, float]:
 
 
 def __getattr__(name: str) -> float:
-    # MAX_GAP_SHARE and MIN_SEEN are read on first use, not on import: the tool that writes the file imports the
-    # fit (and so this module), and must run when the file is missing.
-    if name in ("MAX_GAP_SHARE", "MIN_SEEN"):
-        return _shipped()[("MAX_GAP_SHARE", "MIN_SEEN").index(name)]
+    # Read on first use, not on import: the tool that writes the file imports the fit (and so this module), and
+    # must run when the file is missing.
+    if name in ("MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN"):
+        return _shipped()[("MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN").index(name)]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -103,14 +116,17 @@ def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> f
     return float(weight[near].sum() / weight.sum())
 
 
-def check_seen(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> float:
-    """Refuse (ScanError) a scan that shows too little of the fitted body to place it; returns the share seen."""
-    share, min_seen = seen_share(vertices, faces, points), _shipped()[1]
-    if share < min_seen:
-        raise ScanError(f"the scan shows only {100 * share:.0f} % of the body's surface, too little to place "
-                        f"and measure it reliably (at least {100 * min_seen:.0f} %): scan more of the person, for "
-                        "example one whole side from the front or the back")
-    return share
+def check_placed(margin: float) -> float:
+    """Refuse (ScanError) a scan that does not determine the body's placement: ``margin``, the cost of the fit's
+    second-best distinct placement over its best's (``ScanFit.placement_margin``), below MIN_PLACEMENT_MARGIN.
+    Returns the margin."""
+    least = _shipped()[1]
+    if not margin >= least:
+        raise ScanError(f"the scan does not show enough of the body to place it: the closest body fits it nearly as "
+                        f"well placed another way (turned by more than a quarter turn; that fit's cost is only "
+                        f"{margin:.2f} times the best's, a scan that places a body reads at least {least:.2f}): "
+                        "scan more of the person, for example one whole side from the front or the back")
+    return margin
 
 
 def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:
