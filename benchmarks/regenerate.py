@@ -108,13 +108,13 @@ STEPS = (
     Step("realism", "python benchmarks/realism.py --n 1500", ("docs/realism.md",), DEFINITIONS + TABLES[:1]),
     Step("training", "python benchmarks/train_speed.py --cold", ("docs/training.md",), TRAINING),
     Step("imputation", "python benchmarks/imputation.py", ("docs/imputation.md", "docs/imputation.csv"), TABLES[:1]),
-    # The is-body thresholds chosen on scans no report uses (fresh Anny bodies, warps of the SPRING means drawn
-    # with the script's own seeds, shapes; fitted unjudged, so the choice does not read the file it writes), which
-    # fit_scan then reads: every step that fits scans reads them.
     # Every request and every fitted scan is judged against the refusal distance. The steps that read it are those
     # whose requests or scans can lie near it (bad input, scans of shapes, synthetic batches); the others answer
     # real people and the population, all far inside it (docs/refuse_distance.md), and do not depend on its value.
     Step("refuse_distance", "python tools/derive_refuse_distance.py", ("docs/refuse_distance.md", REFUSE), TABLES),
+    # The is-body thresholds chosen on scans no report uses (fresh Anny bodies, warps of the SPRING means drawn
+    # with the script's own seeds, shapes; fitted unjudged, so the choice does not read the file it writes), which
+    # fit_scan then reads: every step that fits scans reads them.
     Step("scan_thresholds", "python tools/derive_scan_thresholds.py", ("docs/scan_thresholds.md", THRESHOLDS),
          MODEL + MEAN + (SPRING + "male_mean.obj", REFUSE)),
     # fit_scan reads mismatch.npz too, which inverse_spring fits from inverse's calibration, so it cannot be an

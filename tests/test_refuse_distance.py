@@ -115,6 +115,8 @@ def test_the_request_check_reads_the_file_on_first_use(refuse_file):
     ('{"refuse_distance": "far"}', "not what tools/derive_refuse_distance.py writes"),
     ('[33]', "not what tools/derive_refuse_distance.py writes"),
     ('{"refuse_distance": -1}', "not a positive distance"),
+    ('{"refuse_distance": true}', "not what tools/derive_refuse_distance.py writes"),
+    ('{"refuse_distance": Infinity}', "not a positive distance"),
     ('{"refuse_distance": NaN}', "not a positive distance"),
 ])
 def test_a_bad_file_is_refused_with_the_remedy(refuse_file, content, match):

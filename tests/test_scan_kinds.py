@@ -261,7 +261,7 @@ def test_fit_each_scan_kind(body, kind):
     if kind == "small share, mesh":
         # 12.5 % of one side does not pin the body down (docs/inverse.md): refused with the reason,
         # through the mesh path (its faces sampled), never answered with a wrong body.
-        with pytest.raises(ScanError, match="to place it|not a body"):
+        with pytest.raises(ScanError, match="does not tell where the body stands|not a body"):
             fit_scan(model, scan["points"], faces=scan["faces"])
         return
     fit = fit_scan(model, scan["points"])
@@ -310,7 +310,27 @@ def test_the_placement_rule_refuses_below_its_margin_naming_both():
 
     assert check_placed(MIN_PLACEMENT_MARGIN) == MIN_PLACEMENT_MARGIN and check_placed(np.inf) == np.inf
     low = 1.0 + (MIN_PLACEMENT_MARGIN - 1.0) / 2
-    with pytest.raises(ScanError, match=f"only {low:.2f} times the best's.*at least {MIN_PLACEMENT_MARGIN:.2f}"):
+    with pytest.raises(ScanError, match=f"only {low:.3f} times the best's.*at least {MIN_PLACEMENT_MARGIN:.3f}"):
         check_placed(low)
-    with pytest.raises(ScanError, match="to place it"):
+    with pytest.raises(ScanError, match="no placement could be fitted"):
         check_placed(float("nan"))
+
+
+def test_the_placement_margin_counts_only_placements_turned_from_the_best():
+    """Starts that settle on the best's placement are the same answer: the margin is the best fit turned by over
+    a quarter turn, over the best; inf with none such, NaN with no finite cost, 1 for a tie at zero."""
+    from jaxbody.deformation.articulation import rotation_matrix
+    from jaxbody.inverse.placement import placement_margin
+
+    def turn(deg):
+        return np.asarray(rotation_matrix(jnp.array([0.0, 0.0, np.radians(deg)])), np.float64)
+
+    assert placement_margin([1.0, 1.1, 3.0], [turn(0), turn(10), turn(180)]) == pytest.approx(3.0)  # 10 deg: same
+    assert placement_margin([2.0, 1.0, 3.0], [turn(180), turn(0), turn(95)]) == pytest.approx(2.0)
+    assert placement_margin([1.0, 1.2], [turn(0), turn(60)]) == np.inf  # settled on one placement
+    assert placement_margin([1.0], [turn(0)]) == np.inf  # only one tried
+    assert placement_margin([np.nan, 1.0, 1.5], [turn(0), turn(180), turn(0)]) == pytest.approx(1.5)
+    assert placement_margin([1.0, np.nan], [turn(0), turn(180)]) == np.inf  # a diverged fit is no alternative
+    assert np.isnan(placement_margin([np.nan, np.inf], [turn(0), turn(180)]))
+    assert placement_margin([0.0, 0.0], [turn(0), turn(180)]) == 1.0 and placement_margin(
+        [0.0, 1.0], [turn(0), turn(180)]) == np.inf

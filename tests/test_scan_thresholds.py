@@ -218,7 +218,7 @@ def test_an_unjudged_fit_says_what_the_checks_judge(mini_model):
     unplaced = fit.placement_margin < is_body.MIN_PLACEMENT_MARGIN
     refused = unplaced or fit.gap_share > is_body.MAX_GAP_SHARE or fit.body_distance > REFUSE_DISTANCE
     if refused:  # judged in the order the thresholds are chosen in: the placement first
-        with pytest.raises(ScanError, match="to place it" if unplaced else "not a body"):
+        with pytest.raises(ScanError, match="does not tell where the body stands" if unplaced else "not a body"):
             fit_scan(mini_model, p, throw=False)
     else:
         judged = fit_scan(mini_model, p, throw=False)
@@ -276,7 +276,12 @@ def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_r
                                        ('{"max_gap_share": 0.02, "min_seen": 0.3}', "KeyError"),
                                        ('{"max_gap_share": "x", "min_placement_margin": 1.5}', "ValueError"),
                                        ('{"max_gap_share": 2.5, "min_placement_margin": 1.5}', "outside \\(0, 1\\)"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": 0.5}', "below 1")])
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": 0.5}', "not a finite ratio"),
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": 1.0}', "not a finite ratio"),
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": Infinity}',
+                                        "not a finite ratio"),
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": NaN}', "not a finite ratio"),
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": true}', "TypeError")])
 def test_a_bad_thresholds_file_is_refused_with_the_remedy(tmp_path, text, why):
     from jaxbody.inverse import is_body
 

@@ -143,7 +143,7 @@ def write_value(path, value: float, seed: int, splits: int, far: dict[str, float
     record = {"refuse_distance": value, "chosen_on_seed": seed, "splits": splits,
               "farthest_out_of_sample": far,
               "generated_by": "python tools/derive_refuse_distance.py (docs/refuse_distance.md)"}
-    atomic_write_bytes(path, (json.dumps(record, indent=1) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(record, indent=1, allow_nan=False) + "\n").encode())
     if plausibility.read_refuse_distance(path) != value:
         raise SystemExit(f"{path} does not read back as written")
 
@@ -228,6 +228,10 @@ def main(argv=None) -> None:
         plausibility._refuse_distance.cache_clear()
     _write_doc(Path(args.doc), args, chosen, checked, time.perf_counter() - t0)
     print(f"REFUSE_DISTANCE = {chosen['value']:g} std -> {args.out}, {args.doc}")
+    refused = {sex: c["refused"] + c["subset_refused"] for sex, c in checked.items()}
+    if any(refused.values()):
+        raise SystemExit(f"the check failed: requests of people the choice never saw were refused {refused} "
+                         f"({args.doc})")
 
 
 if __name__ == "__main__":

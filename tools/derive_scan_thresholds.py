@@ -182,13 +182,20 @@ def choose(records) -> tuple[float, float, str]:
     good = np.array([r["margin"] for r in fitted if not _is_shape(r) and not _failed(r)])
     if not len(good):
         raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
+    if failed and not np.isfinite(max(failed)):
+        raise SystemExit("a wrongly placed body read no alternative placement (an infinite margin): no placement "
+                         "margin refuses it")
+    finite = good[np.isfinite(good)]
     if failed:  # midway to the next body placed rightly: a margin on both sides, as for the gap share below
-        above = good[good > max(failed)]
-        least = float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100 if len(above)
-                      else np.ceil(100 * max(failed) + 1e-9) / 100)  # else just above it
+        above = finite[finite > max(failed)]
+        # Rounded up to a hundredth, but never past the body above it (which the rule must accept).
+        least = (min(float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100), float(above.min()))
+                 if len(above) else float(np.ceil(100 * max(failed) + 1e-9) / 100))  # else just above it
     else:
-        least = float(np.floor(100 * min(good.min(), 1e3)) / 100)
-    least = max(least, 1.0)
+        least = float(np.floor(100 * finite.min()) / 100) if len(finite) else 1.0
+    if least <= 1.0:
+        raise SystemExit(f"the placement margin would be {least:.3f}, which refuses nothing (every margin is at "
+                         "least 1): a body placed rightly read a tie")
     if np.mean(good < least) > MAX_UNPLACED:
         raise SystemExit(f"a wrongly placed body read a placement margin of {max(failed):.2f}: refusing below that "
                          f"would refuse {100 * np.mean(good < least):.0f} % of the rightly fitted bodies (at most "
@@ -236,7 +243,7 @@ def _accepts(r, gap, rule) -> bool:
 def verdicts(records, gap: float, rule: tuple[str, float]) -> dict:
     """Counts of what the thresholds do to a split's fits: the rightly fitted bodies, which every rule should
     accept; the wrongly placed ones and the shapes, which some rule should refuse. rule: the placement rule,
-    ("margin", MIN_PLACEMENT_MARGIN) or ("seen", MIN_SEEN)."""
+    ("margin", MIN_PLACEMENT_MARGIN) or the former hand-set ("seen", 0.30) (HAND_SET)."""
     fitted = [r for r in records if "gap" in r]
     right = [r for r in fitted if not _is_shape(r) and not _failed(r)]  # posed and SPRING ones are not judged
     wrong = [r for r in fitted if _failed(r)]
@@ -316,7 +323,7 @@ def write_thresholds(path, gap: float, least: float, how: str, seed: int, bodies
     record = {"max_gap_share": gap, "min_placement_margin": least, "gap_rule": how, "chosen_on_seed": seed,
               "checked_on_seed": seed + 1, "fresh_anny_bodies_per_sex": bodies,
               "generated_by": "python tools/derive_scan_thresholds.py (docs/scan_thresholds.md)"}
-    atomic_write_bytes(path, (json.dumps(record, indent=1) + "\n").encode())
+    atomic_write_bytes(path, (json.dumps(record, indent=1, allow_nan=False) + "\n").encode())
     if is_body.read_thresholds(path) != (gap, least):
         raise SystemExit(f"{path} does not read back as written")
 
@@ -340,9 +347,10 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         f"gaps, then the distance from real people. Before, the rules were set by hand: MAX_GAP_SHARE "
         f"{100 * hand_gap:.2f} %, and a share of the fitted body's surface seen of at least "
         f"{100 * hand_rule[1]:.0f} % (MIN_SEEN) where the placement rule now stands (the last column).", "",
-        f"- **MIN_PLACEMENT_MARGIN = {least:.2f}**: the fit tries {fit_module.SHORTLIST} distinct placements (turned "
-        "by more than a quarter turn from each other) with shape; a scan whose second-best placement's cost is "
-        "under this many times the best's could be the body placed either way and is refused. Chosen on the "
+        f"- **MIN_PLACEMENT_MARGIN = {least:.2f}**: the fit tries up to {fit_module.SHORTLIST} distinct placements "
+        "(starts turned by more than a quarter turn from each other) with shape; a scan whose best fit turned by "
+        "over a quarter turn from the best one costs under this many times the best's could be the body placed "
+        "either way and is refused (a margin of inf: every start settled on one placement). Chosen on the "
         f"split of seed {args.seed}: midway between the largest margin of a wrongly placed body (an unposed Anny "
         f"body whose completed body lies over {FAILED_MM:g} mm from its vertices at the median) and the next "
         "margin of a body not placed wrongly, or with none the smallest margin of a body. The rule is the fit's "

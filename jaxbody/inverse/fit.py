@@ -84,7 +84,7 @@ from jaxbody.inverse.is_body import (
     seen_share,
 )
 from jaxbody.inverse.on_scan import scan_offsets
-from jaxbody.inverse.placement import distinct, rigid_starts
+from jaxbody.inverse.placement import distinct, placement_margin, rigid_starts
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
 from jaxbody.inverse.uncertainty import calibration, measurement_std, mismatch, posterior_terms, unseen_shares
 from jaxbody.measurements.measure import measure
@@ -120,7 +120,8 @@ class ScanFit:
     clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
     gap_share: float  # share of scan points in the fitted body's gaps (jaxbody.inverse.is_body.gap_share)
     seen_share: float  # share of the fitted body's surface the scan shows (jaxbody.inverse.is_body.seen_share)
-    placement_margin: float  # second-best distinct placement's fit cost over the best's (is_body.check_placed)
+    placement_margin: float  # best fit turned over a quarter turn from the best, its cost over the best's (>= 1;
+    # inf: every start settled on one placement; jaxbody.inverse.placement.placement_margin, is_body.check_placed)
     body_distance: float  # std from real people of the fitted body (jaxbody.inverse.is_body.body_distance)
 
 
@@ -201,7 +202,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     # A rigid mean body cannot always tell a body's front from its back; the best
     # few distinct placements are fitted with shape, on the coarse points, and the
     # one that fits best is kept.
-    best, costs = None, []
+    best, costs, turns = None, [], []
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
         params, cost, _, _ = icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
@@ -210,13 +211,13 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         # scan can fit its points nearly as well, but only as a body nobody has.
         cost += PRIOR**2 * float(jnp.sum((whitening @ params[2]) ** 2) + jnp.sum(params[3] ** 2)) / len(coarse)
         costs.append(cost)
-        if best is None or cost < best[0]:
+        turns.append(np.asarray(_rotation(params[0]), np.float64) @ upright)
+        if best is None or cost < best[0] or not np.isfinite(best[0]):  # a diverged fit is never the best
             best = (cost, params, upright)
     _, params, upright = best
     # How clearly the scan places the body: a placement turned by over a quarter turn that fits nearly as well
     # means the scan could be either (a strip of one side, a featureless shape), whatever share it shows.
-    first, second = (sorted(costs) + [np.inf])[:2]
-    margin = float(second / first) if first > 0 else float("inf")
+    margin = placement_margin(costs, turns)
     if judge:
         check_placed(margin)  # first, and before the full fit: the order the thresholds are chosen in
     sub = sub @ upright.T

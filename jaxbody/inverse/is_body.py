@@ -61,16 +61,22 @@ _REMEDY = ("restore it (reinstall jaxbody, or in a checkout git checkout jaxbody
            "derive it again: python benchmarks/regenerate.py --only scan_thresholds")
 
 
-def read_thresholds(path: str | Path = THRESHOLDS_FILE) -> tuple[float, float]:
+def read_thresholds(path: str | Path | None = None) -> tuple[float, float]:
     """``(MAX_GAP_SHARE, MIN_PLACEMENT_MARGIN)`` from a file written by tools/derive_scan_thresholds.py: a share
     in (0, 1) and a ratio of fit costs, at least 1.
+
+    path: default THRESHOLDS_FILE (read when called).
 
     Raises:
         ValueError: the file is missing or unreadable, not JSON, or lacks either value in its range.
     """
+    path = THRESHOLDS_FILE if path is None else path
     try:
         data = json.loads(Path(path).read_text())
-        values = tuple(float(data[k]) for k in ("max_gap_share", "min_placement_margin"))
+        raw = [data[k] for k in ("max_gap_share", "min_placement_margin")]
+        if any(isinstance(v, bool) for v in raw):
+            raise TypeError("a value is true or false, not a number")
+        values = tuple(float(v) for v in raw)
     except FileNotFoundError:
         raise ValueError(f"the scan thresholds file {path} is missing: {_REMEDY}") from None
     except OSError as e:
@@ -82,15 +88,16 @@ def read_thresholds(path: str | Path = THRESHOLDS_FILE) -> tuple[float, float]:
     if not 0.0 < values[0] < 1.0:
         raise ValueError(f"the scan thresholds file {path} holds a gap share outside (0, 1): {values[0]!r}: "
                          f"{_REMEDY}")
-    if not (np.isfinite(values[1]) and values[1] >= 1.0):
-        raise ValueError(f"the scan thresholds file {path} holds a placement margin below 1 (a ratio of the "
-                         f"second-best fit's cost to the best's): {values[1]!r}: {_REMEDY}")
+    if not (np.isfinite(values[1]) and values[1] > 1.0):
+        raise ValueError(f"the scan thresholds file {path} holds a placement margin that is not a finite ratio "
+                         f"above 1 (of the second-best placement's fit cost to the best's; 1 refuses nothing): "
+                         f"{values[1]!r}: {_REMEDY}")
     return values
 
 
 @functools.lru_cache(maxsize=1)
 def _shipped() -> tuple[float, float]:
-    return read_thresholds(THRESHOLDS_FILE)
+    return read_thresholds()
 
 
 def __getattr__(name: str) -> float:
@@ -117,15 +124,18 @@ def seen_share(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> f
 
 
 def check_placed(margin: float) -> float:
-    """Refuse (ScanError) a scan that does not determine the body's placement: ``margin``, the cost of the fit's
-    second-best distinct placement over its best's (``ScanFit.placement_margin``), below MIN_PLACEMENT_MARGIN.
-    Returns the margin."""
+    """Refuse (ScanError) a scan that does not determine the body's placement: ``margin``, the cost of the best
+    fit turned by over a quarter turn from the best over the best's (``ScanFit.placement_margin``,
+    :func:`jaxbody.inverse.placement.placement_margin`), below MIN_PLACEMENT_MARGIN or NaN (no fit had a finite
+    cost). Returns the margin."""
     least = _shipped()[1]
     if not margin >= least:
-        raise ScanError(f"the scan does not show enough of the body to place it: the closest body fits it nearly as "
-                        f"well placed another way (turned by more than a quarter turn; that fit's cost is only "
-                        f"{margin:.2f} times the best's, a scan that places a body reads at least {least:.2f}): "
-                        "scan more of the person, for example one whole side from the front or the back")
+        why = ("no placement could be fitted" if np.isnan(margin) else
+               f"the closest body fits it nearly as well turned by over a quarter turn (that fit's cost is only "
+               f"{margin:.3f} times the best's; a scan that places a body reads at least {least:.3f})")
+        raise ScanError(f"the scan does not tell where the body stands in it: {why}. A strip of one side or a "
+                        "featureless shape reads so: scan more of the person (one whole side from the front or the "
+                        f"back, or all round); is it a person, standing? Or {SCAN_CONTENTS_HINT}")
     return margin
 
 
@@ -159,7 +169,7 @@ def check_is_body(model, x: np.ndarray, measured: np.ndarray, vertices: np.ndarr
     far = body_distance(model, x, measured)
     refuse = plausibility.REFUSE_DISTANCE
     if far > refuse:
-        raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.0f} std from real "
+        raise ScanError(f"the scan is not a body the model can fit: the closest body lies {far:.1f} std from real "
                         f"people (refused beyond {refuse:g}, the refusal distance of requests, set above every "
                         f"real person it was checked on): is it a person, standing? Or {SCAN_CONTENTS_HINT}")
     return share

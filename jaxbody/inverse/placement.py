@@ -9,7 +9,8 @@ Levenberg-Marquardt on rotation and translation) under a robust kernel that
 narrows from 10 to 2 cm, and scored by the robust point-to-plane cost.
 :func:`distinct` then keeps the best placements that differ by more than a
 quarter turn: a rigid mean body cannot always tell a body's front from its
-back, so the fit tries a few with shape before it chooses.
+back, so the fit tries a few with shape before it chooses, and
+:func:`placement_margin` says how clearly the best of them won.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from jaxbody.data.mesh_graph import vertex_normals
 from jaxbody.deformation.articulation import rotation_matrix
 from jaxbody.inverse.residual import POINT_WEIGHT, TILT_PRIOR
 
-__all__ = ["rigid_starts", "distinct", "OFFSETS", "COARSE_HUBER"]
+__all__ = ["rigid_starts", "distinct", "placement_margin", "OFFSETS", "COARSE_HUBER"]
 
 COARSE_HUBER = (0.1, 0.04, 0.02)  # metres: the robust kernel's widths, one batched solve each
 OFFSETS = ((0.0, 0.0), (0.0, -0.1), (0.0, 0.1), (-0.1, 0.0), (0.1, 0.0))  # (x, y) metres, model frame
@@ -101,3 +102,27 @@ def distinct(starts: list[tuple], k: int) -> list[tuple]:
         if len(chosen) == k:
             break
     return chosen
+
+
+def placement_margin(costs, rotations) -> float:
+    """How clearly the scan places the body: the lowest cost of a fitted placement turned by more than a quarter
+    turn from the best one, over the best's cost (>= 1; 1 a tie).
+
+    costs: (S,) the shortlist's fit costs; rotations: (S, 3, 3) each fit's final scan -> model rotation. Starts
+    that settled on the best's placement (within a quarter turn of it) are the same answer, not an alternative,
+    and a fit whose cost is not finite (diverged) is no evidence either way. inf: no fitted alternative (every
+    start settled on one placement, or only one was tried); NaN: no fit has a finite cost.
+    """
+    costs = np.asarray(costs, np.float64)
+    ok = np.isfinite(costs)
+    if not ok.any():
+        return float("nan")
+    b = int(np.argmin(np.where(ok, costs, np.inf)))
+    turned = np.array([np.trace(np.asarray(r) @ np.asarray(rotations[b]).T) < 1.0 for r in rotations])
+    other = costs[ok & turned]
+    if not len(other):
+        return float("inf")
+    second, first = float(other.min()), float(costs[b])
+    if first <= 0.0:
+        return 1.0 if second <= 0.0 else float("inf")
+    return max(second / first, 1.0)

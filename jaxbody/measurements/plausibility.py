@@ -66,14 +66,19 @@ BELOW = (("crotch_knee_floor", "outer_natural_waist_to_floor", "the crotch lies 
          ("maximum_thigh", "maximum_hip", "the hip girth goes round both thighs"))
 
 
-def read_refuse_distance(path: str | Path = REFUSE_FILE) -> float:
-    """REFUSE_DISTANCE (std, positive) from a file written by tools/derive_refuse_distance.py.
+def read_refuse_distance(path: str | Path | None = None) -> float:
+    """REFUSE_DISTANCE (std, positive) from a file written by tools/derive_refuse_distance.py (default
+    REFUSE_FILE, read when called).
 
     Raises:
         ValueError: the file is missing or unreadable, not JSON, or lacks a positive finite refuse_distance.
     """
+    path = REFUSE_FILE if path is None else path
     try:
-        value = float(json.loads(Path(path).read_text())["refuse_distance"])
+        value = json.loads(Path(path).read_text())["refuse_distance"]
+        if isinstance(value, bool):
+            raise TypeError("true or false is not a distance")
+        value = float(value)
     except FileNotFoundError:
         raise ValueError(f"the refusal distance file {path} is missing: {_REMEDY}") from None
     except OSError as e:
@@ -88,7 +93,7 @@ def read_refuse_distance(path: str | Path = REFUSE_FILE) -> float:
 
 @functools.lru_cache(maxsize=1)
 def _refuse_distance() -> float:
-    return read_refuse_distance(REFUSE_FILE)
+    return read_refuse_distance()
 
 
 def __getattr__(name: str) -> float:
