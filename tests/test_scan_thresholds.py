@@ -43,8 +43,11 @@ def test_overlapping_gap_shares_misjudge_the_fewest(tool):
     bodies = [_body(g, 3.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
     shapes = [_shape(g) for g in (0.02, 0.03, 0.04)]
     gap, _, how = tool.choose(bodies + shapes)
-    assert 0.003 < gap < 0.02  # one body refused, no shape accepted: the fewest mistakes
+    assert gap == pytest.approx(np.sqrt(0.003 * 0.02))  # one body refused, no shape accepted: the fewest mistakes
     assert how.startswith("overlapping") and "(1 of 7; 1 of them bodies)" in how
+    # A band of equal cuts: its geometric middle, not its lowest end (a margin for the bodies below it).
+    wide = [_body(g, 3.0) for g in (0.001, 0.01)] + [_shape(g) for g in (0.002, 0.04, 0.05)]
+    assert tool.choose(wide)[0] == pytest.approx(np.sqrt(0.01 * 0.04))
     counts = tool.verdicts(bodies + shapes, gap, ("margin", 1.0))
     assert counts["of those, refused as no body (gaps)"] == 1 and counts["of those, let through by the gap rule"] == 0
 

@@ -30,10 +30,10 @@ shape the model cannot take) and the smallest margin above it of a body not
 placed wrongly; with none, at the smallest margin of a body (below it there
 is no evidence). Of the scans the placement rule lets through, MAX_GAP_SHARE
 is then set between the bodies' largest gap share and the shapes' smallest
-(their geometric mean: the shares span decades); where they overlap, at the
-value that misjudges the fewest scans, refusing the fewest bodies among
-equals; where the placement rule lets no shape through, on every fitted
-shape. The check split reports what the chosen thresholds and the hand-set
+(their geometric mean: the shares span decades); where they overlap, in the
+middle of the band of values that misjudge the fewest scans, refusing the
+fewest bodies among equals; where the placement rule lets no shape through,
+on every fitted shape. The check split reports what the chosen thresholds and the hand-set
 ones do to scans neither was set on.
 
     python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]
@@ -216,17 +216,21 @@ def choose(records) -> tuple[float, float, str]:
         return gap, least, (f"separated ({on}): the geometric mean of the bodies' largest share ({100 * top:.2f} "
                             f"%, or a hundredth of the shapes' smallest if less) and the shapes' smallest "
                             f"({100 * low:.2f} %)")
-    cuts = np.unique(np.concatenate([bodies, shapes]))
-    if len(cuts) < 2:
+    values = np.unique(np.concatenate([bodies, shapes]))
+    if len(values) < 2:
         raise SystemExit(f"every scan the placement rule lets through reads a gap share of {100 * top:.2f} %: it "
                          "cannot tell bodies from shapes")
-    cuts = (cuts[1:] + cuts[:-1]) / 2
-    # The fewest scans misjudged; of those cuts, the one refusing the fewest bodies.
+    cuts = (values[1:] + values[:-1]) / 2
+    # The fewest scans misjudged; of those cuts, the ones refusing the fewest bodies; of the band of shares they
+    # span, its middle (geometric, as above): a margin on both sides, not the band's lowest end.
     cost = [((bodies > c).sum() + (shapes <= c).sum(), (bodies > c).sum()) for c in cuts]
-    best = min(range(len(cuts)), key=cost.__getitem__)
-    return float(cuts[best]), least, (
-        f"overlapping ({on}): bodies up to {100 * top:.2f} %, shapes from {100 * low:.2f} %; the cut misjudging "
-        f"the fewest scans ({cost[best][0]} of {len(bodies) + len(shapes)}; {cost[best][1]} of them bodies)")
+    tied = [i for i in range(len(cuts)) if cost[i] == min(cost)]
+    best = tied[0]
+    gap = float(np.sqrt(values[tied[0]] * values[tied[-1] + 1])) if values[tied[0]] > 0 else float(cuts[best])
+    return gap, least, (
+        f"overlapping ({on}): bodies up to {100 * top:.2f} %, shapes from {100 * low:.2f} %; the middle of the "
+        f"band of cuts misjudging the fewest scans ({cost[best][0]} of {len(bodies) + len(shapes)}; "
+        f"{cost[best][1]} of them bodies)")
 
 
 def _placed(r, rule) -> bool:
