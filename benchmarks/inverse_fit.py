@@ -309,12 +309,19 @@ def _report(results, kinds, args, outside):
             lines.append(f"- {label}, {kind}: {len(messages)} refused: \"{messages[0]}\"")
     lines += ["", "## Goals (the scan kinds above)", ""]
     lines += _goals(summary)
+    small = [r for r in summary if r[1].startswith("small share")]
+    answered = [r for r in small if r[2] is not None]
+    strips = (f" Of the {sum(r[7] for r in small)} small-share scans above it refused "
+              f"{sum(r[7] - r[6] for r in small)}; {sum(r[6] for r in answered)} passed it and were answered"
+              + (f" (length MAE up to {max(r[2] for r in answered):.0f} mm, vertex p95 up to "
+                 f"{max(r[3] for r in answered):.0f} mm): the margin does not catch every strip." if answered else
+                 ".") if small else "")
     lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) does not place a "
               "body: the fit's distinct placements (turned by more than a quarter turn from each other) fit such a "
-              "strip nearly equally well, so the fit refuses a scan whose second-best placement costs under "
-              f"{MIN_PLACEMENT_MARGIN:.2f} times the best's (`jaxbody.inverse.is_body.check_placed`, the threshold "
-              "chosen on other scans: `docs/scan_thresholds.md`) instead of answering with a wrong body; the rule "
-              "is the same for every kind of scan, and the refusals above say which kinds it met. *Other "
+              "strip nearly equally well, so the fit refuses a scan whose best fit turned by over a quarter turn "
+              f"from the best costs under {MIN_PLACEMENT_MARGIN:.2f} times the best's (`jaxbody.inverse.is_body."
+              "check_placed`, the threshold chosen on other scans: `docs/scan_thresholds.md`); the rule is the "
+              f"same for every kind of scan.{strips} *Other "
               "poses*: the "
               "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
               "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "
