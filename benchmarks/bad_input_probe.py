@@ -74,6 +74,11 @@ class Refused(ValueError):
     """A refusal the probe reads off a wire (an HTTP status), sorted as the package's own refusals are."""
 
 
+#: A shape fitted as a body is refused as no body (its gaps, its distance from real people) or, first, as a scan that
+#: does not place a body (jaxbody.inverse.is_body.check_placed): either says why.
+_NO_BODY = ("not a body", "does not tell where the body stands")
+
+
 def _holds(hint, text: str) -> bool:
     """Whether a message holds the case's hint: None holds for any message, a tuple when any of its hints is in it."""
     if hint is None:
@@ -459,12 +464,12 @@ def probe_meshes(p, model, model_path, work):
     ico = trimesh.creation.icosphere(subdivisions=5)
     save_mesh(work / "ellipsoid.ply", ico.vertices * [0.2, 0.15, 0.85] + [0, 0, 0.85], ico.faces)
     p.cli(C, "fit-scan an ellipsoid 0.4 x 0.3 x 1.7 m", ["fit-scan", work / "ellipsoid.ply", *m, "-o",
-                                                          work / "ellipsoid_fit.obj"], "not a body", limit=600)
+                                                          work / "ellipsoid_fit.obj"], _NO_BODY, limit=600)
     box = trimesh.creation.box((0.5, 0.3, 1.7))
     for _ in range(4):
         box = box.subdivide()
     save_mesh(work / "box.ply", box.vertices, box.faces)
-    p.cli(C, "fit-scan a box 0.5 x 0.3 x 1.7 m", ["fit-scan", work / "box.ply", *m], "not a body", limit=600)
+    p.cli(C, "fit-scan a box 0.5 x 0.3 x 1.7 m", ["fit-scan", work / "box.ply", *m], _NO_BODY, limit=600)
     pts = trimesh.Trimesh(v, f, process=False).sample(30000, seed=0) + rng.normal(0, 0.002, (30000, 3))
     np.savetxt(work / "body.xyz", pts)
     p.cli(C, "fit-scan a body's scan", ["fit-scan", work / "body.xyz", *m, "--json", "-o", work / "body_fit.obj"],

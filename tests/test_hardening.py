@@ -220,7 +220,8 @@ def test_scan_inputs_are_refused_cleanly(body_files, mini_model_path, capsys):
 
 @pytest.mark.slow
 def test_fit_scan_refuses_an_ellipsoid(mini_model_path, capsys, tmp_path):
-    """Item 3: an icosphere scaled to 0.4 x 0.3 x 1.7 m is not a body (fitted 34 std out), and nothing is written."""
+    """Item 3: an icosphere scaled to 0.4 x 0.3 x 1.7 m is not a body, and nothing is written. It is refused first as a
+    scan that does not place a body (it fits as well turned any way), else as no body (its gaps, its distance)."""
     import trimesh
 
     from jaxbody.data.mesh_io import save_mesh
@@ -229,7 +230,7 @@ def test_fit_scan_refuses_an_ellipsoid(mini_model_path, capsys, tmp_path):
     save_mesh(tmp_path / "ellipsoid.ply", ico.vertices * [0.2, 0.15, 0.85] + [0, 0, 0.85], ico.faces)
     rc, out, err = cli(capsys, "fit-scan", tmp_path / "ellipsoid.ply", "--model", mini_model_path,
                        "-o", tmp_path / "fit.obj")
-    assert rc == 3 and "not a body" in err and out == "", err
+    assert rc == 3 and ("does not tell where the body stands" in err or "not a body" in err) and out == "", err
     assert not (tmp_path / "fit.obj").exists()
 
 

@@ -115,8 +115,10 @@ def test_fit_scan_end_to_end(scanned):
 def test_fit_scan_reports_non_convergence(mini_model_path):
     from jaxbody.model.file import load_model
 
+    # Unjudged: the crude body-like cloud does not place the mini model's body clearly (a placement refusal would
+    # come first); the convergence report is the same either way.
     with pytest.raises(ConvergenceError, match="fit_scan did not converge") as info:
-        fit_scan(load_model(mini_model_path), body_like_points(), rounds=1)
+        fit_scan(load_model(mini_model_path), body_like_points(), rounds=1, judge=False)
     assert info.value.solve == "fit_scan" and info.value.residual > 0
 
 
