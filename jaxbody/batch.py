@@ -1,26 +1,25 @@
 """Batch jobs on Ray: a folder of scans fitted, a table of people reshaped or imputed, each an independent task.
 
-``jaxbody fit-scan scans/ --out-dir fits/`` (a folder, a glob in quotes, or a
-``.txt`` list of paths) and ``jaxbody reshape|impute --table people.csv
---out-dir out/`` run here. Ray (PyPI ``ray``, the ``batch`` extra) schedules
-the tasks: a local Ray with one worker a core by default, ``--address`` for an
-existing cluster (``ray start --head`` on one node, ``ray start
---address=HEAD:6379`` on the others; every node needs jaxbody and the model
-file at the same path). Every output is written atomically and named after
-its input (the scan's file stem, the table row's ``id`` or ``row-<n>``), so a
-rerun skips what is already there; a scan or row that fails is listed with
-its error in ``summary.json`` and the batch goes on. The summary also holds
-the measured throughput.
+``jaxbody fit-scan scans/ --out-dir fits/`` (a folder, a glob in quotes, or a ``.txt`` list of paths) and ``jaxbody
+reshape|impute --table people.csv --out-dir out/`` run here. Ray (PyPI ``ray``, the ``batch`` extra) schedules the
+tasks: a local Ray with one worker a core by default (from Python, a Ray the caller started is used and left running),
+``--address`` for an existing cluster (``ray start --head`` on one node, ``ray start --address=HEAD:6379`` on the
+others; every node needs jaxbody and the model file at one path). Every output is written atomically and named after
+its input (the scan's file stem, the table row's ``id`` or ``row-<n>``), so a rerun skips what is already there; a
+scan or row that fails is listed with its error in ``summary.json`` and the batch goes on. The summary also holds the
+measured throughput.
 """
 
 from __future__ import annotations
 
 import csv
 import glob
+import io
 import json
 import logging
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from jaxbody.data.atomic import atomic_write_bytes
@@ -103,9 +102,11 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
 def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str,
             exact: bool = True, topology: str = "anny", pose: str = "a", mesh_format: str = "obj") -> list[dict]:
     """A block of table rows reshaped (a mesh + JSON each) or imputed (JSON each). Errors are returned per row."""
+    from jaxbody.compilation_cache import enable
     from jaxbody.online.export import save_body
     from jaxbody.online.prepare import prepare
 
+    enable()  # as for scans: one worker compiles the reshape, the others read it from disk
     model, out, results = _model(model_path, sex), Path(out_dir), []
     for ident, values in rows:
         try:
@@ -135,10 +136,14 @@ def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, addr
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    # Ray's start-up INFO lines would bury the summary: warnings and errors only (log_to_driver: workers' output
-    # stays in Ray's session logs).
-    ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-             log_to_driver=False, ignore_reinit_error=True, logging_level=logging.WARNING)
+    # A Ray the caller started (a notebook's, a cluster driver's) is used as it is and left running, its workers
+    # warm; else one is started for this call, quiet (INFO lines would bury the summary), and shut down after.
+    if ours := not ray.is_initialized():
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                 log_to_driver=False, logging_level=logging.WARNING)
+    elif address is not None or workers is not None:
+        warnings.warn("Ray already runs in this process: its cluster is used, the address and workers given are "
+                      "ignored (ray.shutdown() first to start one with them)", stacklevel=3)
     try:
         remote = {fn: ray.remote(num_cpus=1)(fn) for fn in {fn for fn, _ in jobs}}
         refs = [remote[fn].remote(*args) for fn, args in jobs]
@@ -155,7 +160,8 @@ def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, addr
                 bar.update(len(got))
         cluster = ray.cluster_resources().get("CPU", 0)
     finally:
-        ray.shutdown()
+        if ours:
+            ray.shutdown()
     seconds = time.perf_counter() - t0
     failed = refused + [r for r in results if "error" in r]
     item = [r["seconds"] for r in results if "seconds" in r]
@@ -209,9 +215,7 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
                          f"{TOPOLOGIES}, a pose of {POSES} and a format of {MESH_FORMATS}")
     people, out = read_people_table(table, units=units), Path(out_dir)
     sexes = people.sexes or (sex,) * len(people.ids)
-    paths = {}
-    for s in sorted(set(sexes)):
-        paths[s] = str(model_path) if model_path is not None else str(default_path(s))
+    paths = {s: str(model_path) if model_path is not None else str(default_path(s)) for s in sorted(set(sexes))}
     models = {s: load_model(p, sex=s) for s, p in paths.items()}
     for s, m in models.items():
         if m.sex != s:
@@ -243,10 +247,7 @@ def run_table(table: str | Path, out_dir: str | Path, model_path: str | Path | N
 
 
 def _write_people_table(out: Path, rows: list, kind: str, summary: dict, mesh_format: str = "obj") -> None:
-    """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values (and a body's extended sheet),
-    warnings, error."""
-    import io
-
+    """PEOPLE_TABLE from the rows' JSON files: id, sex, mesh, the 19 values (a body's extended too), warnings, error."""
     from jaxbody.measurements.sheet import EXTENDED_NAMES
 
     failed = {f["input"]: f["error"] for f in summary["failed"]}
@@ -271,7 +272,6 @@ def summary_line(summary: dict) -> str:
     return (f"{summary['command']}: {summary['succeeded']} done, {summary['skipped']} already there, "
             f"{len(summary['failed'])} failed of {summary['total']} in {summary['seconds']:.1f} s "
             f"({summary['per_hour'] or 0:.0f} an hour on {summary['cpus']:.0f} CPUs)")
-
 
 
 # --- the command line's side (jaxbody.cli): fit-scan over many scans, reshape / impute --table -------------------

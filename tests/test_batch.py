@@ -2,12 +2,32 @@
 
 import csv
 import json
+import logging
+import sys
 
 import numpy as np
 import pytest
 
 from jaxbody.batch import scan_inputs, table_rows
 from jaxbody.cli import main
+
+
+@pytest.fixture
+def callers_ray():
+    """A Ray started by the caller before jaxbody runs, as in a notebook: jaxbody uses it and leaves it running
+    (checked after the test). It stays up for the module's later tests, so their workers are warm."""
+    ray = pytest.importorskip("ray")
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    yield ray
+    assert ray.is_initialized(), "jaxbody shut down a Ray it did not start"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _no_ray_after_this_module():
+    yield
+    if "ray" in sys.modules and sys.modules["ray"].is_initialized():
+        sys.modules["ray"].shutdown()
 
 
 def test_scan_inputs(tmp_path):
@@ -51,7 +71,41 @@ def test_batch_needs_an_output_folder(tmp_path, mini_model_path, capsys):
 
 
 @pytest.mark.slow
-def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_model_path, capsys):
+def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
+    import ray
+
+    if ray.is_initialized():  # the command line's case: no Ray before the call, and none left after it
+        ray.shutdown()
+    table = tmp_path / "people.csv"
+    table.write_text("id,height,weight\nann,1600,55\nbea,1700,70\nbad,1650,-10\ncid,1750,\n")
+    out = tmp_path / "bodies"
+    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "1"]
+    assert main(argv) == 3 and not ray.is_initialized()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["succeeded"] == 3 and [f["input"] for f in summary["failed"]] == ["bad"]
+    assert "positive" in summary["failed"][0]["error"]
+    # Refused before Ray started, said once on stderr; the good rows ran.
+    assert "1 of 4 rows refused: row 3 (bad): weight = -10 kg" in capsys.readouterr().err
+    with open(out / "people.csv", newline="") as fh:
+        combined = list(csv.DictReader(fh))
+    assert [r["id"] for r in combined] == ["ann", "bea", "bad", "cid"]
+    assert combined[0]["mesh"] == "ann.obj" and float(combined[0]["height_mm"]) == pytest.approx(
+        ann_height := json.loads((out / "ann.json").read_text())["measured"]["height"], abs=0.01)
+    assert ann_height > 0 and combined[2]["mesh"] == "" and "positive" in combined[2]["error"]
+    ann = json.loads((out / "ann.json").read_text())
+    want = mini_model.reshape({"height": 1600.0, "weight": 55.0})
+    assert ann["measured"]["height"] == pytest.approx(want.measured["height"], abs=1e-3)
+    assert (out / "cid.obj").exists() and not (out / "bad.obj").exists()
+    assert main(argv) == 3 and json.loads((out / "summary.json").read_text())["skipped"] == 3
+    imputed = tmp_path / "imputed"
+    assert main(["impute", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(imputed)]) == 3
+    cid = json.loads((imputed / "cid.json").read_text())
+    assert cid["imputed"]["height"] == 1750.0 and cid["imputed"]["weight"] > 0
+    capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_model_path, capsys, callers_ray):
     import trimesh
 
     scans, out = tmp_path / "scans", tmp_path / "fits"
@@ -63,8 +117,9 @@ def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_mode
                               process=False).sample(4000, seed=i) + rng.normal(0, 0.002, (4000, 3))
         np.savetxt(scans / f"person{i}.xyz", pts)
     (scans / "broken.ply").write_bytes(rng.bytes(2000))
-    argv = ["fit-scan", str(scans), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "2"]
-    assert main(argv) == 3  # one scan failed, the others were fitted
+    argv = ["fit-scan", str(scans), "--model", str(mini_model_path), "--out-dir", str(out)]
+    with pytest.warns(UserWarning, match="Ray already runs in this process: .* workers given are ignored"):
+        assert main(argv + ["--workers", "2"]) == 3  # one scan failed, the others were fitted
     captured = capsys.readouterr()
     assert "1 failed" in captured.err and "2 done" in captured.out
     summary = json.loads((out / "summary.json").read_text())
@@ -90,36 +145,6 @@ def test_scans_on_ray_resume_and_report_failures(tmp_path, mini_model, mini_mode
     assert not list(out.glob(".*jaxbody-tmp"))
 
 
-@pytest.mark.slow
-def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
-    table = tmp_path / "people.csv"
-    table.write_text("id,height,weight\nann,1600,55\nbea,1700,70\nbad,1650,-10\ncid,1750,\n")
-    out = tmp_path / "bodies"
-    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "1"]
-    assert main(argv) == 3
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["succeeded"] == 3 and [f["input"] for f in summary["failed"]] == ["bad"]
-    assert "positive" in summary["failed"][0]["error"]
-    # Refused before Ray started, said once on stderr; the good rows ran.
-    assert "1 of 4 rows refused: row 3 (bad): weight = -10 kg" in capsys.readouterr().err
-    with open(out / "people.csv", newline="") as fh:
-        combined = list(csv.DictReader(fh))
-    assert [r["id"] for r in combined] == ["ann", "bea", "bad", "cid"]
-    assert combined[0]["mesh"] == "ann.obj" and float(combined[0]["height_mm"]) == pytest.approx(
-        ann_height := json.loads((out / "ann.json").read_text())["measured"]["height"], abs=0.01)
-    assert ann_height > 0 and combined[2]["mesh"] == "" and "positive" in combined[2]["error"]
-    ann = json.loads((out / "ann.json").read_text())
-    want = mini_model.reshape({"height": 1600.0, "weight": 55.0})
-    assert ann["measured"]["height"] == pytest.approx(want.measured["height"], abs=1e-3)
-    assert (out / "cid.obj").exists() and not (out / "bad.obj").exists()
-    assert main(argv) == 3 and json.loads((out / "summary.json").read_text())["skipped"] == 3
-    imputed = tmp_path / "imputed"
-    assert main(["impute", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(imputed)]) == 3
-    cid = json.loads((imputed / "cid.json").read_text())
-    assert cid["imputed"]["height"] == 1750.0 and cid["imputed"]["weight"] > 0
-    capsys.readouterr()
-
-
 def test_a_table_in_another_unit_is_refused_before_ray_starts_naming_its_rows_and_the_unit(tmp_path, mini_model_path,
                                                                                            capsys):
     table = tmp_path / "cm.csv"
@@ -139,7 +164,7 @@ def test_a_table_in_another_unit_is_refused_before_ray_starts_naming_its_rows_an
 
 
 @pytest.mark.slow  # 25 s: Ray workers writing rigged GLBs
-def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_model_path, capsys):
+def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_model_path, capsys, callers_ray):
     from jaxbody.data.rig import load_rig
     from jaxbody.deformation.named_poses import posed
     from jaxbody.online.export import body_bytes
@@ -147,8 +172,8 @@ def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_mod
     table = tmp_path / "people.csv"
     table.write_text("id,height,weight\nann,1600,55\n")
     out = tmp_path / "bodies"
-    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--workers", "1",
-            "--mesh-format", "glb", "--pose", "t"]
+    argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--mesh-format",
+            "glb", "--pose", "t"]
     assert main(argv) == 0
     with open(out / "people.csv", newline="") as fh:
         assert next(csv.DictReader(fh))["mesh"] == "ann.glb"
