@@ -27,13 +27,13 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.measurements.table import read_people_table
 from jaxbody.online.table_check import check_table, refused_rows_message
 
-__all__ = ["scan_inputs", "table_rows", "run_scans", "run_table", "summary_line", "from_command_line",
-           "table_command", "add_batch_options", "SCAN_SUFFIXES", "ROWS_PER_TASK", "PEOPLE_TABLE"]
+__all__ = ["scan_inputs", "table_rows", "run_scans", "run_table", "summary_line", "SCAN_SUFFIXES", "ROWS_PER_TASK",
+           "PEOPLE_TABLE"]
 
 SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off", ".xyz")
 ROWS_PER_TASK = 256  # people a task reshapes: Ray's per-task cost stays small beside theirs
 PEOPLE_TABLE = "people.csv"  # a table batch's combined output: every row's measurements, warnings and mesh
-_MODELS: dict = {}  # per worker process: model path -> model, loaded once
+_MODELS: dict = {}  # per worker process: model path -> ((sex, mtime, size), model), loaded once
 
 
 def scan_inputs(spec: str) -> list[Path]:
@@ -67,24 +67,30 @@ def table_rows(path: str | Path, *, units: tuple[str, ...] = ()) -> list[tuple[s
 
 
 def _model(path: str, sex: str):
-    if path not in _MODELS:
-        from jaxbody.model.file import load_model
+    # A worker of the caller's Ray outlives the batch: a model rewritten at the same path (jaxbody train) is read
+    # again, not answered from the copy loaded before.
+    from jaxbody.model.file import load_model
 
-        _MODELS[path] = load_model(path, sex=sex)
-    return _MODELS[path]
+    stat = Path(path).stat()
+    key = (sex, stat.st_mtime_ns, stat.st_size)
+    if path not in _MODELS or _MODELS[path][0] != key:
+        _MODELS[path] = (key, load_model(path, sex=sex))
+    return _MODELS[path][1]
 
 
 def _write_json(path: Path, value) -> None:
     atomic_write_bytes(path, (json.dumps(value, indent=1) + "\n").encode())
 
 
-def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, scale: float) -> dict:
+def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, scale: float, *,
+            compile_cache: bool = True) -> dict:
     """One scan: fitted, its measurements (JSON) and completed body (OBJ) written. Errors are returned."""
     from jaxbody.compilation_cache import enable
     from jaxbody.data.mesh_io import read_scan, save_mesh
     from jaxbody.inverse.fit import fit_scan
 
-    enable()  # each Ray worker compiles the fit once, then every worker reads it from disk
+    if compile_cache:  # a worker compiles the fit once; the next batch's workers read it from disk
+        enable()
     t0 = time.perf_counter()
     try:
         points, faces = read_scan(scan)
@@ -100,13 +106,15 @@ def _fit_one(scan: str, out_dir: str, model_path: str, sex: str, method: str, sc
 
 
 def _people(rows: list, out_dir: str, model_path: str, sex: str, kind: str, method: str,
-            exact: bool = True, topology: str = "anny", pose: str = "a", mesh_format: str = "obj") -> list[dict]:
+            exact: bool = True, topology: str = "anny", pose: str = "a", mesh_format: str = "obj", *,
+            compile_cache: bool = True) -> list[dict]:
     """A block of table rows reshaped (a mesh + JSON each) or imputed (JSON each). Errors are returned per row."""
     from jaxbody.compilation_cache import enable
     from jaxbody.online.export import save_body
     from jaxbody.online.prepare import prepare
 
-    enable()  # as for scans: one worker compiles the reshape, the others read it from disk
+    if compile_cache:  # as for scans: the next batch's workers read the compiled reshape from disk
+        enable()
     model, out, results = _model(model_path, sex), Path(out_dir), []
     for ident, values in rows:
         try:
@@ -141,12 +149,16 @@ def _run(command: str, jobs: list, total: int, skipped: int, out_dir: Path, addr
     if ours := not ray.is_initialized():
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False, logging_level=logging.WARNING)
-    elif address is not None or workers is not None:
-        warnings.warn("Ray already runs in this process: its cluster is used, the address and workers given are "
-                      "ignored (ray.shutdown() first to start one with them)", stacklevel=3)
+    elif address is not None:
+        raise ValueError(f"Ray already runs in this process: a batch on {address!r} needs ray.shutdown() first, "
+                         "or leave the address out to use the running one")
+    elif workers is not None:
+        warnings.warn("Ray already runs in this process: its cluster is used, the workers given are ignored "
+                      "(ray.shutdown() first to start one with them)", stacklevel=3)
     try:
         remote = {fn: ray.remote(num_cpus=1)(fn) for fn in {fn for fn, _ in jobs}}
-        refs = [remote[fn].remote(*args) for fn, args in jobs]
+        # The caller's workers keep the caller's JAX settings: jaxbody's compilation cache only in a Ray it started.
+        refs = [remote[fn].remote(*args, compile_cache=ours) for fn, args in jobs]
         results = []
         with tqdm(total=total - skipped - len(refused), disable=not progress, unit="item", desc=command) as bar:
             while refs:
@@ -272,49 +284,3 @@ def summary_line(summary: dict) -> str:
     return (f"{summary['command']}: {summary['succeeded']} done, {summary['skipped']} already there, "
             f"{len(summary['failed'])} failed of {summary['total']} in {summary['seconds']:.1f} s "
             f"({summary['per_hour'] or 0:.0f} an hour on {summary['cpus']:.0f} CPUs)")
-
-
-# --- the command line's side (jaxbody.cli): fit-scan over many scans, reshape / impute --table -------------------
-
-def add_batch_options(parser) -> None:
-    parser.add_argument("--out-dir", default=None, help="batch: one output per input here; a rerun skips what is there")
-    parser.add_argument("--address", default=None, help="batch: an existing Ray cluster (default: a local Ray)")
-    parser.add_argument("--workers", type=int, default=None, help="batch, local Ray: worker processes (default: cores)")
-
-
-def from_command_line(args, run) -> int:
-    """A batch command: the model checked first (before Ray starts), then ``run(model_path)``; one summary line,
-    and exit 3 with the summary's path when any input failed."""
-    from jaxbody.model.file import load_model, model_path
-
-    if not args.out_dir:
-        raise ValueError("a batch (a folder, a .txt list or a glob of scans; a --table of people) writes one output "
-                         "per input: give --out-dir DIR")
-    if args.workers is not None and not 1 <= args.workers <= 1024:
-        raise ValueError(f"--workers must be from 1 to 1024, got {args.workers}")
-    load_model(args.model, sex=args.sex)
-    summary = run(str(args.model or model_path(args.sex)))
-    print(summary_line(summary))
-    if summary["failed"]:
-        print(f"jaxbody {args.command}: {len(summary['failed'])} failed: see {Path(args.out_dir) / 'summary.json'}",
-              file=sys.stderr)
-        return 3
-    return 0
-
-
-def table_command(args) -> int | None:
-    """``jaxbody reshape|impute``: None for one request given as values; the batch's exit code for --table."""
-    if args.table is None:
-        if not args.values:
-            raise ValueError(f"give measurements (e.g. height=170cm weight=65kg) or --table; see jaxbody "
-                             f"{args.command} -h")
-        return None
-    if args.values:
-        raise ValueError("give measurements or --table, not both")
-    from jaxbody.model.methods import DEFAULT_METHOD
-
-    return from_command_line(args, lambda model: run_table(
-        args.table, args.out_dir, args.model, kind=args.command, sex=args.sex,
-        method=getattr(args, "method", DEFAULT_METHOD), exact=getattr(args, "exact", True),
-        topology=getattr(args, "topology", "anny"), units=tuple(args.units or ()), address=args.address,
-        workers=args.workers, pose=getattr(args, "pose", "a"), mesh_format=getattr(args, "mesh_format", "obj")))

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from jaxbody.app.command import register as register_app
-from jaxbody.batch import add_batch_options, table_command
+from jaxbody.batch_command import add_batch_options, table_command
 from jaxbody.cli_help import CommandParser, HelpFormatter, measurement_list, version_line
 from jaxbody.data.atomic import check_output_path as _check_output
 from jaxbody.deformation.pose_names import POSES, TRAINING_POSE
@@ -241,7 +241,8 @@ def _cmd_fit_scan(args) -> int:
     from jaxbody.online.export import save_body
 
     if Path(args.scan).is_dir() or Path(args.scan).suffix.lower() == ".txt" or any(c in args.scan for c in "*?["):
-        from jaxbody.batch import from_command_line, run_scans
+        from jaxbody.batch import run_scans
+        from jaxbody.batch_command import from_command_line
 
         return from_command_line(args, lambda model: run_scans(
             args.scan, args.out_dir, model, sex=args.sex, method=args.method, address=args.address,

@@ -5,7 +5,8 @@ three times a fit's own time); a batch worker or a second ``jaxbody
 fit-scan`` then reads them from disk instead. The cache lives beside the
 models (``~/.cache/jaxbody/jax``, or under the JAXBODY_CACHE variable);
 JAXBODY_COMPILATION_CACHE=0 turns it off. A library user keeps JAX's own
-setting: only the entry points call :func:`enable`.
+setting: only the entry points call :func:`enable`, and the batch workers of
+a Ray jaxbody started (a Ray the caller started keeps the caller's).
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ import csv
 import json
 import logging
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ def callers_ray():
 
 @pytest.fixture(scope="module", autouse=True)
 def _no_ray_after_this_module():
+    # callers_ray's Ray outlives its tests on purpose; the modules after this one must not inherit its workers.
     yield
     if "ray" in sys.modules and sys.modules["ray"].is_initialized():
         sys.modules["ray"].shutdown()
@@ -72,7 +74,7 @@ def test_batch_needs_an_output_folder(tmp_path, mini_model_path, capsys):
 
 @pytest.mark.slow
 def test_people_on_ray(tmp_path, mini_model, mini_model_path, capsys):
-    import ray
+    ray = pytest.importorskip("ray")
 
     if ray.is_initialized():  # the command line's case: no Ray before the call, and none left after it
         ray.shutdown()
@@ -174,7 +176,9 @@ def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_mod
     out = tmp_path / "bodies"
     argv = ["reshape", "--table", str(table), "--model", str(mini_model_path), "--out-dir", str(out), "--mesh-format",
             "glb", "--pose", "t"]
-    assert main(argv) == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # the caller's Ray, no workers asked for: nothing to warn of
+        assert main(argv) == 0
     with open(out / "people.csv", newline="") as fh:
         assert next(csv.DictReader(fh))["mesh"] == "ann.glb"
     record = json.loads((out / "ann.json").read_text())
@@ -187,3 +191,32 @@ def test_a_table_written_as_rigged_glbs_in_a_pose(tmp_path, mini_model, mini_mod
 
         run_table(table, tmp_path / "x", mini_model_path, kind="reshape", sex="female", pose="T")
     capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_a_batch_for_another_cluster_is_refused_while_the_callers_ray_runs(tmp_path, mini_model_path, callers_ray):
+    from jaxbody.batch import run_table
+
+    table = tmp_path / "people.csv"
+    table.write_text("id,height,weight\nann,1600,55\n")
+    with pytest.raises(ValueError, match="Ray already runs in this process: a batch on 'ray://elsewhere:10001' needs "
+                                         "ray.shutdown\\(\\) first"):
+        run_table(table, tmp_path / "out", mini_model_path, kind="impute", sex="female", address="ray://elsewhere:10001",
+                  progress=False)
+    assert not (tmp_path / "out" / "ann.json").exists()
+
+
+def test_a_worker_reads_a_model_rewritten_at_its_path_again(tmp_path, mini_model_path):
+    import os
+    import shutil
+
+    from jaxbody.batch import _model
+
+    path = tmp_path / "model.npz"
+    shutil.copyfile(mini_model_path, path)
+    first = _model(str(path), "female")
+    assert _model(str(path), "female") is first  # loaded once while the file stays as it was
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # rewritten (jaxbody train writes in place)
+    again = _model(str(path), "female")
+    assert again is not first and _model(str(path), "female") is again

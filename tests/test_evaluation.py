@@ -96,6 +96,7 @@ def test_test_split_checks_hash(mini_setup):
 
 @pytest.mark.slow
 def test_notebook_runs(mini_model_path, monkeypatch):
+    import os
     from pathlib import Path
 
     import nbformat
@@ -105,8 +106,9 @@ def test_notebook_runs(mini_model_path, monkeypatch):
 
     # The kernel compiles as a library user's does (jaxbody leaves JAX's settings alone there); pointing it at the
     # persistent compilation cache the command line fills saves it a fresh compile of each solve.
-    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(cache_dir() / "jax"))
-    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    if os.environ.get("JAXBODY_COMPILATION_CACHE", "1") != "0":
+        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(cache_dir() / "jax"))
+        monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
     monkeypatch.setenv("JAXBODY_CACHE", str(mini_model_path.parent))
     path = Path(__file__).resolve().parents[1] / "notebooks" / "explore.ipynb"
     nb = nbformat.read(path, as_version=4)
