@@ -37,9 +37,13 @@ def main():
     from jaxbody.batch import run_scans, run_table
     from jaxbody.measurements.names import MEASUREMENT_NAMES
     from jaxbody.measurements.real_people import real_statistics
-    from jaxbody.model.file import default_model_path, load_model
+    from jaxbody.model.file import cache_dir, default_model_path, load_model
 
     model = load_model(sex="female")
+    # The workers read compiled solves from jaxbody's persistent compilation cache when an earlier run left them
+    # (jaxbody.compilation_cache): a cold cache roughly doubles the fit-scan batch's wall time here.
+    compiled = cache_dir() / "jax"
+    cached = sum(1 for p in compiled.iterdir() if p.is_file()) if compiled.is_dir() else 0
     rng = np.random.default_rng(0)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -84,7 +88,9 @@ def main():
 Written by `python benchmarks/batch_throughput.py --scans {args.scans} --people {args.people} --workers
 {args.workers}` on this machine ({os.cpu_count()} cores, a local Ray with {args.workers} workers),
 {time.strftime('%Y-%m-%d')}. Wall times include
-starting Ray, each worker's imports and its loading of the model (once per worker).
+starting Ray, each worker's imports and its loading of the model (once per worker), and compiling what jaxbody's
+persistent compilation cache (`{str(compiled).replace(str(Path.home()), '~')}`) did not hold: {cached} entries when the run began
+({"so every worker compiled the fit and the reshape" if not cached else "left by earlier runs"}).
 
 | job | items | done | failed | wall (s) | per hour | median seconds per scan |
 |---|---|---|---|---|---|---|

@@ -15,6 +15,15 @@ import pytest
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
+
+def pytest_configure(config):
+    # The command line's tests turn jaxbody's persistent compilation cache on for the rest of the process
+    # (jaxbody.compilation_cache.enable sets a process-wide JAX option); on from the start, every test compiles
+    # alike in whatever order the tests run, and a rerun reads the solves the last run compiled.
+    from jaxbody.compilation_cache import enable
+
+    enable()
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "spring"
 

@@ -108,7 +108,7 @@ def test_runtime_dependencies_are_what_the_package_imports():
 RANK = {"errors": 0, "precision": 0, "memory": 0, "lazy": 0, "configs": 0, "data": 1, "persistent_jit": 1,
         "measurements": 2,
         "deformation": 3, "model": 4, "training": 5, "online": 5, "inverse": 6, "evaluation": 7, "app": 7,
-        "batch": 8, "compilation_cache": 8, "cli": 9, "cli_help": 9}
+        "batch": 8, "batch_command": 8, "compilation_cache": 8, "cli": 9, "cli_help": 9}
 #: The one sanctioned way up: the model's convenience method ``BodyModel.reshape`` calls the public API through
 #: the package's top level (``import jaxbody``), so the model layer names nothing of the online stage.
 FACADE = {("jaxbody.model.body_model", "jaxbody")}
