@@ -44,6 +44,7 @@ def main():
     # (jaxbody.compilation_cache): a cold cache roughly doubles the fit-scan batch's wall time here.
     compiled = cache_dir() / "jax"
     cached = sum(1 for p in compiled.iterdir() if p.is_file()) if compiled.is_dir() else 0
+    shown = str(compiled).replace(str(Path.home()), "~")
     rng = np.random.default_rng(0)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -89,7 +90,7 @@ Written by `python benchmarks/batch_throughput.py --scans {args.scans} --people 
 {args.workers}` on this machine ({os.cpu_count()} cores, a local Ray with {args.workers} workers),
 {time.strftime('%Y-%m-%d')}. Wall times include
 starting Ray, each worker's imports and its loading of the model (once per worker), and compiling what jaxbody's
-persistent compilation cache (`{str(compiled).replace(str(Path.home()), '~')}`) did not hold: {cached} entries when the run began
+persistent compilation cache (`{shown}`) did not hold: {cached} entries when the run began
 ({"so every worker compiled the fit and the reshape" if not cached else "left by earlier runs"}).
 
 | job | items | done | failed | wall (s) | per hour | median seconds per scan |
