@@ -35,14 +35,15 @@ def main():
     from scipy.spatial.transform import Rotation
 
     from jaxbody.batch import run_scans, run_table
+    from jaxbody.compilation_cache import folder
     from jaxbody.measurements.names import MEASUREMENT_NAMES
     from jaxbody.measurements.real_people import real_statistics
-    from jaxbody.model.file import cache_dir, default_model_path, load_model
+    from jaxbody.model.file import default_model_path, load_model
 
     model = load_model(sex="female")
     # The workers read compiled solves from jaxbody's persistent compilation cache when an earlier run left them
     # (jaxbody.compilation_cache): a cold cache roughly doubles the fit-scan batch's wall time here.
-    compiled = cache_dir() / "jax"
+    compiled = folder()
     cached = sum(1 for p in compiled.iterdir() if p.is_file()) if compiled.is_dir() else 0
     shown = str(compiled).replace(str(Path.home()), "~")
     rng = np.random.default_rng(0)

@@ -15,6 +15,9 @@ import pytest
 
 os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
 
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "spring"
+
 
 def pytest_configure(config):
     # The command line's tests turn jaxbody's persistent compilation cache on for the rest of the process
@@ -23,9 +26,6 @@ def pytest_configure(config):
     from jaxbody.compilation_cache import enable
 
     enable()
-
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "spring"
 
 
 @pytest.fixture(scope="session")

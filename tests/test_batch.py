@@ -18,13 +18,11 @@ def callers_ray():
     """A Ray started by the caller before jaxbody runs, as in a notebook: jaxbody uses it and leaves it running
     (checked after the test). It stays up for the module's later tests, so their workers are warm."""
     ray = pytest.importorskip("ray")
-    from jaxbody.model.file import cache_dir
+    from jaxbody.compilation_cache import environment
 
     if not ray.is_initialized():  # its workers given jaxbody's compilation cache as the README tells a user
-        cache = {"JAX_COMPILATION_CACHE_DIR": str(cache_dir() / "jax"),
-                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
-                 runtime_env={"env_vars": cache})
+                 runtime_env={"env_vars": environment()})
     yield ray
     assert ray.is_initialized(), "jaxbody shut down a Ray it did not start"
 

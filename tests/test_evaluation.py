@@ -96,19 +96,17 @@ def test_test_split_checks_hash(mini_setup):
 
 @pytest.mark.slow
 def test_notebook_runs(mini_model_path, monkeypatch):
-    import os
     from pathlib import Path
 
     import nbformat
     from nbclient import NotebookClient
 
-    from jaxbody.model.file import cache_dir
+    from jaxbody.compilation_cache import environment
 
     # The kernel compiles as a library user's does (jaxbody leaves JAX's settings alone there); pointing it at the
     # persistent compilation cache the command line fills saves it a fresh compile of each solve.
-    if os.environ.get("JAXBODY_COMPILATION_CACHE", "1") != "0":
-        monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(cache_dir() / "jax"))
-        monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    for name, value in environment().items():
+        monkeypatch.setenv(name, value)
     monkeypatch.setenv("JAXBODY_CACHE", str(mini_model_path.parent))
     path = Path(__file__).resolve().parents[1] / "notebooks" / "explore.ipynb"
     nb = nbformat.read(path, as_version=4)

@@ -181,3 +181,17 @@ def test_arrays_off_the_default_backend_are_plain_filter_jit(tmp_path, monkeypat
     finally:
         jax.config.update("jax_compilation_cache_dir", was)
     assert not (tmp_path / "exported").exists() or list((tmp_path / "exported").iterdir()) == []
+
+
+def test_the_cache_environment_gives_another_process_the_folder_enable_gives_this_one(tmp_path, monkeypatch):
+    from jaxbody.compilation_cache import MIN_COMPILE_SECONDS, environment, folder
+
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    assert folder() == tmp_path / "jax"
+    env = dict(os.environ, **environment())
+    code = ("import jax; print(jax.config.jax_compilation_cache_dir, "
+            "jax.config.jax_persistent_cache_min_compile_time_secs)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.stdout.split() == [str(tmp_path / "jax"), str(MIN_COMPILE_SECONDS)]
+    monkeypatch.setenv("JAXBODY_COMPILATION_CACHE", "0")
+    assert environment() == {}
