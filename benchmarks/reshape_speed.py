@@ -196,6 +196,7 @@ def main():
     from jaxbody.online.exact import LIFT_FROM
 
     lift_time = best_time(lambda: jax.block_until_ready(lift(model.exact_spaces[DEFAULT_METHOD]).volume), repeat=3)
+    exact_first = 1000 / (1000 / exact_batch + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
     exact_few = (LIFT_FROM - 1) / best_time(lambda: model.reshape(few, exact=True), repeat=2)
     sample = np.asarray(model.reshape(some).vertices[:256])
@@ -271,11 +272,13 @@ def main():
         f"| the core's vertex product alone, without the floor placement (jit) | {product_streamed:,.0f} bodies/s "
         "| (what limits the core: the bounding box for the floor) |",
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
-        f"| exact mode, 1000 people in one call (the body space lifted in the call) | {exact_batch:,.0f} bodies/s "
-        f"| >= 500: {g(exact_batch >= 500)} |",
+        f"| exact mode, 1000 people in one call (the space's lift kept from the process's first such call) | "
+        f"{exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
+        f"| the same, the process's first call (the lift built in it) | {exact_first:,.0f} bodies/s | "
+        f">= 500: {g(exact_first >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
-        f"| lifting the body space (`jaxbody.model.space_measure.lift`, once a call of {LIFT_FROM} or more) | "
+        f"| lifting the body space (`jaxbody.model.space_measure.lift`, the first call of {LIFT_FROM} or more) | "
         f"{lift_time * 1e3:.0f} ms | |",
         "",
         f"Exact mode on the {len(all19)} held-out bodies (all 19 of each given, the paper's protocol): vertex error "
@@ -314,7 +317,7 @@ def main():
         f"{measure_each * 1e3:.2f} ms a body here (mostly the volume over every triangle); a call of "
         f"{LIFT_FROM} or more measures in the lifted body space instead (path points and heights linear in the "
         "coordinates, the volume a cubic form: `jaxbody.model.space_measure`), after building it "
-        f"({lift_time * 1e3:.0f} ms, counted in the row above); fewer requests run "
+        f"({lift_time * 1e3:.0f} ms, once a process: `kept_lift`); fewer requests run "
         f"{exact_few:,.0f} bodies/s.",
         "",
         "How the batch figure is made: `model.reshape` of a batch returns the measured values at once, computed "

@@ -1,6 +1,9 @@
 """Exact mode's measurements lifted to the body space's coordinates (jaxbody.model.space_measure), and the
 per-measurement path blocks of its Jacobian (jaxbody.model.exact_space)."""
 
+import dataclasses
+import gc
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -8,9 +11,16 @@ import pytest
 
 from jaxbody.measurements import measure_batch
 from jaxbody.measurements.measure import measure
+from jaxbody.model import space_measure
 from jaxbody.model.exact_space import path_blocks, path_jacobian
 from jaxbody.model.space_measure import lift, lifted_jacobian, lifted_values, lifted_values_and_jacobian
 from jaxbody.online import exact
+
+
+def _with_fresh_space(model, method="local_all"):
+    """The model with a copy of the method's space (the same arrays, a new object): no lift kept for it yet."""
+    fresh = dataclasses.replace(model.exact_spaces[method])
+    return dataclasses.replace(model, exact_spaces={**model.exact_spaces, method: fresh})
 
 
 def _coordinates(space, n, seed, scale=1.0):
@@ -83,7 +93,7 @@ def test_a_lift_passed_in_is_used_for_a_small_batch(mini_model, monkeypatch):
     space = mini_model.exact_spaces["local_all"]
     lifted = lift(space)
     calls = []
-    monkeypatch.setattr(exact, "lift", lambda s: calls.append(s) or lift(s))
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(s) or lift(s))
     rows = np.asarray(mini_model.test_measurements)[:3]
     passed = exact.exact_vertices(mini_model, rows, lifted=lifted)
     assert calls == []  # fewer than LIFT_FROM requests, and a lift given: none built
@@ -100,16 +110,39 @@ def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
     meet[:, [0, 1, 3]] = True
     rows = np.asarray(mini_model.imputer.impute(np.where(meet, rows, np.nan)).values)
     calls = []
-    monkeypatch.setattr(exact, "lift", lambda s: calls.append(s) or lift(s))
-    lifted = exact.exact_vertices(mini_model, rows, meet=meet)  # a batch of LIFT_FROM: lifted
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(s) or lift(s))
+    model = _with_fresh_space(mini_model)
+    lifted = exact.exact_vertices(model, rows, meet=meet)  # a batch of LIFT_FROM: lifted
     assert len(calls) == 1
+    again = exact.exact_vertices(model, rows, meet=meet)
+    assert len(calls) == 1  # the space's lift kept from the first call
+    np.testing.assert_array_equal(np.asarray(again.vertices), np.asarray(lifted.vertices))
+    key = id(model.exact_spaces["local_all"])
+    assert key in space_measure._KEPT
     monkeypatch.setattr(exact, "LIFT_FROM", 10**9)
-    mesh = exact.exact_vertices(mini_model, rows, meet=meet)
+    mesh = exact.exact_vertices(model, rows, meet=meet)
     np.testing.assert_allclose(np.asarray(lifted.vertices), np.asarray(mesh.vertices), atol=2e-5)  # metres
     measured = measure_batch(mini_model.definition, np.asarray(lifted.vertices))
     assert (np.abs(measured - rows)[meet.nonzero()] / np.broadcast_to(exact.UNITS, rows.shape)[meet.nonzero()]
             ).max() <= exact.TOLERANCE
     np.testing.assert_allclose(np.asarray(lifted.measured), measured, atol=0.02)
+    del model
+    calls.clear()  # it held the space too
+    gc.collect()
+    assert key not in space_measure._KEPT  # the kept lift goes with its space
+
+
+def test_kept_lift_is_the_lift_built_once_per_space(mini_model, monkeypatch):
+    calls = []
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(s) or lift(s))
+    model = _with_fresh_space(mini_model)
+    space = model.exact_spaces["local_all"]
+    kept = space_measure.kept_lift(space)
+    assert space_measure.kept_lift(space) is kept and len(calls) == 1
+    other = space_measure.kept_lift(model.exact_spaces["rfe"])
+    assert other is not kept  # each space its own
+    for a, b in zip(jax.tree_util.tree_leaves(kept), jax.tree_util.tree_leaves(lift(space))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_a_foreign_lift_and_an_open_surface_are_refused(mini_model):

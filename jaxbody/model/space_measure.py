@@ -18,13 +18,16 @@ volume faces close); in float32 the lifted values agree with
 :func:`jaxbody.measurements.measure.measure` of the built mesh to within
 0.01 mm and 0.002 kg (tested; about 1e-3 mm seen). Building S costs about
 N^2 (N + 1) / 2 F multiply-adds (0.3 s for K = 64 on two cores), so exact
-mode lifts a space only for batches that pay for it. The products run at
+mode lifts a space only for batches that pay for it, once a process
+(:func:`kept_lift`). The products run at
 full float32 precision (``HIGHEST``): the offset's absolute coordinates pass
 through them, which an accelerator's reduced-precision matmul would blur by
 millimetres.
 """
 
 from __future__ import annotations
+
+import weakref
 
 import equinox as eqx
 import jax
@@ -35,10 +38,12 @@ from jaxtyping import Array, Float
 from jaxbody.measurements.measure import by_kind, path_lengths
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 
-__all__ = ["SpaceMeasure", "lift", "check_lift", "lifted_values", "lifted_jacobian", "lifted_values_and_jacobian"]
+__all__ = ["SpaceMeasure", "lift", "kept_lift", "check_lift", "lifted_values", "lifted_jacobian",
+           "lifted_values_and_jacobian"]
 
 _FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
 _EXACT = jax.lax.Precision.HIGHEST
+_KEPT: dict[int, "SpaceMeasure"] = {}  # kept_lift's: by the space's identity (its arrays cannot be hashed)
 
 
 class SpaceMeasure(eqx.Module):
@@ -99,6 +104,17 @@ def lift(space: ExactSpace) -> SpaceMeasure:
     dirs = jnp.concatenate([jnp.reshape(space.offset, (1, n_v, 3)), space.directions])  # (N, V, 3)
     points = jnp.einsum("pk,npkd->npd", d.point_weights, dirs[:, d.point_vertices], precision=_EXACT)
     return SpaceMeasure(points, dirs[..., 2], _cubic(dirs, d.volume_faces))
+
+
+def kept_lift(space: ExactSpace) -> SpaceMeasure:
+    """:func:`lift` of ``space``, built on the first call and kept while the space lives (the entry goes with it),
+    so a process pays for a model's lift once, not every large exact-mode call."""
+    key = id(space)
+    lifted = _KEPT.get(key)
+    if lifted is None:
+        lifted = _KEPT[key] = lift(space)
+        weakref.finalize(space, _KEPT.pop, key, None)
+    return lifted
 
 
 def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:

@@ -51,7 +51,7 @@ from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 from jaxbody.model.maps import DEFAULT_METHOD, check_method
-from jaxbody.model.space_measure import SpaceMeasure, check_lift, lift, lifted_values, lifted_values_and_jacobian
+from jaxbody.model.space_measure import SpaceMeasure, check_lift, kept_lift, lifted_values, lifted_values_and_jacobian
 from jaxbody.online.chunks import CHUNK, in_chunks, padded_size, replace_rows
 from jaxbody.persistent_jit import persistent_jit
 
@@ -70,7 +70,7 @@ HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
 # From this many requests a call measures its bodies in the lifted space (jaxbody.model.space_measure: about six
-# times faster a body, after a build of about 0.3 s a call); fewer are measured as meshes.
+# times faster a body, after a build of about 0.3 s the first such call of the process); fewer as meshes.
 LIFT_FROM = 128
 
 
@@ -255,8 +255,9 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
             (:func:`jaxbody.model.space_measure.lift` of
             ``model.exact_spaces[method]``): the bodies are measured in it,
             not as meshes. By default a call of LIFT_FROM requests or more
-            lifts the space itself (about 0.3 s); build it once and pass it
-            to many calls to save that.
+            uses the space's :func:`~jaxbody.model.space_measure.kept_lift`
+            (built by the first such call, about 0.3 s, then kept); fewer
+            are measured as meshes unless a lift is passed.
 
     Raises:
         ConvergenceError: (with throw=True) a request the body space could not
@@ -277,7 +278,7 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
     schedule = tuple(bool(b) for b in schedule)
     targets, meets = flat_t, flat_m
     if lifted is None and len(targets) >= LIFT_FROM:
-        lifted = lift(space)
+        lifted = kept_lift(space)
     elif lifted is not None:
         check_lift(lifted, space, method)
     out = in_chunks(lambda t, m: _solve(space, t, m, schedule, lifted), targets, meets)
