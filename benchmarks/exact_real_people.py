@@ -70,6 +70,8 @@ def jax_tree_take(tree, rows):
 
 
 def main() -> None:
+    import dataclasses
+
     import jax
     from reshape_speed import best_time  # the benchmarks' one timer (a script beside this one)
 
@@ -78,7 +80,7 @@ def main() -> None:
     from jaxbody.measurements.names import MEASUREMENT_NAMES
     from jaxbody.model.file import load_model
     from jaxbody.model.maps import DEFAULT_METHOD
-    from jaxbody.model.space_measure import lift
+    from jaxbody.model.space_measure import kept_lift, lift
     from jaxbody.online.exact import TOLERANCE, UNITS, exact_vertices
     from jaxbody.online.reshape import reshape
 
@@ -131,7 +133,10 @@ def main() -> None:
         t_one = best_time(lambda: exact_vertices(model, one, throw=False), repeat=10)  # warm first, then best of
         batch = people[:256]
         t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)  # the lift kept
-        t_lift = best_time(lambda: jax.block_until_ready(lift(model.exact_spaces[DEFAULT_METHOD]).volume), repeat=2)
+        space = model.exact_spaces[DEFAULT_METHOD]
+        t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=2)
+        # A new process's first batch: a copy of the space has no lift in memory; kept_lift reads the stored one.
+        t_read = best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=2)
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(
@@ -139,7 +144,8 @@ def main() -> None:
             seconds=seconds, used_fields=int((local > 0).sum()), local_p50=float(np.median(local)),
             local_p95=float(np.percentile(local, 95)), local_max=float(local.max()), worst=float(worst.max()),
             sub_n=len(pick), sub_met=int(sub_met.sum()), crease_plain=crease_plain, crease_exact=crease_exact,
-            t_one=t_one, per_s=256 / t_batch, first_per_s=256 / (t_batch + t_lift), choice=choice))
+            t_one=t_one, per_s=256 / t_batch, first_per_s=256 / (t_batch + t_read),
+            built_per_s=256 / (t_batch + t_lift), choice=choice))
         print(sex, rows_out[-1]["met"], "/", n, f"({seconds:.0f} s)", flush=True)
     lines += ["## All 19 given", "",
               "| sex | people | met (0.5 mm, 0.05 kg) | by the body space alone | needed the local fields | "
@@ -176,16 +182,17 @@ def main() -> None:
                      f"{c['kept_p95']:.1f} | {c['miss_over']} / {c['kept_over']} |")
     lines += ["", "The fields start from the method's own body (`jaxbody.online.exact`).", "",
               "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
-              "| sex | one person (ms) | a batch of 256 (bodies/s) | the process's first batch (bodies/s) | goals |",
-              "|---|---|---|---|---|"]
+              "| sex | one person (ms) | a batch of 256 (bodies/s) | a process's first batch | the machine's first "
+              "batch for the model | goals |", "|---|---|---|---|---|---|"]
     for r in rows_out:
-        lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} | {r['first_per_s']:.0f} | 20 ms: "
-                     f"{'met' if r['t_one'] <= 0.02 else 'missed'}; 500/s: "
-                     f"{'met' if r['per_s'] >= 500 else 'missed'} (the first batch: "
-                     f"{'met' if r['first_per_s'] >= 500 else 'missed'}) |")
-    lines += ["", "A batch of 128 or more is measured in the body space's lift (`jaxbody.model.space_measure`), "
-              "built by a process's first such call and kept (`kept_lift`): the first batch pays for it, later "
-              "ones do not."]
+        lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} | {r['first_per_s']:.0f} | "
+                     f"{r['built_per_s']:.0f} | 20 ms: {'met' if r['t_one'] <= 0.02 else 'missed'}; 500/s: "
+                     f"{'met' if r['per_s'] >= 500 else 'missed'} (a process's first batch: "
+                     f"{'met' if r['first_per_s'] >= 500 else 'missed'}; the machine's first: "
+                     f"{'met' if r['built_per_s'] >= 500 else 'missed'}) |")
+    lines += ["", "A batch of 128 or more is measured in the body space's lift (`jaxbody.model.space_measure`): "
+              "`kept_lift` builds it once a machine for each model (0.3 s), stores it in the cache and keeps it "
+              "in memory, so a process's first batch reads it and later batches have it."]
     goal_met = all(r["met"] >= 0.99 * r["n"] and r["sub_met"] >= 0.99 * r["sub_n"] for r in rows_out)
     refused = sum(r["n"] - r["met"] + r["sub_n"] - r["sub_met"] for r in rows_out)
     lines += ["", f"Goal, the given values met for at least 99 % of people, all 19 or any subset: "

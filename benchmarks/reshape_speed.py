@@ -191,12 +191,19 @@ def main():
     exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
     some = {k: v[:1000] for k, v in people.items()}
     exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
+    import dataclasses
+
     from jaxbody.model.maps import DEFAULT_METHOD
-    from jaxbody.model.space_measure import lift
+    from jaxbody.model.space_measure import kept_lift, lift
     from jaxbody.online.exact import LIFT_FROM
 
-    lift_time = best_time(lambda: jax.block_until_ready(lift(model.exact_spaces[DEFAULT_METHOD]).volume), repeat=3)
-    exact_first = 1000 / (1000 / exact_batch + lift_time)
+    space = model.exact_spaces[DEFAULT_METHOD]
+    lift_time = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=3)
+    kept_lift(space)  # stored on disk, if it was not
+    # A new process's: a copy of the space has no lift in memory, so kept_lift reads the stored one.
+    read_time = best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=3)
+    exact_first = 1000 / (1000 / exact_batch + read_time)
+    exact_built = 1000 / (1000 / exact_batch + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
     exact_few = (LIFT_FROM - 1) / best_time(lambda: model.reshape(few, exact=True), repeat=2)
     sample = np.asarray(model.reshape(some).vertices[:256])
@@ -274,8 +281,10 @@ def main():
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
         f"| exact mode, 1000 people in one call (the space's lift kept from the process's first such call) | "
         f"{exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
-        f"| the same, the process's first call (the lift built in it) | {exact_first:,.0f} bodies/s | "
-        f">= 500: {g(exact_first >= 500)} |",
+        f"| the same, a process's first call (the lift read from the cache: {read_time * 1e3:.0f} ms) | "
+        f"{exact_first:,.0f} bodies/s | >= 500: {g(exact_first >= 500)} |",
+        f"| the same, the machine's first call for the model (the lift built and stored) | {exact_built:,.0f} "
+        f"bodies/s | >= 500: {g(exact_built >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
         f"| lifting the body space (`jaxbody.model.space_measure.lift`, the first call of {LIFT_FROM} or more) | "
@@ -317,7 +326,8 @@ def main():
         f"{measure_each * 1e3:.2f} ms a body here (mostly the volume over every triangle); a call of "
         f"{LIFT_FROM} or more measures in the lifted body space instead (path points and heights linear in the "
         "coordinates, the volume a cubic form: `jaxbody.model.space_measure`), after building it "
-        f"({lift_time * 1e3:.0f} ms, once a process: `kept_lift`); fewer requests run "
+        f"({lift_time * 1e3:.0f} ms, once a machine: `kept_lift` stores it, and a process reads it in "
+        f"{read_time * 1e3:.0f} ms); fewer requests run "
         f"{exact_few:,.0f} bodies/s.",
         "",
         "How the batch figure is made: `model.reshape` of a batch returns the measured values at once, computed "

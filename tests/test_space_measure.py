@@ -3,6 +3,7 @@ per-measurement path blocks of its Jacobian (jaxbody.model.exact_space)."""
 
 import dataclasses
 import gc
+import os
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +16,12 @@ from jaxbody.model import space_measure
 from jaxbody.model.exact_space import path_blocks, path_jacobian
 from jaxbody.model.space_measure import lift, lifted_jacobian, lifted_values, lifted_values_and_jacobian
 from jaxbody.online import exact
+
+
+@pytest.fixture(autouse=True)
+def _own_cache(monkeypatch, tmp_path):
+    """Each test its own cache folder: a lift stored by another test (or run) would be read, not built."""
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path / "cache"))
 
 
 def _with_fresh_space(model, method="local_all"):
@@ -156,3 +163,55 @@ def test_a_foreign_lift_and_an_open_surface_are_refused(mini_model):
     opened = dataclasses.replace(space, definition=dataclasses.replace(d, volume_faces=d.volume_faces[1:]))
     with pytest.raises(ValueError, match="do not close"):
         lift(opened)
+
+
+def test_kept_lift_is_stored_and_read_back(mini_model, monkeypatch, tmp_path):
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    monkeypatch.setattr(space_measure, "_STORED", 2)
+    calls = []
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(1) or lift(s))
+    built = space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])
+    stored = list((tmp_path / "lifts").glob("*.npz"))
+    assert len(calls) == 1 and len(stored) == 1
+    read = space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])  # another process's
+    assert len(calls) == 1  # read, not built
+    for a, b in zip(jax.tree_util.tree_leaves(built), jax.tree_util.tree_leaves(read)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    space_measure.kept_lift(_with_fresh_space(mini_model, "rfe").exact_spaces["rfe"])
+    assert len(calls) == 2 and len(list((tmp_path / "lifts").glob("*.npz"))) == 2  # another space, its own file
+    os.utime(stored[0], (1, 1))  # the first file long unused: the next store removes it
+    space_measure.kept_lift(_with_fresh_space(mini_model, "global").exact_spaces["global"])
+    left = list((tmp_path / "lifts").glob("*.npz"))
+    assert len(left) == 2 and stored[0] not in left  # at most _STORED kept, the least recently used gone
+
+
+@pytest.mark.parametrize("damage", ["truncated", "wrong shape", "not an archive"])
+def test_a_damaged_stored_lift_is_built_again(mini_model, monkeypatch, tmp_path, damage):
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])
+    (path,) = (tmp_path / "lifts").glob("*.npz")
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    elif damage == "wrong shape":
+        np.savez(path, points=np.zeros((2, 3, 3), np.float32), heights=np.zeros((2, 3), np.float32),
+                 volume=np.zeros((2, 2, 2), np.float32))
+    else:
+        path.write_bytes(b"not a lift")
+    calls = []
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(1) or lift(s))
+    space = _with_fresh_space(mini_model).exact_spaces["local_all"]
+    got = space_measure.kept_lift(space)
+    assert len(calls) == 1  # built again, and written over the damaged file
+    np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
+    with np.load(path) as z:
+        np.testing.assert_array_equal(z["volume"], np.asarray(got.volume))
+
+
+def test_a_cache_that_cannot_be_written_only_costs_the_build(mini_model, monkeypatch, tmp_path):
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("JAXBODY_CACHE", str(blocked))
+    space = _with_fresh_space(mini_model).exact_spaces["local_all"]
+    got = space_measure.kept_lift(space)
+    np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
+    assert space_measure.kept_lift(space) is got

@@ -27,7 +27,12 @@ millimetres.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import os
 import weakref
+import zipfile
+from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -44,6 +49,8 @@ __all__ = ["SpaceMeasure", "lift", "kept_lift", "check_lift", "lifted_values", "
 _FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
 _EXACT = jax.lax.Precision.HIGHEST
 _KEPT: dict[int, "SpaceMeasure"] = {}  # kept_lift's: by the space's identity (its arrays cannot be hashed)
+_FORMAT = b"jaxbody lift 1"  # in the stored lift's key: a change of what lift computes must change it
+_STORED = 8  # lifts kept on disk, the most recently used (each model and method has its own: retraining adds)
 
 
 class SpaceMeasure(eqx.Module):
@@ -107,14 +114,69 @@ def lift(space: ExactSpace) -> SpaceMeasure:
 
 
 def kept_lift(space: ExactSpace) -> SpaceMeasure:
-    """:func:`lift` of ``space``, built on the first call and kept while the space lives (the entry goes with it),
-    so a process pays for a model's lift once, not every large exact-mode call."""
+    """:func:`lift` of ``space``, kept while the space lives (the entry goes with it) and stored on disk.
+
+    The stored lift (``lifts/`` under :func:`jaxbody.model.file.cache_dir`, about 7 MB a method, the
+    _STORED most recently used kept) is keyed by
+    the digest of every array the lift is built from, so a process's first large exact-mode call reads it
+    instead of building it (0.3 s) and a changed model never reads another's. A missing, unreadable or
+    malformed file is built again; a cache that cannot be written only costs the build."""
     key = id(space)
     lifted = _KEPT.get(key)
     if lifted is None:
-        lifted = _KEPT[key] = lift(space)
+        path = _stored_path(space)
+        lifted = _read_stored(path, space)
+        if lifted is None:
+            lifted = lift(space)
+            _store(path, lifted)
+        _KEPT[key] = lifted
         weakref.finalize(space, _KEPT.pop, key, None)
     return lifted
+
+
+def _stored_path(space: ExactSpace) -> Path:
+    from jaxbody.model.file import cache_dir
+
+    d = space.definition
+    digest = hashlib.sha256(_FORMAT)
+    for a in (space.offset, space.directions, d.point_weights, d.point_vertices, d.volume_faces):
+        a = np.ascontiguousarray(np.asarray(a))
+        digest.update(f"{a.dtype.str}{a.shape}".encode())
+        digest.update(a.tobytes())
+    return cache_dir() / "lifts" / f"{digest.hexdigest()[:32]}.npz"
+
+
+def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
+    n, (v, p) = 1 + space.directions.shape[0], (space.directions.shape[1], space.definition.point_weights.shape[0])
+    shapes = {"points": (n, p, 3), "heights": (n, v), "volume": (n, n, n)}
+    try:
+        with np.load(path, allow_pickle=False) as z:  # the archive's CRCs catch a damaged file
+            arrays = {k: z[k] for k in shapes}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+    if any(a.shape != shapes[k] or a.dtype != np.float32 or not np.isfinite(a).all() for k, a in arrays.items()):
+        return None
+    try:
+        os.utime(path)  # recently used: the last to go
+    except OSError:
+        pass
+    return SpaceMeasure(**{k: jnp.asarray(a) for k, a in arrays.items()})
+
+
+def _store(path: Path, lifted: SpaceMeasure) -> None:
+    from jaxbody.data.atomic import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    np.savez(buffer, points=np.asarray(lifted.points), heights=np.asarray(lifted.heights),
+             volume=np.asarray(lifted.volume))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, buffer.getvalue())
+        older = sorted(path.parent.glob("*.npz"), key=lambda f: f.stat().st_mtime, reverse=True)[_STORED:]
+        for f in older:
+            f.unlink(missing_ok=True)
+    except OSError:  # a read-only or full cache (or another process tidying it): the lift is still kept in memory
+        pass
 
 
 def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:
