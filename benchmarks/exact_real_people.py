@@ -70,10 +70,9 @@ def jax_tree_take(tree, rows):
 
 
 def main() -> None:
-    import dataclasses
 
     import jax
-    from reshape_speed import best_time  # the benchmarks' one timer (a script beside this one)
+    from reshape_speed import best_time, stored_lift_read_time  # the benchmarks' timers (a script beside this one)
 
     from jaxbody.data.atomic import atomic_write_bytes
     from jaxbody.data.creases import CREASE_LIMIT, crease_scores
@@ -135,8 +134,7 @@ def main() -> None:
         t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)  # the lift kept
         space = model.exact_spaces[DEFAULT_METHOD]
         t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=2)
-        # A new process's first batch: a copy of the space has no lift in memory; kept_lift reads the stored one.
-        t_read = best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=2)
+        t_read = stored_lift_read_time(space, kept_lift, best_time)  # as a new process reads it
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(
@@ -182,8 +180,9 @@ def main() -> None:
                      f"{c['kept_p95']:.1f} | {c['miss_over']} / {c['kept_over']} |")
     lines += ["", "The fields start from the method's own body (`jaxbody.online.exact`).", "",
               "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
-              "| sex | one person (ms) | a batch of 256 (bodies/s) | a process's first batch | the machine's first "
-              "batch for the model | goals |", "|---|---|---|---|---|---|"]
+              "| sex | one person (ms) | a batch of 256 (bodies/s) | the batch plus reading the stored lift (a "
+              "process's first batch) | the batch plus building the lift (the machine's first) | goals |",
+              "|---|---|---|---|---|---|"]
     for r in rows_out:
         lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} | {r['first_per_s']:.0f} | "
                      f"{r['built_per_s']:.0f} | 20 ms: {'met' if r['t_one'] <= 0.02 else 'missed'}; 500/s: "
@@ -191,8 +190,10 @@ def main() -> None:
                      f"{'met' if r['first_per_s'] >= 500 else 'missed'}; the machine's first: "
                      f"{'met' if r['built_per_s'] >= 500 else 'missed'}) |")
     lines += ["", "A batch of 128 or more is measured in the body space's lift (`jaxbody.model.space_measure`): "
-              "`kept_lift` builds it once a machine for each model (0.3 s), stores it in the cache and keeps it "
-              "in memory, so a process's first batch reads it and later batches have it."]
+              "`kept_lift` builds it once a machine for each model and method (0.3 s), stores it in the cache and "
+              "keeps it in memory, so a process's first batch reads it and later batches have it. The first "
+              "batches' figures are the batch's time plus the read or the build, each timed warm: a process's "
+              "first call also compiles (or reads JAX's compilation cache), and the build's 7 MB write is left out."]
     goal_met = all(r["met"] >= 0.99 * r["n"] and r["sub_met"] >= 0.99 * r["sub_n"] for r in rows_out)
     refused = sum(r["n"] - r["met"] + r["sub_n"] - r["sub_met"] for r in rows_out)
     lines += ["", f"Goal, the given values met for at least 99 % of people, all 19 or any subset: "

@@ -74,6 +74,22 @@ def command_times(runs=7):
     return out
 
 
+def stored_lift_read_time(space, kept_lift, best_time) -> float:
+    """Seconds to read the space's stored lift, as a new process does (a copy of the space has no lift in
+    memory); refused when the cache holds none to read, rather than timing a build under that name."""
+    import dataclasses
+
+    import jax
+
+    from jaxbody.model import space_measure
+
+    kept_lift(space)  # stored, if it was not
+    path = space_measure.lift_path(space)
+    if path is None or not path.exists():
+        raise SystemExit(f"no stored lift at {path}: the cache cannot be written, so its read cannot be timed")
+    return best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=3)
+
+
 def main():
     import scipy.sparse.linalg as spla
 
@@ -191,7 +207,6 @@ def main():
     exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
     some = {k: v[:1000] for k, v in people.items()}
     exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
-    import dataclasses
 
     from jaxbody.model.maps import DEFAULT_METHOD
     from jaxbody.model.space_measure import kept_lift, lift
@@ -199,9 +214,7 @@ def main():
 
     space = model.exact_spaces[DEFAULT_METHOD]
     lift_time = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=3)
-    kept_lift(space)  # stored on disk, if it was not
-    # A new process's: a copy of the space has no lift in memory, so kept_lift reads the stored one.
-    read_time = best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=3)
+    read_time = stored_lift_read_time(space, kept_lift, best_time)
     exact_first = 1000 / (1000 / exact_batch + read_time)
     exact_built = 1000 / (1000 / exact_batch + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
@@ -281,10 +294,10 @@ def main():
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
         f"| exact mode, 1000 people in one call (the space's lift kept from the process's first such call) | "
         f"{exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
-        f"| the same, a process's first call (the lift read from the cache: {read_time * 1e3:.0f} ms) | "
-        f"{exact_first:,.0f} bodies/s | >= 500: {g(exact_first >= 500)} |",
-        f"| the same, the machine's first call for the model (the lift built and stored) | {exact_built:,.0f} "
-        f"bodies/s | >= 500: {g(exact_built >= 500)} |",
+        f"| the same call's time plus reading the stored lift ({read_time * 1e3:.0f} ms: a process's first "
+        f"call, compilation aside) | {exact_first:,.0f} bodies/s | >= 500: {g(exact_first >= 500)} |",
+        f"| the same call's time plus building the lift (the machine's first call for the model, compilation "
+        f"and the 7 MB write aside) | {exact_built:,.0f} bodies/s | >= 500: {g(exact_built >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
         f"| lifting the body space (`jaxbody.model.space_measure.lift`, the first call of {LIFT_FROM} or more) | "

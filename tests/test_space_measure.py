@@ -146,8 +146,11 @@ def test_kept_lift_is_the_lift_built_once_per_space(mini_model, monkeypatch):
     space = model.exact_spaces["local_all"]
     kept = space_measure.kept_lift(space)
     assert space_measure.kept_lift(space) is kept and len(calls) == 1
-    other = space_measure.kept_lift(model.exact_spaces["rfe"])
-    assert other is not kept  # each space its own
+    rfe = _with_fresh_space(mini_model, "rfe").exact_spaces["rfe"]
+    other = space_measure.kept_lift(rfe)
+    assert len(calls) == 2  # each space its own
+    np.testing.assert_array_equal(np.asarray(other.volume), np.asarray(lift(rfe).volume))
+    assert not np.array_equal(np.asarray(other.volume), np.asarray(kept.volume))
     for a, b in zip(jax.tree_util.tree_leaves(kept), jax.tree_util.tree_leaves(lift(space))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
@@ -185,13 +188,29 @@ def test_kept_lift_is_stored_and_read_back(mini_model, monkeypatch, tmp_path):
     assert len(left) == 2 and stored[0] not in left  # at most _STORED kept, the least recently used gone
 
 
-@pytest.mark.parametrize("damage", ["truncated", "wrong shape", "not an archive"])
+def test_reading_a_stored_lift_marks_it_recently_used(mini_model, monkeypatch, tmp_path):
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])
+    (path,) = (tmp_path / "lifts").glob("*.npz")
+    os.utime(path, (1, 1))
+    space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])  # read
+    assert path.stat().st_mtime > 1e9
+
+
+@pytest.mark.parametrize("damage", ["truncated", "a flipped byte", "wrong shape", "a bare array", "not an archive"])
 def test_a_damaged_stored_lift_is_built_again(mini_model, monkeypatch, tmp_path, damage):
     monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
     space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])
     (path,) = (tmp_path / "lifts").glob("*.npz")
     if damage == "truncated":
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    elif damage == "a flipped byte":  # inside the volume's data: only the archive's CRC sees it
+        data = bytearray(path.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+    elif damage == "a bare array":  # a .npy under the name: np.load returns an array, not an archive
+        with open(path, "wb") as fh:
+            np.save(fh, np.zeros(3, np.float32))
     elif damage == "wrong shape":
         np.savez(path, points=np.zeros((2, 3, 3), np.float32), heights=np.zeros((2, 3), np.float32),
                  volume=np.zeros((2, 2, 2), np.float32))
@@ -215,3 +234,13 @@ def test_a_cache_that_cannot_be_written_only_costs_the_build(mini_model, monkeyp
     got = space_measure.kept_lift(space)
     np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
     assert space_measure.kept_lift(space) is got
+
+
+def test_no_cache_folder_to_name_keeps_the_lift_in_memory_only(mini_model, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("JAXBODY_CACHE", "relative/cache")  # as ~ with no home resolves: nothing written here
+    space = _with_fresh_space(mini_model).exact_spaces["local_all"]
+    assert space_measure.lift_path(space) is None
+    got = space_measure.kept_lift(space)
+    np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
+    assert not (tmp_path / "relative").exists()

@@ -18,8 +18,8 @@ volume faces close); in float32 the lifted values agree with
 :func:`jaxbody.measurements.measure.measure` of the built mesh to within
 0.01 mm and 0.002 kg (tested; about 1e-3 mm seen). Building S costs about
 N^2 (N + 1) / 2 F multiply-adds (0.3 s for K = 64 on two cores), so exact
-mode lifts a space only for batches that pay for it, once a process
-(:func:`kept_lift`). The products run at
+mode lifts a space only for batches that pay for it, once a machine for
+each model and method (:func:`kept_lift` stores it; a process reads it). The products run at
 full float32 precision (``HIGHEST``): the offset's absolute coordinates pass
 through them, which an accelerator's reduced-precision matmul would blur by
 millimetres.
@@ -31,7 +31,6 @@ import hashlib
 import io
 import os
 import weakref
-import zipfile
 from pathlib import Path
 
 import equinox as eqx
@@ -42,15 +41,16 @@ from jaxtyping import Array, Float
 
 from jaxbody.measurements.measure import by_kind, path_lengths
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
+from jaxbody.precision import device_array
 
-__all__ = ["SpaceMeasure", "lift", "kept_lift", "check_lift", "lifted_values", "lifted_jacobian",
+__all__ = ["SpaceMeasure", "lift", "kept_lift", "lift_path", "check_lift", "lifted_values", "lifted_jacobian",
            "lifted_values_and_jacobian"]
 
 _FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
 _EXACT = jax.lax.Precision.HIGHEST
 _KEPT: dict[int, "SpaceMeasure"] = {}  # kept_lift's: by the space's identity (its arrays cannot be hashed)
 _FORMAT = b"jaxbody lift 1"  # in the stored lift's key: a change of what lift computes must change it
-_STORED = 8  # lifts kept on disk, the most recently used (each model and method has its own: retraining adds)
+_STORED = 16  # lifts kept on disk, the most recently used (the default models have 10 spaces; retraining adds)
 
 
 class SpaceMeasure(eqx.Module):
@@ -116,25 +116,27 @@ def lift(space: ExactSpace) -> SpaceMeasure:
 def kept_lift(space: ExactSpace) -> SpaceMeasure:
     """:func:`lift` of ``space``, kept while the space lives (the entry goes with it) and stored on disk.
 
-    The stored lift (``lifts/`` under :func:`jaxbody.model.file.cache_dir`, about 7 MB a method, the
-    _STORED most recently used kept) is keyed by
-    the digest of every array the lift is built from, so a process's first large exact-mode call reads it
-    instead of building it (0.3 s) and a changed model never reads another's. A missing, unreadable or
-    malformed file is built again; a cache that cannot be written only costs the build."""
+    The stored lift (``lifts/`` under :func:`jaxbody.model.file.cache_dir`, about 7 MB for each model and
+    method, the _STORED most recently used kept) is keyed by the digest of every array the lift is built from,
+    so a process's first large exact-mode call reads it instead of building it (0.3 s) and a changed model
+    never reads another's. A file that cannot be read as that lift is built again and written over; a cache
+    that cannot be written only costs the build."""
     key = id(space)
     lifted = _KEPT.get(key)
     if lifted is None:
-        path = _stored_path(space)
-        lifted = _read_stored(path, space)
+        path = lift_path(space)
+        lifted = None if path is None else _read_stored(path, space)
         if lifted is None:
             lifted = lift(space)
-            _store(path, lifted)
+            if path is not None:
+                _store(path, lifted)
         _KEPT[key] = lifted
         weakref.finalize(space, _KEPT.pop, key, None)
     return lifted
 
 
-def _stored_path(space: ExactSpace) -> Path:
+def lift_path(space: ExactSpace) -> Path | None:
+    """Where :func:`kept_lift` stores the space's lift; None where there is no cache folder to name (no home)."""
     from jaxbody.model.file import cache_dir
 
     d = space.definition
@@ -143,24 +145,28 @@ def _stored_path(space: ExactSpace) -> Path:
         a = np.ascontiguousarray(np.asarray(a))
         digest.update(f"{a.dtype.str}{a.shape}".encode())
         digest.update(a.tobytes())
-    return cache_dir() / "lifts" / f"{digest.hexdigest()[:32]}.npz"
+    try:
+        folder = cache_dir()
+    except RuntimeError:  # Path.home() without a home
+        return None
+    return folder / "lifts" / f"{digest.hexdigest()[:32]}.npz" if folder.is_absolute() else None
 
 
 def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
     n, (v, p) = 1 + space.directions.shape[0], (space.directions.shape[1], space.definition.point_weights.shape[0])
     shapes = {"points": (n, p, 3), "heights": (n, v), "volume": (n, n, n)}
     try:
-        with np.load(path, allow_pickle=False) as z:  # the archive's CRCs catch a damaged file
+        with np.load(path, allow_pickle=False) as z:  # the archive's CRCs catch a damaged member
             arrays = {k: z[k] for k in shapes}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None
+    except Exception:  # noqa: BLE001 - a cache: whatever cannot be read as the lift (missing, damaged, another
+        return None  # format, a bare .npy) is built again
     if any(a.shape != shapes[k] or a.dtype != np.float32 or not np.isfinite(a).all() for k, a in arrays.items()):
         return None
     try:
         os.utime(path)  # recently used: the last to go
     except OSError:
         pass
-    return SpaceMeasure(**{k: jnp.asarray(a) for k, a in arrays.items()})
+    return SpaceMeasure(**{k: device_array(a) for k, a in arrays.items()})
 
 
 def _store(path: Path, lifted: SpaceMeasure) -> None:
@@ -172,11 +178,20 @@ def _store(path: Path, lifted: SpaceMeasure) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, buffer.getvalue())
-        older = sorted(path.parent.glob("*.npz"), key=lambda f: f.stat().st_mtime, reverse=True)[_STORED:]
-        for f in older:
-            f.unlink(missing_ok=True)
-    except OSError:  # a read-only or full cache (or another process tidying it): the lift is still kept in memory
-        pass
+    except OSError:  # a read-only or full cache: the lift is still kept in memory
+        return
+    used = []
+    for f in path.parent.glob("*.npz"):
+        try:
+            used.append((f.stat().st_mtime, f))
+        except OSError:  # gone meanwhile (another process tidying), or a broken link
+            continue
+    for _, f in sorted(used, key=lambda u: u[0], reverse=True)[_STORED:]:
+        if f != path:  # never the one just written, whatever the clock says
+            try:
+                f.unlink()
+            except OSError:
+                pass
 
 
 def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:

@@ -70,7 +70,7 @@ HEIGHT_SOFTNESS = 0.002  # metres
 MAX_STEP = 3.0  # population std, the longest step
 DAMPING = 1e-6  # on J J^T (units^2), so a measurement no direction reaches does not blow the step up
 # From this many requests a call measures its bodies in the lifted space (jaxbody.model.space_measure: about six
-# times faster a body, after a build of about 0.3 s the first such call of the process); fewer as meshes.
+# times faster a body; its lift is built once a machine, 0.3 s, then read: space_measure.kept_lift); fewer as meshes.
 LIFT_FROM = 128
 
 
@@ -256,8 +256,9 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
             ``model.exact_spaces[method]``): the bodies are measured in it,
             not as meshes. By default a call of LIFT_FROM requests or more
             uses the space's :func:`~jaxbody.model.space_measure.kept_lift`
-            (built by the first such call, about 0.3 s, then kept); fewer
-            are measured as meshes unless a lift is passed.
+            (built once a machine, about 0.3 s, stored in the cache and read
+            by later processes); fewer are measured as meshes unless a lift
+            is passed.
 
     Raises:
         ConvergenceError: (with throw=True) a request the body space could not
