@@ -52,7 +52,7 @@ def best_time(fn, repeat=20):
     return best
 
 
-def command_times(runs=7):
+def command_times(runs=7, fit_runs=3):
     """Wall times (s) of fresh ``jaxbody`` processes: {what: (best, median)}, after one unrecorded warm-up each."""
     # The command pip installed beside this Python (a version manager's shim on PATH adds its own start-up).
     beside = Path(sys.executable).parent / "jaxbody"
@@ -70,8 +70,33 @@ def command_times(runs=7):
                 if i:  # the first run fills the caches this machine keeps
                     times.append(time.perf_counter() - t0)
             out[what] = (min(times), float(np.median(times)))
+        # One depth camera's scan of a held-out body of the default model, as a file a user hands the command.
+        scan, out["fit-scan points"] = _single_view_scan(Path(tmp) / "scan.xyz")
+        fit = ["fit-scan", str(scan), "--sex", "female", "--json"]
+        times = []
+        for i in range(fit_runs + 1):
+            t0 = time.perf_counter()
+            subprocess.run(exe + fit, check=True, capture_output=True, env=os.environ)
+            if i:
+                times.append(time.perf_counter() - t0)
+        out["fit-scan"] = (min(times), float(np.median(times)))
     out["command"] = exe
     return out
+
+
+def _single_view_scan(path: Path) -> tuple[Path, int]:
+    """A single-view scan (2 mm noise, turned and shifted) of the default female model's 40th held-out body."""
+    from jaxbody.evaluation.scans import scan_body
+    from jaxbody.measurements.names import MEASUREMENT_NAMES
+    from jaxbody.model.file import load_model
+
+    model = load_model(sex="female")
+    values = {k: float(v) for k, v in zip(MEASUREMENT_NAMES, np.asarray(model.test_measurements[40]))}
+    v = np.asarray(model.reshape(values, impute=False).vertices, np.float64)
+    scan = scan_body(v, np.asarray(model.faces), "single view", np.random.default_rng(40),
+                     arm_shares=np.asarray(model.arm_shares))
+    np.savetxt(path, scan["points"], fmt="%.6f")
+    return path, len(scan["points"])
 
 
 def stored_lift_read_time(space, kept_lift, best_time) -> float:
@@ -378,6 +403,10 @@ def main():
         f"{starts['reshape'][0]:.2f} | {starts['reshape'][1]:.2f} | <= 3 s: {g(starts['reshape'][1] <= 3.0)} |",
         f"| the same, JAX's persistent cache off | {starts['reshape, no persistent cache'][0]:.2f} | "
         f"{starts['reshape, no persistent cache'][1]:.2f} | |",
+        f"| `jaxbody fit-scan scan.xyz --sex female --json` (one depth camera's scan of a held-out body, "
+        f"{starts['fit-scan points']:,} points; "
+        f"best and median of 3) | {starts['fit-scan'][0]:.2f} | {starts['fit-scan'][1]:.2f} | <= 20 s (issue 28): "
+        f"{g(starts['fit-scan'][1] <= 20.0)} |",
         "",
         "The goals are judged on the median.",
     ]
