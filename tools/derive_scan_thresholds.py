@@ -58,6 +58,7 @@ from jaxbody.evaluation.warps import WARPS, warp
 from jaxbody.inverse import fit as fit_module
 from jaxbody.inverse import is_body
 from jaxbody.inverse.fit import fit_scan
+from jaxbody.inverse.uncertainty import RESIDUAL_REFERENCE
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
 from jaxbody.measurements.plausibility import REFUSE_DISTANCE
@@ -109,8 +110,8 @@ def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dic
     except ScanError as e:  # the fitted body does not fit the points at all (or clutter removal left too few)
         return rec | {"refused": str(e)}
     rec |= {"gap": fit.gap_share, "seen": fit.seen_share, "margin": fit.placement_margin,
-            "distance": fit.body_distance,
-            "converged": fit.converged, "seconds": time.perf_counter() - t0}
+            "distance": fit.body_distance, "residual_mm": fit.residual_mm,
+            "converged": fit.converged, "seconds": time.perf_counter() - t0, **_constraint(fit)}
     if truth is not None:
         est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
         rec["length_mae"] = float(np.abs(est - truth)[1:].mean())
@@ -119,6 +120,19 @@ def fit_record(model, v, f, kind, rng, group, *, shares=None, truth=None) -> dic
         d = np.linalg.norm(back - v, axis=1) * 1000
         rec |= {"vertex_mm": float(d.mean()), "vertex_median_mm": float(np.median(d))}
     return rec
+
+
+def _constraint(fit) -> dict:
+    """How much the scan narrows the body's measurements: per length, the body posterior's std over the
+    population's (1: the scan says nothing of it), the median over the 18 lengths; with the fit's own residual
+    (``constraint``) and with a residual of the reference noise (``constraint_ref``: coverage alone)."""
+    data, prior, dm = (np.asarray(t, np.float64) for t in fit.posterior_terms[:3])
+    spread = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(prior), dm)
+    out = {}
+    for key, scale in (("constraint", 1.0), ("constraint_ref", (fit.residual_mm / RESIDUAL_REFERENCE) ** 2)):
+        post = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(data * scale + prior), dm)
+        out[key] = float(np.median(np.sqrt(np.maximum(post, 0) / np.maximum(spread, 1e-30))[1:]))
+    return out
 
 
 def split_records(seed: int, n: int, spring: Path) -> list[dict]:
@@ -311,6 +325,7 @@ def main():
     ap.add_argument("--spring-dir", default=str(ROOT.parent / "shared" / "spring"))
     ap.add_argument("--doc", default=str(ROOT / "docs" / "scan_thresholds.md"))
     ap.add_argument("--out", default=str(is_body.THRESHOLDS_FILE), help="the thresholds file is_body reads")
+    ap.add_argument("--records", help="also write every fit's record (both splits) to this JSON file, for study")
     args = ap.parse_args()
     spring = Path(args.spring_dir)
     t0 = time.perf_counter()
@@ -318,6 +333,8 @@ def main():
     gap, least, how = choose(picked)
     print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_PLACEMENT_MARGIN {least:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
+    if args.records:
+        Path(args.records).write_text(json.dumps({"picked": picked, "checked": checked}, indent=0, default=float))
     write_thresholds(args.out, gap, least, how, args.seed, args.bodies)  # first: the doc says this run wrote it
     _write_doc(Path(args.doc), args, picked, checked, (gap, least, how), spring.exists(), time.perf_counter() - t0)
 
