@@ -134,7 +134,7 @@ def main() -> None:
         t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)  # the lift kept
         space = model.exact_spaces[DEFAULT_METHOD]
         t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=2)
-        t_read = stored_lift_read_time(space, kept_lift, best_time)  # as a new process reads it
+        t_read = stored_lift_read_time(space, kept_lift, best_time)  # as every batch's call reads it
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(
@@ -142,8 +142,8 @@ def main() -> None:
             seconds=seconds, used_fields=int((local > 0).sum()), local_p50=float(np.median(local)),
             local_p95=float(np.percentile(local, 95)), local_max=float(local.max()), worst=float(worst.max()),
             sub_n=len(pick), sub_met=int(sub_met.sum()), crease_plain=crease_plain, crease_exact=crease_exact,
-            t_one=t_one, per_s=256 / t_batch, first_per_s=256 / (t_batch + t_read),
-            built_per_s=256 / (t_batch + t_lift), choice=choice))
+            t_one=t_one, per_s=256 / t_batch, t_read=t_read,
+            built_per_s=256 / (t_batch - t_read + t_lift), choice=choice))
         print(sex, rows_out[-1]["met"], "/", n, f"({seconds:.0f} s)", flush=True)
     lines += ["## All 19 given", "",
               "| sex | people | met (0.5 mm, 0.05 kg) | by the body space alone | needed the local fields | "
@@ -180,20 +180,17 @@ def main() -> None:
                      f"{c['kept_p95']:.1f} | {c['miss_over']} / {c['kept_over']} |")
     lines += ["", "The fields start from the method's own body (`jaxbody.online.exact`).", "",
               "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
-              "| sex | one person (ms) | a batch of 256 (bodies/s) | the batch plus reading the stored lift (a "
-              "process's first batch) | the batch plus building the lift (the machine's first) | goals |",
-              "|---|---|---|---|---|---|"]
+              "| sex | one person (ms) | a batch of 256 (bodies/s; the lift read, ms of it) | the same, the lift "
+              "built instead (the machine's first batch) | goals |", "|---|---|---|---|---|"]
     for r in rows_out:
-        lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} | {r['first_per_s']:.0f} | "
+        lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} ({1000 * r['t_read']:.0f}) | "
                      f"{r['built_per_s']:.0f} | 20 ms: {'met' if r['t_one'] <= 0.02 else 'missed'}; 500/s: "
-                     f"{'met' if r['per_s'] >= 500 else 'missed'} (a process's first batch: "
-                     f"{'met' if r['first_per_s'] >= 500 else 'missed'}; the machine's first: "
+                     f"{'met' if r['per_s'] >= 500 else 'missed'} (the machine's first batch: "
                      f"{'met' if r['built_per_s'] >= 500 else 'missed'}) |")
     lines += ["", "A batch of 128 or more is measured in the body space's lift (`jaxbody.model.space_measure`): "
-              "`kept_lift` builds it once a machine for each model and method (0.3 s), stores it in the cache and "
-              "keeps it in memory, so a process's first batch reads it and later batches have it. The first "
-              "batches' figures are the batch's time plus the read or the build, each timed warm: a process's "
-              "first call also compiles (or reads JAX's compilation cache), and the build's 7 MB write is left out."]
+              "`kept_lift` builds it once a machine for each model and method (0.3 s) and stores it in the cache, "
+              "and every such batch reads it. The machine's first batch is the batch's time with the read replaced "
+              "by the build, timed warm (compilation and the build's 7 MB write left out)."]
     goal_met = all(r["met"] >= 0.99 * r["n"] and r["sub_met"] >= 0.99 * r["sub_n"] for r in rows_out)
     refused = sum(r["n"] - r["met"] + r["sub_n"] - r["sub_met"] for r in rows_out)
     lines += ["", f"Goal, the given values met for at least 99 % of people, all 19 or any subset: "

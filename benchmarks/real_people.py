@@ -252,6 +252,7 @@ def main():
                             bias=(fitted_all - table).mean(0),
                             heavy=(fitted_all - table)[table[:, 0] >= np.percentile(table[:, 0], 80), 0].mean(),
                             weight_past=(pheno_all[:, 3] > 1).mean(), weight_largest=pheno_all[:, 3].max())
+        summary[sex]["cv_floor"] = imputer_floor(table, [idx[k] for k in INPUTS[5]], lengths)
         print(sex, "done", round(time.perf_counter() - t0), "s")
 
     if selection:
@@ -274,6 +275,36 @@ def main():
             "|---|" + "---|" * len(sexes)]
     out += [f"| {k} | " + " | ".join(f"{v:.2f}" for v in sc) + " |" for k, sc in k_sweep.items()] + [""]
     _write(out, summary, paper, paper_cols, idx, lengths, Path(args.out))
+
+
+def imputer_floor(table, given, lengths, folds=10) -> dict:
+    """The length average (mm) a body meeting the given and the imputed values exactly would read, over every
+    person of ``table`` held out once (``folds``-fold cross-validation, seeded): the Imputer built from the other
+    folds' real statistics (what jaxbody ships: the chained equations' fixed point, a linear regression on the
+    given values), beside two other regressions fitted on the same folds (sklearn): on the given values with
+    their squares and products, and on the logarithms of all values (an error proportional to size)."""
+    from sklearn.linear_model import LinearRegression
+    from sklearn.model_selection import KFold
+    from sklearn.preprocessing import PolynomialFeatures, StandardScaler
+
+    from jaxbody.model.imputer import Imputer
+
+    missing = [j for j in range(table.shape[1]) if j not in given]
+    err = {k: np.zeros((len(table), len(missing))) for k in ("imputer", "quadratic", "log")}
+    for train, test in KFold(folds, shuffle=True, random_state=SEED).split(table):
+        stats = (table[train].mean(0), table[train].std(0), np.corrcoef(table[train], rowvar=False), len(train))
+        q = np.full_like(table[test], np.nan)
+        q[:, given] = table[test][:, given]
+        err["imputer"][test] = Imputer.from_statistics(*stats).impute(q, check=False).values[:, missing]
+        scale = StandardScaler().fit(table[train][:, given])
+        poly = PolynomialFeatures(2, include_bias=False)
+        quad = LinearRegression().fit(poly.fit_transform(scale.transform(table[train][:, given])),
+                                      table[train][:, missing])
+        err["quadratic"][test] = quad.predict(poly.transform(scale.transform(table[test][:, given])))
+        logs = LinearRegression().fit(np.log(table[train][:, given]), np.log(table[train][:, missing]))
+        err["log"][test] = np.exp(logs.predict(np.log(table[test][:, given])))
+    lens = [missing.index(j) for j in lengths if j in missing]  # the given lengths read 0 on such a body
+    return {k: float(np.abs(v - table[:, missing])[:, lens].sum(1).mean() / len(lengths)) for k, v in err.items()}
 
 
 def _table(values: dict) -> np.ndarray:
@@ -429,6 +460,20 @@ def _write(out, summary, paper, paper_cols, idx, lengths, path):
             + ". Below that floor no body can go without better imputation: the imputed lengths are the real "
             "tables' own linear regressions on the given values, as good as the Imputer fitted on the real rows "
             "directly ((a))."]
+    cv = {sex: s["cv_floor"] for sex, s in summary.items()}
+    worst = max(c["imputer"] for c in cv.values())
+    out += ["", "The same floor over every real person, each held out once (10-fold cross-validation of each whole "
+            "table, the Imputer built from the other folds' statistics), 5 inputs: "
+            + ", ".join(f"{c['imputer']:.1f} mm {'women' if sex == 'female' else 'men'}" for sex, c in cv.items())
+            + (f": the {GOAL_B:.0f} mm goal lies below it, so no body reaches it with these inputs"
+               if worst > GOAL_B else "")
+            + ". Nor is it the regression's linear form: fitted on the same folds, a regression with the inputs' "
+            "squares and products reads "
+            + ", ".join(f"{c['quadratic']:.1f}" for c in cv.values())
+            + " mm, one on the logarithms of all values "
+            + ", ".join(f"{c['log']:.1f}" for c in cv.values())
+            + " mm (the same order of sexes): what the five values do not say about the other lengths is the "
+            "people's own variation."]
     out += ["", "## (c) The paper's Table 2 protocol on real people", "",
             "Each held-out person's 19 real measurements -> body (no imputation) -> re-measured, MAE per "
             "measurement, beside the paper's Table 2 (`../shared/paper/table2.csv`: its own CAESAR people on "

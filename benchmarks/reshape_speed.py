@@ -100,9 +100,8 @@ def _single_view_scan(path: Path) -> tuple[Path, int]:
 
 
 def stored_lift_read_time(space, kept_lift, best_time) -> float:
-    """Seconds to read the space's stored lift, as a new process does (a copy of the space has no lift in
-    memory); refused when the cache holds none to read, rather than timing a build under that name."""
-    import dataclasses
+    """Seconds kept_lift takes to read the space's stored lift (its digest and the file), as every large exact-mode
+    call does; refused when the cache holds none to read, rather than timing a build under that name."""
 
     import jax
 
@@ -112,7 +111,7 @@ def stored_lift_read_time(space, kept_lift, best_time) -> float:
     path = space_measure.lift_path(space)
     if path is None or not path.exists():
         raise SystemExit(f"no stored lift at {path}: the cache cannot be written, so its read cannot be timed")
-    return best_time(lambda: jax.block_until_ready(kept_lift(dataclasses.replace(space)).volume), repeat=3)
+    return best_time(lambda: jax.block_until_ready(kept_lift(space).volume), repeat=3)
 
 
 def main():
@@ -240,8 +239,8 @@ def main():
     space = model.exact_spaces[DEFAULT_METHOD]
     lift_time = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=3)
     read_time = stored_lift_read_time(space, kept_lift, best_time)
-    exact_first = 1000 / (1000 / exact_batch + read_time)
-    exact_built = 1000 / (1000 / exact_batch + lift_time)
+    # Every large call reads the stored lift (kept_lift): the machine's first call builds it instead.
+    exact_built = 1000 / (1000 / exact_batch - read_time + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
     exact_few = (LIFT_FROM - 1) / best_time(lambda: model.reshape(few, exact=True), repeat=2)
     sample = np.asarray(model.reshape(some).vertices[:256])
@@ -317,12 +316,10 @@ def main():
         f"| the core's vertex product alone, without the floor placement (jit) | {product_streamed:,.0f} bodies/s "
         "| (what limits the core: the bounding box for the floor) |",
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
-        f"| exact mode, 1000 people in one call (the space's lift kept from the process's first such call) | "
-        f"{exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
-        f"| the same call's time plus reading the stored lift ({read_time * 1e3:.0f} ms: a process's first "
-        f"call, compilation aside) | {exact_first:,.0f} bodies/s | >= 500: {g(exact_first >= 500)} |",
-        f"| the same call's time plus building the lift (the machine's first call for the model, compilation "
-        f"and the 7 MB write aside) | {exact_built:,.0f} bodies/s | >= 500: {g(exact_built >= 500)} |",
+        f"| exact mode, 1000 people in one call (the body space's lift read from the cache, {read_time * 1e3:.0f} "
+        f"ms of it) | {exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
+        f"| the same, the lift built instead (the machine's first call for the model; compilation and the 7 MB "
+        f"write aside) | {exact_built:,.0f} bodies/s | >= 500: {g(exact_built >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
         f"| lifting the body space (`jaxbody.model.space_measure.lift`, the first call of {LIFT_FROM} or more) | "
@@ -364,7 +361,7 @@ def main():
         f"{measure_each * 1e3:.2f} ms a body here (mostly the volume over every triangle); a call of "
         f"{LIFT_FROM} or more measures in the lifted body space instead (path points and heights linear in the "
         "coordinates, the volume a cubic form: `jaxbody.model.space_measure`), after building it "
-        f"({lift_time * 1e3:.0f} ms, once a machine: `kept_lift` stores it, and a process reads it in "
+        f"({lift_time * 1e3:.0f} ms, once a machine: `kept_lift` stores it, and each call reads it in "
         f"{read_time * 1e3:.0f} ms); fewer requests run "
         f"{exact_few:,.0f} bodies/s.",
         "",

@@ -2,7 +2,6 @@
 per-measurement path blocks of its Jacobian (jaxbody.model.exact_space)."""
 
 import dataclasses
-import gc
 import os
 
 import jax
@@ -25,7 +24,7 @@ def _own_cache(monkeypatch, tmp_path):
 
 
 def _with_fresh_space(model, method="local_all"):
-    """The model with a copy of the method's space (the same arrays, a new object): no lift kept for it yet."""
+    """The model with a copy of the method's space (the same arrays, a new object), as another process has."""
     fresh = dataclasses.replace(model.exact_spaces[method])
     return dataclasses.replace(model, exact_spaces={**model.exact_spaces, method: fresh})
 
@@ -122,10 +121,8 @@ def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
     lifted = exact.exact_vertices(model, rows, meet=meet)  # a batch of LIFT_FROM: lifted
     assert len(calls) == 1
     again = exact.exact_vertices(model, rows, meet=meet)
-    assert len(calls) == 1  # the space's lift kept from the first call
+    assert len(calls) == 1  # the lift the first call stored, read
     np.testing.assert_array_equal(np.asarray(again.vertices), np.asarray(lifted.vertices))
-    key = id(model.exact_spaces["local_all"])
-    assert key in space_measure._KEPT
     monkeypatch.setattr(exact, "LIFT_FROM", 10**9)
     mesh = exact.exact_vertices(model, rows, meet=meet)
     np.testing.assert_allclose(np.asarray(lifted.vertices), np.asarray(mesh.vertices), atol=2e-5)  # metres
@@ -133,10 +130,6 @@ def test_a_lifted_batch_answers_as_the_mesh_path(mini_model, monkeypatch):
     assert (np.abs(measured - rows)[meet.nonzero()] / np.broadcast_to(exact.UNITS, rows.shape)[meet.nonzero()]
             ).max() <= exact.TOLERANCE
     np.testing.assert_allclose(np.asarray(lifted.measured), measured, atol=0.02)
-    del model
-    calls.clear()  # it held the space too
-    gc.collect()
-    assert key not in space_measure._KEPT  # the kept lift goes with its space
 
 
 def test_kept_lift_is_the_lift_built_once_per_space(mini_model, monkeypatch):
@@ -145,7 +138,9 @@ def test_kept_lift_is_the_lift_built_once_per_space(mini_model, monkeypatch):
     model = _with_fresh_space(mini_model)
     space = model.exact_spaces["local_all"]
     kept = space_measure.kept_lift(space)
-    assert space_measure.kept_lift(space) is kept and len(calls) == 1
+    space_measure.kept_lift(space)
+    space_measure.kept_lift(mini_model.exact_spaces["local_all"])  # the same arrays: the same stored lift
+    assert len(calls) == 1
     rfe = _with_fresh_space(mini_model, "rfe").exact_spaces["rfe"]
     other = space_measure.kept_lift(rfe)
     assert len(calls) == 2  # each space its own
@@ -233,10 +228,10 @@ def test_a_cache_that_cannot_be_written_only_costs_the_build(mini_model, monkeyp
     space = _with_fresh_space(mini_model).exact_spaces["local_all"]
     got = space_measure.kept_lift(space)
     np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
-    assert space_measure.kept_lift(space) is got
+    assert blocked.read_text() == "a file where the cache folder would be"  # untouched
 
 
-def test_no_cache_folder_to_name_keeps_the_lift_in_memory_only(mini_model, monkeypatch, tmp_path):
+def test_no_cache_folder_to_name_builds_the_lift_and_writes_nothing(mini_model, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("JAXBODY_CACHE", "relative/cache")  # as ~ with no home resolves: nothing written here
     space = _with_fresh_space(mini_model).exact_spaces["local_all"]

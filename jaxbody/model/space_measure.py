@@ -19,7 +19,7 @@ volume faces close); in float32 the lifted values agree with
 0.01 mm and 0.002 kg (tested; about 1e-3 mm seen). Building S costs about
 N^2 (N + 1) / 2 F multiply-adds (0.3 s for K = 64 on two cores), so exact
 mode lifts a space only for batches that pay for it, once a machine for
-each model and method (:func:`kept_lift` stores it; a process reads it). The products run at
+each model and method (:func:`kept_lift` stores it; later calls read it). The products run at
 full float32 precision (``HIGHEST``): the offset's absolute coordinates pass
 through them, which an accelerator's reduced-precision matmul would blur by
 millimetres.
@@ -30,7 +30,6 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import weakref
 from pathlib import Path
 
 import equinox as eqx
@@ -48,7 +47,6 @@ __all__ = ["SpaceMeasure", "lift", "kept_lift", "lift_path", "check_lift", "lift
 
 _FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
 _EXACT = jax.lax.Precision.HIGHEST
-_KEPT: dict[int, "SpaceMeasure"] = {}  # kept_lift's: by the space's identity (its arrays cannot be hashed)
 _FORMAT = b"jaxbody lift 1"  # in the stored lift's key: a change of what lift computes must change it
 _STORED = 16  # lifts kept on disk, the most recently used (the default models have 10 spaces; retraining adds)
 
@@ -114,24 +112,20 @@ def lift(space: ExactSpace) -> SpaceMeasure:
 
 
 def kept_lift(space: ExactSpace) -> SpaceMeasure:
-    """:func:`lift` of ``space``, kept while the space lives (the entry goes with it) and stored on disk.
+    """:func:`lift` of ``space``, kept in the cache: read when stored, else built (0.3 s) and stored.
 
     The stored lift (``lifts/`` under :func:`jaxbody.model.file.cache_dir`, about 7 MB for each model and
-    method, the _STORED most recently used kept) is keyed by the digest of every array the lift is built from,
-    so a process's first large exact-mode call reads it instead of building it (0.3 s) and a changed model
-    never reads another's. A file that cannot be read as that lift is built again and written over; a cache
-    that cannot be written only costs the build."""
-    key = id(space)
-    lifted = _KEPT.get(key)
+    method, the _STORED most recently used kept) is keyed by the digest of every array the lift is built from
+    (content, not the object: nothing is kept per model behind its back), so a model's large exact-mode calls
+    read it (about 30 ms with the digest) and a changed model never reads another's. A file that cannot be
+    read as that lift is built again and written over; a cache that cannot be written costs the build each
+    call."""
+    path = lift_path(space)
+    lifted = None if path is None else _read_stored(path, space)
     if lifted is None:
-        path = lift_path(space)
-        lifted = None if path is None else _read_stored(path, space)
-        if lifted is None:
-            lifted = lift(space)
-            if path is not None:
-                _store(path, lifted)
-        _KEPT[key] = lifted
-        weakref.finalize(space, _KEPT.pop, key, None)
+        lifted = lift(space)
+        if path is not None:
+            _store(path, lifted)
     return lifted
 
 

@@ -257,7 +257,7 @@ def exact_vertices(model: BodyModel, targets: Float[np.ndarray, "*B 19"], method
             not as meshes. By default a call of LIFT_FROM requests or more
             uses the space's :func:`~jaxbody.model.space_measure.kept_lift`
             (built once a machine, about 0.3 s, stored in the cache and read
-            by later processes); fewer are measured as meshes unless a lift
+            by later calls); fewer are measured as meshes unless a lift
             is passed.
 
     Raises:
