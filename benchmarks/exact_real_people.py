@@ -70,7 +70,6 @@ def jax_tree_take(tree, rows):
 
 
 def main() -> None:
-
     import jax
     from reshape_speed import best_time, stored_lift_read_time  # the benchmarks' timers (a script beside this one)
 
@@ -79,7 +78,7 @@ def main() -> None:
     from jaxbody.measurements.names import MEASUREMENT_NAMES
     from jaxbody.model.file import load_model
     from jaxbody.model.maps import DEFAULT_METHOD
-    from jaxbody.model.space_measure import kept_lift, lift
+    from jaxbody.model.space_measure import lift
     from jaxbody.online.exact import TOLERANCE, UNITS, exact_vertices
     from jaxbody.online.reshape import reshape
 
@@ -134,7 +133,7 @@ def main() -> None:
         t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)  # the lift kept
         space = model.exact_spaces[DEFAULT_METHOD]
         t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=2)
-        t_read = stored_lift_read_time(space, kept_lift, best_time)  # as every batch's call reads it
+        t_read = stored_lift_read_time(space)  # as every batch's call reads it
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
         rows_out.append(dict(

@@ -40,6 +40,7 @@ import jax
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+FIT_RUNS = 3  # fresh fit-scan processes timed (each about 15 s)
 
 
 def best_time(fn, repeat=20):
@@ -52,7 +53,7 @@ def best_time(fn, repeat=20):
     return best
 
 
-def command_times(runs=7, fit_runs=3):
+def command_times(runs=7, fit_runs=FIT_RUNS):
     """Wall times (s) of fresh ``jaxbody`` processes: {what: (best, median)}, after one unrecorded warm-up each."""
     # The command pip installed beside this Python (a version manager's shim on PATH adds its own start-up).
     beside = Path(sys.executable).parent / "jaxbody"
@@ -99,16 +100,15 @@ def _single_view_scan(path: Path) -> tuple[Path, int]:
     return path, len(scan["points"])
 
 
-def stored_lift_read_time(space, kept_lift, best_time) -> float:
+def stored_lift_read_time(space) -> float:
     """Seconds kept_lift takes to read the space's stored lift (its digest and the file), as every large exact-mode
     call does; refused when the cache holds none to read, rather than timing a build under that name."""
-
     import jax
 
-    from jaxbody.model import space_measure
+    from jaxbody.model.space_measure import kept_lift, lift_path
 
     kept_lift(space)  # stored, if it was not
-    path = space_measure.lift_path(space)
+    path = lift_path(space)
     if path is None or not path.exists():
         raise SystemExit(f"no stored lift at {path}: the cache cannot be written, so its read cannot be timed")
     return best_time(lambda: jax.block_until_ready(kept_lift(space).volume), repeat=3)
@@ -231,14 +231,13 @@ def main():
     exact_single = best_time(lambda: model.reshape(given, exact=True), repeat=20)
     some = {k: v[:1000] for k, v in people.items()}
     exact_batch = 1000 / best_time(lambda: model.reshape(some, exact=True), repeat=2)
-
     from jaxbody.model.maps import DEFAULT_METHOD
-    from jaxbody.model.space_measure import kept_lift, lift
+    from jaxbody.model.space_measure import lift
     from jaxbody.online.exact import LIFT_FROM
 
     space = model.exact_spaces[DEFAULT_METHOD]
     lift_time = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=3)
-    read_time = stored_lift_read_time(space, kept_lift, best_time)
+    read_time = stored_lift_read_time(space)
     # Every large call reads the stored lift (kept_lift): the machine's first call builds it instead.
     exact_built = 1000 / (1000 / exact_batch - read_time + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
@@ -322,7 +321,8 @@ def main():
         f"write aside) | {exact_built:,.0f} bodies/s | >= 500: {g(exact_built >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
-        f"| lifting the body space (`jaxbody.model.space_measure.lift`, the first call of {LIFT_FROM} or more) | "
+        f"| lifting the body space (`jaxbody.model.space_measure.lift`, a machine's first call of {LIFT_FROM} or "
+        "more for the model) | "
         f"{lift_time * 1e3:.0f} ms | |",
         "",
         f"Exact mode on the {len(all19)} held-out bodies (all 19 of each given, the paper's protocol): vertex error "
@@ -402,7 +402,8 @@ def main():
         f"{starts['reshape, no persistent cache'][1]:.2f} | |",
         f"| `jaxbody fit-scan scan.xyz --sex female --json` (one depth camera's scan of a held-out body, "
         f"{starts['fit-scan points']:,} points; "
-        f"best and median of 3) | {starts['fit-scan'][0]:.2f} | {starts['fit-scan'][1]:.2f} | <= 20 s (issue 28): "
+        f"best and median of {FIT_RUNS}) | {starts['fit-scan'][0]:.2f} | {starts['fit-scan'][1]:.2f} | "
+        "<= 20 s (issue 28): "
         f"{g(starts['fit-scan'][1] <= 20.0)} |",
         "",
         "The goals are judged on the median.",

@@ -334,7 +334,8 @@ def main():
     print(f"chosen: MAX_GAP_SHARE {gap:.4f} ({how}), MIN_PLACEMENT_MARGIN {least:.2f}", flush=True)
     checked = split_records(args.seed + 1, args.bodies, spring)
     if args.records:
-        Path(args.records).write_text(json.dumps({"picked": picked, "checked": checked}, indent=0, default=float))
+        records = {"picked": picked, "checked": checked}
+        atomic_write_bytes(args.records, json.dumps(records, indent=0, default=float).encode())
     write_thresholds(args.out, gap, least, how, args.seed, args.bodies)  # first: the doc says this run wrote it
     _write_doc(Path(args.doc), args, picked, checked, (gap, least, how), spring.exists(), time.perf_counter() - t0)
 

@@ -133,17 +133,19 @@ def lift_path(space: ExactSpace) -> Path | None:
     """Where :func:`kept_lift` stores the space's lift; None where there is no cache folder to name (no home)."""
     from jaxbody.model.file import cache_dir
 
+    try:
+        folder = cache_dir()
+    except RuntimeError:  # Path.home() without a home
+        return None
+    if not folder.is_absolute():
+        return None
     d = space.definition
     digest = hashlib.sha256(_FORMAT)
     for a in (space.offset, space.directions, d.point_weights, d.point_vertices, d.volume_faces):
         a = np.ascontiguousarray(np.asarray(a))
         digest.update(f"{a.dtype.str}{a.shape}".encode())
         digest.update(a.tobytes())
-    try:
-        folder = cache_dir()
-    except RuntimeError:  # Path.home() without a home
-        return None
-    return folder / "lifts" / f"{digest.hexdigest()[:32]}.npz" if folder.is_absolute() else None
+    return folder / "lifts" / f"{digest.hexdigest()[:32]}.npz"
 
 
 def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
@@ -172,7 +174,7 @@ def _store(path: Path, lifted: SpaceMeasure) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, buffer.getvalue())
-    except OSError:  # a read-only or full cache: the lift is still kept in memory
+    except OSError:  # a read-only or full cache: this call uses the lift it built, the next builds it again
         return
     used = []
     for f in path.parent.glob("*.npz"):
