@@ -38,7 +38,7 @@ from jaxbody.evaluation.experiments import test_split
 from jaxbody.evaluation.poses import POSES, posed_bodies
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
-from jaxbody.inverse.is_body import MIN_PLACEMENT_MARGIN
+from jaxbody.inverse.is_body import MAX_SPREAD_LEFT, MIN_PLACEMENT_MARGIN
 from jaxbody.inverse.uncertainty import CALIBRATION_FILE, calibration, measurement_std, mismatch
 from jaxbody.measurements import MEASUREMENT_NAMES
 from jaxbody.measurements.measure import measure_batch
@@ -311,17 +311,21 @@ def _report(results, kinds, args, outside):
     lines += _goals(summary)
     small = [r for r in summary if r[1].startswith("small share")]
     answered = [r for r in small if r[2] is not None]
-    strips = (f" Of the {sum(r[7] for r in small)} small-share scans above it refused "
-              f"{sum(r[7] - r[6] for r in small)}; {sum(r[6] for r in answered)} passed it and were answered"
+    strips = (f" Of the {sum(r[7] for r in small)} small-share scans above they refused "
+              f"{sum(r[7] - r[6] for r in small)}; {sum(r[6] for r in answered)} passed them and were answered"
               + (f" (length MAE up to {max(r[2] for r in answered):.0f} mm, vertex p95 up to "
-                 f"{max(r[3] for r in answered):.0f} mm): the margin does not catch every strip." if answered else
+                 f"{max(r[3] for r in answered):.0f} mm): the two rules do not catch every strip." if answered else
                  ".") if small else "")
     lines += ["", "What limits the missed rows: a *small share* of one side (12.5 % of the surface) does not place a "
               "body: the fit's distinct placements (turned by more than a quarter turn from each other) fit such a "
               "strip nearly equally well, so the fit refuses a scan whose best fit turned by over a quarter turn "
               f"from the best costs under {MIN_PLACEMENT_MARGIN:.2f} times the best's (`jaxbody.inverse.is_body."
-              "check_placed`, the threshold chosen on other scans: `docs/scan_thresholds.md`); the rule is the "
-              f"same for every kind of scan.{strips} *Other "
+              "check_placed`), and, after the full fit, one that leaves the body's lengths over "
+              f"{MAX_SPREAD_LEFT:.3f} of people's spread (the body posterior's std over the population's, the "
+              "median over the 18 lengths: `is_body.check_spread`; a strip placed the wrong way round fits its "
+              "points worse and shows little, so it leaves more); both thresholds chosen on other scans "
+              "(`docs/scan_thresholds.md`), the rules the same for every kind of scan."
+              f"{strips} *Other "
               "poses*: the "
               "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
               "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "

@@ -316,6 +316,41 @@ def test_the_placement_rule_refuses_below_its_margin_naming_both():
         check_placed(float("nan"))
 
 
+def test_the_spread_rule_refuses_above_its_threshold_naming_both():
+    from jaxbody.inverse.is_body import MAX_SPREAD_LEFT, check_spread
+
+    assert check_spread(MAX_SPREAD_LEFT) == MAX_SPREAD_LEFT and check_spread(0.0) == 0.0
+    high = (1.0 + MAX_SPREAD_LEFT) / 2
+    with pytest.raises(ScanError, match=f"leaves {high:.3f} of people's spread.*at most {MAX_SPREAD_LEFT:.3f}.*"
+                                        "scan more of the person"):
+        check_spread(high)
+    with pytest.raises(ScanError, match="no posterior could be formed"):
+        check_spread(float("nan"))
+
+
+def test_spread_left_is_the_posteriors_std_over_the_populations():
+    """Known answers: no data leaves all of people's spread (1); data as strong as the prior on every direction
+    leaves 1/sqrt(2); the weight (the first measurement) is not counted; agreement with the covariances formed
+    directly."""
+    from jaxbody.inverse.uncertainty import spread_left
+
+    rng = np.random.default_rng(0)
+    k = 6
+    a = rng.normal(size=(k, k))
+    prior = a @ a.T + k * np.eye(k)
+    dm = rng.normal(size=(19, k))
+    assert spread_left((np.zeros((k, k)), prior, dm)) == pytest.approx(1.0)
+    assert spread_left((prior, prior, dm)) == pytest.approx(1 / np.sqrt(2))
+    b = rng.normal(size=(40, k))
+    data = b.T @ b
+    people = np.diag(dm @ np.linalg.inv(prior) @ dm.T)
+    body = np.diag(dm @ np.linalg.inv(data + prior) @ dm.T)
+    assert spread_left((data, prior, dm)) == pytest.approx(np.median(np.sqrt(body / people)[1:]))
+    heavy = dm.copy()
+    heavy[0] *= 1e6  # the weight alone changed: the same
+    assert spread_left((data, prior, heavy)) == pytest.approx(spread_left((data, prior, dm)))
+
+
 def test_the_placement_margin_counts_only_placements_turned_from_the_best():
     """Starts that settle on the best's placement are the same answer: the margin is the best fit turned by over
     a quarter turn, over the best; inf with none such, NaN with no finite cost, 1 for a tie at zero."""

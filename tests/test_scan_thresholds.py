@@ -19,30 +19,33 @@ def tool():
     return module
 
 
-def _body(gap, margin, vertex_mm=None, seen=0.5):
+def _body(gap, margin, vertex_mm=None, seen=0.5, spread=None):
+    if spread is None:  # a wrong placement (over FAILED_MM) leaves more of people's spread
+        spread = 0.2 if vertex_mm is not None and vertex_mm > 20.0 else 0.05
     r = {"group": "Anny body", "sex": "female", "kind": "whole", "gap": gap, "margin": margin, "seen": seen,
-         "distance": 5.0}
+         "distance": 5.0, "spread": spread}
     return r if vertex_mm is None else r | {"vertex_mm": vertex_mm, "vertex_median_mm": vertex_mm}
 
 
-def _shape(gap, margin=3.0, distance=10.0, seen=0.5):
+def _shape(gap, margin=3.0, distance=10.0, seen=0.5, spread=0.05):
     return {"group": "box (not a body)", "sex": "male", "kind": "whole", "gap": gap, "margin": margin, "seen": seen,
-            "distance": distance}
+            "distance": distance, "spread": spread}
 
 
 def test_gap_threshold_lies_between_bodies_and_shapes(tool):
     records = [_body(0.001, 3.0, 2.0), _body(0.004, 2.0, 3.0), _shape(0.016), _shape(0.2),
                {"group": "ellipsoid (not a body)", "sex": "male", "kind": "whole", "refused": "does not fit"}]
-    gap, least, how = tool.choose(records)
+    gap, least, most, how = tool.choose(records)
     assert gap == pytest.approx(np.sqrt(0.004 * 0.016))  # the geometric mean of the largest body, smallest shape
     assert least == 2.0  # no body placed wrongly: the smallest margin of a fitted body, rounded down
-    assert how.startswith("separated (of the scans the placement rule lets through)")
+    assert most == 0.05  # nor a spread: the largest of a fitted body, rounded up
+    assert how.startswith("separated (of the scans the placement and spread rules let through)")
 
 
 def test_overlapping_gap_shares_misjudge_the_fewest(tool):
     bodies = [_body(g, 3.0) for g in (0.001, 0.002, 0.003, 0.05)]  # one body reads as much as the shapes
     shapes = [_shape(g) for g in (0.02, 0.03, 0.04)]
-    gap, _, how = tool.choose(bodies + shapes)
+    gap, _, _, how = tool.choose(bodies + shapes)
     assert gap == pytest.approx(np.sqrt(0.003 * 0.02))  # one body refused, no shape accepted: the fewest mistakes
     assert how.startswith("overlapping") and "(1 of 7; 1 of them bodies)" in how
     # A band of equal cuts: its geometric middle, not its lowest end (a margin for the bodies below it).
@@ -55,7 +58,7 @@ def test_overlapping_gap_shares_misjudge_the_fewest(tool):
 def test_the_placement_margin_refuses_every_wrongly_placed_body(tool):
     records = [_body(0.0, 1.05, 900.0), _body(0.0, 1.2, 3.0), _body(0.0, 1.4, 1100.0), _body(0.0, 2.0, 2.0),
                _body(0.0, 2.5, 2.0), _body(0.0, 3.0, 2.0), _body(0.0, 4.0, 2.0), _shape(0.3)]
-    gap, least, _ = tool.choose(records)
+    gap, least, _, _ = tool.choose(records)
     assert least == pytest.approx(1.70)  # midway from the largest margin of a fit over FAILED_MM off to the next
     counts = tool.verdicts(records, gap, ("margin", least))
     assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
@@ -79,22 +82,50 @@ def test_the_hand_set_reference_judges_the_seen_share(tool):
 def test_the_gap_threshold_judges_only_what_the_placement_rule_lets_through(tool):
     strip = _body(0.03, 1.1, 900.0)  # placed wrongly, and filling the fitted body's gaps
     records = [strip, _body(0.002, 3.0, 2.0), _body(0.001, 2.0, 3.0), _shape(0.02), _shape(0.01, margin=1.2)]
-    gap, least, _ = tool.choose(records)
+    gap, least, _, _ = tool.choose(records)
     assert least == pytest.approx(1.55)  # (1.1 + 2.0) / 2
     assert gap == pytest.approx(np.sqrt(0.002 * 0.02))  # the strip and the ill-placed shape left to the margin
 
 
-def test_where_the_placement_rule_refuses_every_shape_the_gap_is_set_on_all_of_them(tool):
-    records = [_body(0.0, 1.1, 900.0), _body(0.002, 3.0, 2.0), _shape(0.02, margin=1.01), _shape(0.05, margin=1.0)]
-    gap, least, how = tool.choose(records)
-    assert least == pytest.approx(2.05)
-    assert gap == pytest.approx(np.sqrt(0.002 * 0.02)) and "refusing every shape, on every fitted shape" in how
+def test_where_the_other_rules_refuse_every_shape_the_gap_is_set_with_headroom_above_the_bodies(tool):
+    records = [_body(0.0, 1.1, 900.0), _body(0.002, 3.0, 2.0), _body(0.006, 3.0, 2.0),
+               _shape(0.004, margin=1.01), _shape(0.05, margin=1.0), _shape(0.001, spread=0.4)]
+    gap, least, most, how = tool.choose(records)
+    assert least == pytest.approx(2.05) and most == pytest.approx(0.125)  # (0.2 + 0.05) / 2
+    # Not in the shapes' band (0.004 overlaps the bodies): twice the largest body's share, refusing no body.
+    assert gap == pytest.approx(tool.GAP_HEADROOM * 0.006) and how.startswith("above the bodies")
+    counts = tool.verdicts(records, gap, ("margin", least), most)
+    assert counts["of those, refused as no body (gaps)"] == 0
+    assert counts["of those, accepted by every rule as bodies"] == 0  # each shape refused by another rule
+    assert counts["of those, refused by the spread rule (shapes)"] == 1
+    with pytest.raises(SystemExit, match="no threshold above it"):
+        tool.choose([_body(0.0, 3.0, 2.0), _shape(0.02, margin=1.0)])  # no body's share to set it above
+
+
+def test_the_spread_rule_refuses_every_wrongly_placed_body(tool):
+    """Mirrored margin: midway between the smallest spread of a wrongly placed body and the largest below it of a
+    body not placed wrongly, rounded down to a thousandth but never below that body."""
+    strip = _body(0.0, 1.6, 900.0, spread=0.16)  # placed wrongly, yet with a margin a body placed rightly reads
+    records = [strip, _body(0.0, 1.5, 2.0, spread=0.12), _body(0.0, 3.0, 2.0, spread=0.06),
+               _body(0.0, 1.9, 2.0, spread=0.08), _body(0.0, 3.0, 2.0, spread=0.07), _shape(0.3)]
+    gap, least, most, _ = tool.choose(records)
+    assert most == pytest.approx(0.14)  # (0.16 + 0.12) / 2
+    assert least == pytest.approx(1.75)  # the margin refuses the strip too, and the body at 1.5 with it
+    counts = tool.verdicts(records, gap, ("margin", 1.4), most)  # a margin that lets the strip through
+    assert counts["of those, refused by the spread rule (wrongly placed)"] == 1
+    assert counts["of those, accepted by every rule"] == 0 and counts["of those, refused by the spread rule"] == 0
+    assert tool._choose_spread([_body(0.0, 1.1, 900.0, spread=0.1005), _body(0.0, 3.0, 2.0, spread=0.1)]) == 0.1
+    with pytest.raises(SystemExit, match="spread left cannot tell"):
+        tool.choose([_body(0.0, 1.1, 900.0, spread=0.05), _body(0.0, 3.0, 2.0, spread=0.1),
+                     _body(0.0, 3.0, 2.0, spread=0.2), _body(0.0, 3.0, 2.0, spread=0.03), _shape(0.3)])
+    with pytest.raises(SystemExit, match="read no spread"):
+        tool.choose([_body(0.0, 3.0, 2.0, spread=float("nan")), _shape(0.3)])
 
 
 def test_a_posed_body_is_not_judged_for_its_placement(tool):
     posed = _body(0.0, 3.0, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
     assert not tool._failed(posed)
-    _, least, _ = tool.choose([posed, _body(0.0, 2.0, 2.0), _shape(0.2)])
+    _, least, _, _ = tool.choose([posed, _body(0.0, 2.0, 2.0), _shape(0.2)])
     assert least == 2.0
 
 
@@ -218,14 +249,20 @@ def test_an_unjudged_fit_says_what_the_checks_judge(mini_model):
     fit = fit_scan(mini_model, p, judge=False, throw=False)
     assert 0.0 <= fit.gap_share <= 1.0 and 0.0 <= fit.seen_share <= 1.0 and fit.body_distance >= 0.0
     assert fit.placement_margin >= 1.0  # the second-best placement's cost over the best's
+    assert 0.0 <= fit.spread_left <= 1.0 + 1e-9
     unplaced = fit.placement_margin < is_body.MIN_PLACEMENT_MARGIN
-    refused = unplaced or fit.gap_share > is_body.MAX_GAP_SHARE or fit.body_distance > REFUSE_DISTANCE
-    if refused:  # judged in the order the thresholds are chosen in: the placement first
-        with pytest.raises(ScanError, match="does not tell where the body stands" if unplaced else "not a body"):
+    unmeasured = fit.spread_left > is_body.MAX_SPREAD_LEFT
+    refused = (unplaced or unmeasured or fit.gap_share > is_body.MAX_GAP_SHARE
+               or fit.body_distance > REFUSE_DISTANCE)
+    if refused:  # judged in the order the thresholds are chosen in: the placement, the spread, then gaps
+        why = ("does not tell where the body stands" if unplaced else
+               "does not measure the body" if unmeasured else "not a body")
+        with pytest.raises(ScanError, match=why):
             fit_scan(mini_model, p, throw=False)
     else:
         judged = fit_scan(mini_model, p, throw=False)
-        assert (judged.gap_share, judged.placement_margin) == (fit.gap_share, fit.placement_margin)
+        assert ((judged.gap_share, judged.placement_margin, judged.spread_left)
+                == (fit.gap_share, fit.placement_margin, fit.spread_left))
 
 
 def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_back(tool, tmp_path):
@@ -235,17 +272,18 @@ def test_the_thresholds_fit_scan_reads_are_the_tools_choice_written_and_read_bac
     from jaxbody.inverse import is_body
 
     path = tmp_path / "t.json"
-    tool.write_thresholds(path, 0.0123, 1.57, "separated", 500, 3)
-    assert is_body.read_thresholds(path) == (0.0123, 1.57)
+    tool.write_thresholds(path, 0.0123, 1.57, 0.14, "separated", 500, 3)
+    assert is_body.read_thresholds(path) == (0.0123, 1.57, 0.14)
     assert json.loads(path.read_text())["chosen_on_seed"] == 500
     from importlib import resources
 
     shipped = resources.files("jaxbody.inverse").joinpath("scan_thresholds.json")
     assert shipped.is_file()  # package data: what an installed wheel reads
     data = json.loads(shipped.read_text())
-    assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN) == (data["max_gap_share"],
-                                                                     data["min_placement_margin"])
+    assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN, is_body.MAX_SPREAD_LEFT) == (
+        data["max_gap_share"], data["min_placement_margin"], data["max_spread_left"])
     assert 0.0 < is_body.MAX_GAP_SHARE < 0.1 and 1.0 <= is_body.MIN_PLACEMENT_MARGIN < 10.0
+    assert 0.0 < is_body.MAX_SPREAD_LEFT < 0.5
 
 
 def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_runs(tool, tmp_path, monkeypatch):
@@ -265,26 +303,32 @@ def test_without_a_thresholds_file_the_fit_refuses_but_the_tool_that_writes_it_r
             is_body.MIN_PLACEMENT_MARGIN  # noqa: B018
         spec = importlib.util.spec_from_file_location("derive_again", ROOT / "tools" / "derive_scan_thresholds.py")
         spec.loader.exec_module(importlib.util.module_from_spec(spec))  # imports fit_scan and is_body: no read
-        tool.write_thresholds(missing, 0.02, 1.5, "separated", 1, 1)
+        tool.write_thresholds(missing, 0.02, 1.5, 0.2, "separated", 1, 1)
         is_body._shipped.cache_clear()
-        assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN) == (0.02, 1.5)
+        assert (is_body.MAX_GAP_SHARE, is_body.MIN_PLACEMENT_MARGIN, is_body.MAX_SPREAD_LEFT) == (0.02, 1.5, 0.2)
     finally:
         monkeypatch.undo()
         is_body._shipped.cache_clear()
+
+
+def _t(gap, margin, spread):
+    return f'{{"max_gap_share": {gap}, "min_placement_margin": {margin}, "max_spread_left": {spread}}}'
 
 
 @pytest.mark.parametrize("text, why", [(None, "is missing"), ("dir", "could not be read"),
                                        ("{not json", "JSONDecodeError"),
                                        ('{"min_seen": 0.3}', "KeyError"), ('[0.02, 0.3]', "TypeError"),
                                        ('{"max_gap_share": 0.02, "min_seen": 0.3}', "KeyError"),
-                                       ('{"max_gap_share": "x", "min_placement_margin": 1.5}', "ValueError"),
-                                       ('{"max_gap_share": 2.5, "min_placement_margin": 1.5}', "outside \\(0, 1\\)"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": 0.5}', "not a finite ratio"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": 1.0}', "not a finite ratio"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": Infinity}',
-                                        "not a finite ratio"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": NaN}', "not a finite ratio"),
-                                       ('{"max_gap_share": 0.02, "min_placement_margin": true}', "TypeError")])
+                                       ('{"max_gap_share": 0.02, "min_placement_margin": 1.5}', "KeyError"),
+                                       (_t('"x"', 1.5, 0.1), "ValueError"), (_t(2.5, 1.5, 0.1), "outside \\(0, 1\\)"),
+                                       (_t(0.02, 0.5, 0.1), "not a finite ratio"),
+                                       (_t(0.02, 1.0, 0.1), "not a finite ratio"),
+                                       (_t(0.02, "Infinity", 0.1), "not a finite ratio"),
+                                       (_t(0.02, "NaN", 0.1), "not a finite ratio"),
+                                       (_t(0.02, "true", 0.1), "TypeError"), (_t(0.02, 1.5, "true"), "TypeError"),
+                                       (_t(0.02, 1.5, 1.0), "spread left outside"),
+                                       (_t(0.02, 1.5, 0.0), "spread left outside"),
+                                       (_t(0.02, 1.5, "NaN"), "spread left outside")])
 def test_a_bad_thresholds_file_is_refused_with_the_remedy(tmp_path, text, why):
     from jaxbody.inverse import is_body
 

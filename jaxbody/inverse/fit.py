@@ -80,13 +80,21 @@ from jaxbody.inverse.is_body import (
     body_distance,
     check_is_body,
     check_placed,
+    check_spread,
     gap_share,
     seen_share,
 )
 from jaxbody.inverse.on_scan import scan_offsets
 from jaxbody.inverse.placement import distinct, placement_margin, rigid_starts
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
-from jaxbody.inverse.uncertainty import calibration, measurement_std, mismatch, posterior_terms, unseen_shares
+from jaxbody.inverse.uncertainty import (
+    calibration,
+    measurement_std,
+    mismatch,
+    posterior_terms,
+    spread_left,
+    unseen_shares,
+)
 from jaxbody.measurements.measure import measure
 from jaxbody.measurements.names import MEASUREMENT_NAMES
 from jaxbody.model.body_model import BodyModel
@@ -123,6 +131,8 @@ class ScanFit:
     placement_margin: float  # best fit turned over a quarter turn from the best, its cost over the best's (>= 1;
     # inf: every start settled on one placement; jaxbody.inverse.placement.placement_margin, is_body.check_placed)
     body_distance: float  # std from real people of the fitted body (jaxbody.inverse.is_body.body_distance)
+    spread_left: float  # of people's spread in the body's lengths, left by the scan (0 to 1; median over the 18;
+    # jaxbody.inverse.uncertainty.spread_left, is_body.check_spread)
 
 
 def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw: int = 12, rounds: int = 40,
@@ -147,9 +157,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             2 mm noise) it is no better than the conformed body, and sparser
             scans leave its medians noisy.
         clean: remove floors, walls and detached things first (:mod:`jaxbody.inverse.clutter`).
-        judge: refuse a scan that does not determine the body's placement, then
-            one that is no body (:mod:`jaxbody.inverse.is_body`). False returns
-            the fit anyway, its ``placement_margin``, ``gap_share`` and
+        judge: refuse a scan that does not determine the body's placement, one
+            that does not measure it, then one that is no body
+            (:mod:`jaxbody.inverse.is_body`). False returns the fit anyway, its
+            ``placement_margin``, ``spread_left``, ``gap_share`` and
             ``body_distance`` saying what the checks would have judged (how
             ``tools/derive_scan_thresholds.py`` chooses their thresholds).
         faces: (F, 3) triangles into points when the scan is a mesh: its surface
@@ -159,8 +170,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     Raises:
         ScanError: a bad scan (see :func:`check_scan`) or mesh faces, a fitted
             body that does not fit it, a scan that fits the body nearly as well
-            placed two ways (:func:`jaxbody.inverse.is_body.check_placed`), or one that
-            is not a body (:func:`jaxbody.inverse.is_body.check_is_body`).
+            placed two ways (:func:`jaxbody.inverse.is_body.check_placed`), one that
+            leaves the body's lengths as uncertain as people vary
+            (:func:`jaxbody.inverse.is_body.check_spread`), or one that is not a
+            body (:func:`jaxbody.inverse.is_body.check_is_body`).
         ConvergenceError: (with throw=True) the ICP loop ran out of rounds before its
             robust cost settled (changed by at most SETTLED between rounds with the
             prior at its final weight); with throw=False the fit is returned with
@@ -254,7 +267,6 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     own = np.asarray(measure(model.definition, standing))
     placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
     seen = seen_share(surface, faces, dense)
-    gaps = check_is_body(model, x, own, surface, placed) if judge else gap_share(placed, surface)
     change, shown = np.zeros(len(own)), np.zeros(len(own))
     if on_scan:
         change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
@@ -265,6 +277,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
                             n[inliers], plane[inliers],
                             unseen_shares(model.definition, np.asarray(fitted), dense, seen), shown,
                             pad_to=bucket(len(sub)))
+    spread = spread_left(terms)
+    if judge:  # the order the thresholds are chosen in: placement (above), spread, then gaps
+        check_spread(spread)
+    gaps = check_is_body(model, x, own, surface, placed) if judge else gap_share(placed, surface)
     unc = measurement_std(terms, *calibration(model.sex), mismatch(model.sex))
     scan_frame = (np.asarray(fitted, np.float64) - t) @ rot + offset  # inverse rigid motion, back to the scan
     fit = ScanFit(
@@ -276,6 +292,6 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
         converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
         leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter, gap_share=gaps,
-        seen_share=seen, placement_margin=margin, body_distance=body_distance(model, x, own),
+        seen_share=seen, placement_margin=margin, body_distance=body_distance(model, x, own), spread_left=spread,
     )
     return fit

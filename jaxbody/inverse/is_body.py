@@ -21,18 +21,24 @@ by more than a quarter turn from each other) with shape and keeps the one that
 fits best; when the next best fits nearly as well (its cost less than
 MIN_PLACEMENT_MARGIN times the best's), the scan could be that body placed
 either way, and a strip of one side, a featureless shape or too small a patch
-reads so. This is the reason the fit measures, the same for every kind of
-scan; how much of the surface it shows is not a rule (``seen_share`` is
-reported, and each measurement's uncertainty follows what the scan shows).
+reads so. After the full fit, :func:`check_spread` refuses a scan that
+leaves the body's lengths nearly as uncertain as people vary
+(:func:`jaxbody.inverse.uncertainty.spread_left` over MAX_SPREAD_LEFT): a strip
+that placed a body the wrong way round fits its points worse and shows too
+little to pin the lengths down, which one that placed it rightly does not.
+These are reasons the fit measures, the same for every kind of scan; how much
+of the surface it shows is not a rule (``seen_share`` is reported, and each
+measurement's uncertainty follows what the scan shows).
 
-MIN_PLACEMENT_MARGIN and MAX_GAP_SHARE are read from ``scan_thresholds.json``
-beside this module, which ``tools/derive_scan_thresholds.py`` writes: it
-chooses them on scans that no report uses (fresh Anny bodies, posed ones,
-warps of the SPRING means; ellipsoids, boxes, cylinders), the placement
-margin first and the gap threshold on the scans the placement rule lets
-through, and checks the choice on a second such split
+MIN_PLACEMENT_MARGIN, MAX_SPREAD_LEFT and MAX_GAP_SHARE are read from
+``scan_thresholds.json`` beside this module, which
+``tools/derive_scan_thresholds.py`` writes: it chooses them on scans that no
+report uses (fresh Anny bodies, posed ones, warps of the SPRING means;
+ellipsoids, boxes, cylinders), the placement margin and the spread each so as
+to refuse every wrongly placed body, the gap threshold on the scans those two
+let through, and checks the choice on a second such split
 (``docs/scan_thresholds.md``). ``fit_scan`` judges in that order: placement,
-then gaps, then the distance from real people.
+spread, then gaps and the distance from real people.
 """
 
 from __future__ import annotations
@@ -50,9 +56,9 @@ from jaxbody.inverse.scan import ScanError
 from jaxbody.measurements import plausibility
 from jaxbody.measurements.plausibility import distance
 
-__all__ = ["check_is_body", "check_placed", "gap_share", "seen_share", "body_distance", "GAP_DISTANCE",
-           "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds",
-           "MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN"]  # noqa: F822 (module __getattr__)
+__all__ = ["check_is_body", "check_placed", "check_spread", "gap_share", "seen_share", "body_distance",
+           "GAP_DISTANCE", "SCAN_CONTENTS_HINT", "THRESHOLDS_FILE", "read_thresholds",
+           "MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN", "MAX_SPREAD_LEFT"]  # noqa: F822 (module __getattr__)
 
 GAP_DISTANCE = 0.03  # m
 SEEN_DISTANCE = 0.015  # m: a piece of the fitted surface with a scan point this close was seen
@@ -61,9 +67,13 @@ _REMEDY = ("restore it (reinstall jaxbody, or in a checkout git checkout jaxbody
            "derive it again: python benchmarks/regenerate.py --only scan_thresholds")
 
 
-def read_thresholds(path: str | Path | None = None) -> tuple[float, float]:
-    """``(MAX_GAP_SHARE, MIN_PLACEMENT_MARGIN)`` from a file written by tools/derive_scan_thresholds.py: a share
-    in (0, 1) and a ratio of fit costs, at least 1.
+_KEYS = ("max_gap_share", "min_placement_margin", "max_spread_left")
+_NAMES = ("MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN", "MAX_SPREAD_LEFT")
+
+
+def read_thresholds(path: str | Path | None = None) -> tuple[float, float, float]:
+    """``(MAX_GAP_SHARE, MIN_PLACEMENT_MARGIN, MAX_SPREAD_LEFT)`` from a file written by
+    tools/derive_scan_thresholds.py: a share in (0, 1), a ratio of fit costs above 1 and a ratio of stds in (0, 1).
 
     path: default THRESHOLDS_FILE (read when called).
 
@@ -73,7 +83,7 @@ def read_thresholds(path: str | Path | None = None) -> tuple[float, float]:
     path = THRESHOLDS_FILE if path is None else path
     try:
         data = json.loads(Path(path).read_text())
-        raw = [data[k] for k in ("max_gap_share", "min_placement_margin")]
+        raw = [data[k] for k in _KEYS]
         if any(isinstance(v, bool) for v in raw):
             raise TypeError("a value is true or false, not a number")
         values = tuple(float(v) for v in raw)
@@ -83,7 +93,7 @@ def read_thresholds(path: str | Path | None = None) -> tuple[float, float]:
         raise ValueError(f"the scan thresholds file {path} could not be read ({e}): {_REMEDY}") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as e:
         raise ValueError(f"the scan thresholds file {path} is not what tools/derive_scan_thresholds.py writes "
-                         f"(a JSON object with max_gap_share and min_placement_margin; {type(e).__name__}: {e}): "
+                         f"(a JSON object with {', '.join(_KEYS)}; {type(e).__name__}: {e}): "
                          f"{_REMEDY}") from None
     if not 0.0 < values[0] < 1.0:
         raise ValueError(f"the scan thresholds file {path} holds a gap share outside (0, 1): {values[0]!r}: "
@@ -92,19 +102,22 @@ def read_thresholds(path: str | Path | None = None) -> tuple[float, float]:
         raise ValueError(f"the scan thresholds file {path} holds a placement margin that is not a finite ratio "
                          f"above 1 (of the second-best placement's fit cost to the best's; 1 refuses nothing): "
                          f"{values[1]!r}: {_REMEDY}")
+    if not 0.0 < values[2] < 1.0:
+        raise ValueError(f"the scan thresholds file {path} holds a spread left outside (0, 1) (the body posterior's "
+                         f"std over people's; 1 refuses nothing): {values[2]!r}: {_REMEDY}")
     return values
 
 
 @functools.lru_cache(maxsize=1)
-def _shipped() -> tuple[float, float]:
+def _shipped() -> tuple[float, float, float]:
     return read_thresholds()
 
 
 def __getattr__(name: str) -> float:
     # Read on first use, not on import: the tool that writes the file imports the fit (and so this module), and
     # must run when the file is missing.
-    if name in ("MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN"):
-        return _shipped()[("MAX_GAP_SHARE", "MIN_PLACEMENT_MARGIN").index(name)]
+    if name in _NAMES:
+        return _shipped()[_NAMES.index(name)]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -137,6 +150,22 @@ def check_placed(margin: float) -> float:
                         "featureless shape reads so: scan more of the person (one whole side from the front or the "
                         f"back, or all round); is it a person, standing? Or {SCAN_CONTENTS_HINT}")
     return margin
+
+
+def check_spread(spread: float) -> float:
+    """Refuse (ScanError) a fit that leaves the body's lengths nearly as uncertain as people vary: ``spread``
+    (``ScanFit.spread_left``, :func:`jaxbody.inverse.uncertainty.spread_left`) over MAX_SPREAD_LEFT or NaN.
+    Returns the spread."""
+    most = _shipped()[2]
+    if not spread <= most:
+        left = ("no posterior could be formed of the fit" if np.isnan(spread) else
+                f"fitted, it leaves {spread:.3f} of people's spread in the body's lengths (the median over them; a "
+                f"scan that measures a body leaves at most {most:.3f})")
+        raise ScanError(f"the scan does not measure the body: {left}. Too little of the person is in it, or too "
+                        "few points, or the body was placed the wrong way round on a strip of one side: scan more "
+                        "of the person (one whole side from the front or the back, or all round). Or "
+                        + SCAN_CONTENTS_HINT)
+    return spread
 
 
 def gap_share(points: np.ndarray, vertices: np.ndarray) -> float:

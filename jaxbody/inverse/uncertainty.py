@@ -47,8 +47,8 @@ import numpy as np
 from jaxbody.inverse.body import body
 from jaxbody.measurements.measure import measure
 
-__all__ = ["posterior_terms", "measurement_std", "unseen_shares", "calibration", "mismatch", "CALIBRATION_FILE",
-           "MISMATCH_FILE", "RESIDUAL_REFERENCE"]
+__all__ = ["posterior_terms", "measurement_std", "spread_left", "unseen_shares", "calibration", "mismatch",
+           "CALIBRATION_FILE", "MISMATCH_FILE", "RESIDUAL_REFERENCE"]
 
 PAD = 64
 SEEN_DISTANCE = 0.015  # m: a path point with a scan point this close is seen
@@ -96,6 +96,21 @@ def measurement_std(terms: tuple, kappa: float, floor: np.ndarray, unseen_term: 
     body = np.maximum(np.einsum("mi,ij,mj->m", dm, cov, dm), 0.0) * (1.0 - np.asarray(shown)) ** 2
     far = 0.0 if mismatch_term is None else (np.asarray(mismatch_term) * excess) ** 2
     return np.sqrt(body + np.asarray(floor) ** 2 + (np.asarray(unseen_term) * unseen) ** 2 + far)
+
+
+def spread_left(terms: tuple) -> float:
+    """How much of people's spread the scan leaves in the body's lengths: per length, the std of the body's
+    Laplace posterior (:func:`posterior_terms`, the fit's own residual variance, no calibration) over the
+    population's (the prior alone); the median over the 18 lengths. 0: the scan fixes them; 1: it says nothing.
+
+    A scan that places the body rightly narrows most lengths to a tenth of people's spread or less; a strip fitted
+    as the wrong side of a body fits its points worse and covers little, and leaves more
+    (:func:`jaxbody.inverse.is_body.check_spread`, ``docs/scan_thresholds.md``).
+    """
+    data, prior, dm = (np.asarray(t, np.float64) for t in terms[:3])
+    people = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(prior), dm)
+    body = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(data + prior), dm)
+    return float(np.median(np.sqrt(np.maximum(body, 0.0) / np.maximum(people, 1e-30))[1:]))  # [0]: the weight
 
 
 def unseen_shares(definition, vertices: np.ndarray, points: np.ndarray, body_seen: float) -> np.ndarray:
