@@ -75,8 +75,9 @@ class Refused(ValueError):
 
 
 #: A shape fitted as a body is refused as no body (its gaps, its distance from real people) or, first, as a scan that
-#: does not place a body (jaxbody.inverse.is_body.check_placed): either says why.
-_NO_BODY = ("not a body", "does not tell where the body stands")
+#: does not place a body (jaxbody.inverse.is_body.check_placed) or does not pin its lengths down (check_spread):
+#: each says why.
+_NO_BODY = ("not a body", "does not tell where the body stands", "does not measure the body")
 
 
 def _holds(hint, text: str) -> bool:
@@ -1608,10 +1609,14 @@ Cases not answered cleanly:
   measured or fitted in float32; coordinates beyond {{MAX_COORDINATE}} m from
   the origin are refused.
 - `fit-scan`: {{SCAN_POINTS}} points, finite, not flat, {{SCAN_SIZE}}
-  across (with a hint for mm or cm); after the fit, a scan whose closest body
-  is built from values, or measures, more than {{REFUSE}} std from real
-  people (the same refusal distance as requests) is refused as not a body,
-  saying the scan may hold a floor, a wall or other objects to crop away.
+  across (with a hint for mm or cm); a scan that does not tell where the
+  body stands in it, or leaves the body's lengths nearly as uncertain as
+  people vary, or fills the closest body's gaps, is refused
+  (`jaxbody.inverse.is_body`, its thresholds `docs/scan_thresholds.md`); so
+  is one whose closest body is built from values, or measures, more than
+  {{REFUSE}} std from real people (the same refusal distance as requests),
+  as not a body, saying the scan may hold a floor, a wall or other objects
+  to crop away.
 
 ## Outputs and sizes
 
