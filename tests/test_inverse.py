@@ -139,6 +139,11 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert set(res["measurements"]) == set(res["model_measurements"]) == set(res["shown"]) == set(MEASUREMENT_NAMES)
     assert out.exists() and res["clutter_points_removed"] == 0
+    from jaxbody.inverse import is_body
+
+    assert 0.0 <= res["spread_left"] <= is_body.MAX_SPREAD_LEFT and 0.0 <= res["gap_share"] <= is_body.MAX_GAP_SHARE
+    margin = res["placement_margin"]
+    assert 0.0 < res["seen_share"] <= 1.0 and (margin is None or margin >= is_body.MIN_PLACEMENT_MARGIN)
     assert np.asarray(res["arm_rotation_rad"]).shape == np.asarray(res["leg_rotation_rad"]).shape == (2, 3)
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2

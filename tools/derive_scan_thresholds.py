@@ -437,8 +437,7 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         "residual (the SPRING warps, another body model, read the most), so a scan much noisier than these nears "
         "it.",
         f"- **MAX_GAP_SHARE = {100 * gap:.2f} %** of the scan's points in the fitted body's gaps (inside its hull, "
-        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), on the same split, the bodies' and the "
-        f"shapes' shares {how}.", "",
+        f"over {1000 * is_body.GAP_DISTANCE:.0f} mm from its surface), set on the same split: {how}.", "",
         f"| | chosen, on seed {args.seed} | chosen, checked on seed {args.seed + 1} | hand-set before, on seed "
         f"{args.seed + 1} |", "|---|---|---|---|",
         *[f"| {k} | {a[k]} | {b[k]} | {c[k]} |" for k in a], "",
@@ -453,7 +452,7 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         lines += ["`../shared/spring` was absent: no warped SPRING means were scanned (run beside a checkout "
                   "that has it to include them).", ""]
     lines += [f"The refusal distance ({REFUSE_DISTANCE:g} std from real people, set with the requests' refusal in "
-              "`jaxbody.measurements.plausibility`) is the third rule; the last column shows it on these fits.", "",
+              "`jaxbody.measurements.plausibility`) is the fourth rule; the last column shows it on these fits.", "",
               f"## Chosen on: seed {args.seed}", "", *_rows(picked), "",
               f"## Checked on: seed {args.seed + 1}", "", *_rows(checked), ""]
     path.write_text("\n".join(lines))
