@@ -260,12 +260,9 @@ def _cmd_fit_scan(args) -> int:
                 "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
                 "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist(),
                 "leg_rotation_rad": np.round(fit.leg_rotation, 4).tolist(),
-                "clutter_points_removed": fit.clutter.on_planes + fit.clutter.detached,
-                # What the is-body checks read (jaxbody.inverse.is_body); a margin of inf (every start settled on
-                # one placement) is null, as JSON has no infinity.
-                "seen_share": round(fit.seen_share, 4), "spread_left": round(fit.spread_left, 4),
-                "gap_share": round(fit.gap_share, 5),
-                "placement_margin": round(fit.placement_margin, 3) if np.isfinite(fit.placement_margin) else None})
+                "clutter_points_removed": fit.clutter.on_planes + fit.clutter.detached, "seen_share": fit.seen_share,
+                "checks": {k: float(getattr(fit, k)) if np.isfinite(getattr(fit, k)) else None  # JSON has no inf
+                           for k in ("placement_margin", "spread_left", "gap_share", "body_distance")}})
     print(json.dumps(out) if args.json else "\n".join(
         [f"{k:30s} {v:9.1f} +- {fit.uncertainty[k]:.1f}" for k, v in fit.measurements.items()]
         + [f"residual {fit.residual_mm:.2f} mm"]))

@@ -139,11 +139,17 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert set(res["measurements"]) == set(res["model_measurements"]) == set(res["shown"]) == set(MEASUREMENT_NAMES)
     assert out.exists() and res["clutter_points_removed"] == 0
+    from jaxbody.data.mesh_io import read_scan
     from jaxbody.inverse import is_body
+    from jaxbody.model.file import load_model
 
-    assert 0.0 <= res["spread_left"] <= is_body.MAX_SPREAD_LEFT and 0.0 <= res["gap_share"] <= is_body.MAX_GAP_SHARE
-    margin = res["placement_margin"]
-    assert 0.0 < res["seen_share"] <= 1.0 and (margin is None or margin >= is_body.MIN_PLACEMENT_MARGIN)
+    points, faces = read_scan(mm_scan)  # the points the command read, as it scales them
+    fit = fit_scan(load_model(mini_model_path), points * 0.001, faces=faces)
+    assert res["seen_share"] == pytest.approx(fit.seen_share, abs=1e-6)
+    for key in ("placement_margin", "spread_left", "gap_share", "body_distance"):
+        value = getattr(fit, key)
+        assert res["checks"][key] == (pytest.approx(value, rel=1e-6, abs=1e-9) if np.isfinite(value) else None)
+    assert 0.0 <= res["checks"]["spread_left"] <= is_body.MAX_SPREAD_LEFT
     assert np.asarray(res["arm_rotation_rad"]).shape == np.asarray(res["leg_rotation_rad"]).shape == (2, 3)
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
@@ -234,3 +240,32 @@ def test_posed_bodies_rest_and_spread_legs():
     assert np.ptp(apart[0, feet, 0]) > np.ptp(rest[0, feet, 0]) + 0.05
     with pytest.raises(ValueError, match="unknown pose"):
         posed_bodies(people, "cartwheel")
+
+
+@pytest.mark.slow
+def test_the_spread_rule_is_judged_after_the_placement_and_before_the_gaps(scanned, monkeypatch):
+    """With thresholds every scan crosses (a tiny spread and a tiny gap share), a placed body's scan is refused for
+    its spread, not its gaps: the order the tool chooses them in."""
+    from jaxbody.inverse import is_body
+
+    model, scan, _, _ = scanned
+    monkeypatch.setattr(is_body, "_shipped", lambda: (1e-9, 1.0, 1e-6))
+    with pytest.raises(ScanError, match="does not measure the body.*residual"):
+        fit_scan(model, scan)
+
+
+@pytest.mark.slow
+def test_a_sparse_scan_leaves_the_spread_a_dense_one_does(scanned):
+    """The spread judges what a scan covers and how it fits, not how densely it was sampled: the same body's scan
+    with a sixth of the fit's point budget reads about the same (counted at the budget), where its posterior alone
+    leaves more."""
+    from jaxbody.inverse.icp import MAX_POINTS
+    from jaxbody.inverse.scan import even_subsample
+    from jaxbody.inverse.uncertainty import spread_left
+
+    model, scan, _, _ = scanned
+    dense = fit_scan(model, scan, judge=False)
+    few = even_subsample(scan, MAX_POINTS // 6, np.random.default_rng(1))  # as a coarse scanner spreads them
+    sparse = fit_scan(model, few, judge=False)
+    assert len(few) < MAX_POINTS / 5 and 0.75 < sparse.spread_left / dense.spread_left < 1.33
+    assert spread_left(sparse.posterior_terms) > 1.5 * dense.spread_left  # unweighted: the point count shows

@@ -321,10 +321,13 @@ def test_the_spread_rule_refuses_above_its_threshold_naming_both():
 
     assert check_spread(MAX_SPREAD_LEFT) == MAX_SPREAD_LEFT and check_spread(0.0) == 0.0
     high = (1.0 + MAX_SPREAD_LEFT) / 2
-    with pytest.raises(ScanError, match=f"leaves {high:.3f} of people's spread.*at most {MAX_SPREAD_LEFT:.3f}.*"
-                                        "scan more of the person"):
+    with pytest.raises(ScanError, match=f"keep {100 * high:.1f} % of people's spread.*at most "
+                                        f"{100 * MAX_SPREAD_LEFT:.1f} %.*scan more of the person") as e:
         check_spread(high)
-    with pytest.raises(ScanError, match="no posterior could be formed"):
+    assert "residual" not in str(e.value)
+    with pytest.raises(ScanError, match=r"fits the body poorly \(residual 9.5 mm\)"):
+        check_spread(high, residual_mm=9.46)
+    with pytest.raises(ScanError, match="posterior could not be formed"):
         check_spread(float("nan"))
 
 

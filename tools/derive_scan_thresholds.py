@@ -22,8 +22,8 @@ seed (``--seed`` chooses, ``--seed + 1`` checks):
   whole and by one camera, fitted by both sexes' models.
 
 Every scan is fitted unjudged (``fit_scan(..., judge=False)``), so each fit's
-placement margin, gap share, seen share and distance from real people are
-known. MIN_PLACEMENT_MARGIN is set first, midway between the largest margin
+placement margin, spread left, gap share, seen share and distance from real
+people are known. MIN_PLACEMENT_MARGIN is set first, midway between the largest margin
 of a wrongly placed body (an unposed Anny body whose completed body lies over
 FAILED_MM from its own vertices at the median: those have a vertex-to-vertex
 truth in the model's own pose, and a median that large is a placement, not a
@@ -195,6 +195,10 @@ def choose(records) -> tuple[float, float, float, str]:
     if not good:
         raise SystemExit("the choosing split fitted no body rightly: nothing to set the thresholds on")
     least, most = _choose_margin(fitted), _choose_spread(fitted)
+    refused = np.mean([r["margin"] < least or r["spread"] > most for r in good])
+    if refused > MAX_UNPLACED:  # each rule within it, yet together over it
+        raise SystemExit(f"the placement and spread rules together would refuse {100 * refused:.0f} % of the rightly "
+                         f"fitted bodies (at most {100 * MAX_UNPLACED:.0f} %): they cannot tell these placements apart")
     passed = [r for r in fitted if r["margin"] >= least and r["spread"] <= most]
     bodies = np.array([r["gap"] for r in passed if not _is_shape(r) and not _failed(r)])
     shapes = np.array([r["gap"] for r in passed if _is_shape(r)])
@@ -244,7 +248,7 @@ def _choose_margin(fitted) -> float:
         raise SystemExit("a wrongly placed body read no alternative placement (an infinite margin): no placement "
                          "margin refuses it")
     finite = good[np.isfinite(good)]
-    if failed:  # midway to the next body placed rightly: a margin on both sides, as for the gap share below
+    if failed:  # midway to the next body placed rightly: a margin on both sides, as for the gap share
         above = finite[finite > max(failed)]
         least = (min(float(np.ceil(100 * (max(failed) + above.min()) / 2 - 1e-9) / 100), float(above.min()))
                  if len(above) else float(np.ceil(100 * max(failed) + 1e-9) / 100))  # else just above it
@@ -270,8 +274,10 @@ def _choose_spread(fitted) -> float:
         raise SystemExit("a fit read no spread (its posterior could not be formed): look at it before choosing")
     if failed:
         below = good[good < min(failed)]
-        most = (max(float(np.floor(1000 * (min(failed) + below.max()) / 2 + 1e-9) / 1000), float(below.max()))
-                if len(below) else float(np.floor(1000 * min(failed) - 1e-9) / 1000))  # else just below it
+        if not len(below):
+            raise SystemExit(f"a wrongly placed body left {min(failed):.3f} of people's spread, no more than any body "
+                             "placed rightly: the spread left cannot tell these placements apart")
+        most = max(float(np.floor(1000 * (min(failed) + below.max()) / 2 + 1e-9) / 1000), float(below.max()))
     else:
         most = float(np.ceil(1000 * good.max()) / 1000)
     if not 0.0 < most < 1.0:

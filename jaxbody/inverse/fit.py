@@ -201,7 +201,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
     theta0 = jnp.zeros((len(LIMBS), 3), jnp.float32)
-    sub = even_subsample(points, MAX_POINTS, rng)
+    sub, thinned_from = even_subsample(points, MAX_POINTS, rng), len(points)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
     d = len(MEASUREMENT_NAMES)
     x0 = np.zeros(d, np.float32)
@@ -267,20 +267,22 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     own = np.asarray(measure(model.definition, standing))
     placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
     seen = seen_share(surface, faces, dense)
-    change, shown = np.zeros(len(own)), np.zeros(len(own))
-    if on_scan:
-        change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
-                                     many @ rot.T + np.asarray(t, np.float64))
-    values = own + change
     terms = posterior_terms(model, method, x, z, theta, np.asarray(whitening, np.float64),
                             sub[inliers] @ np.asarray(_rotation(jnp.asarray(w))).T + t, idx[inliers],
                             n[inliers], plane[inliers],
-                            unseen_shares(model.definition, np.asarray(fitted), dense, seen), shown,
+                            unseen_shares(model.definition, np.asarray(fitted), dense, seen), np.zeros(len(own)),
                             pad_to=bucket(len(sub)))
-    spread = spread_left(terms)
+    # A scan sparser than the point budget counts as if sampled to it: the rule judges coverage and fit, not density.
+    spread = spread_left(terms, density=MAX_POINTS / len(sub) if thinned_from <= MAX_POINTS else 1.0)
     if judge:  # the order the thresholds are chosen in: placement (above), spread, then gaps
-        check_spread(spread)
+        check_spread(spread, residual_mm)
     gaps = check_is_body(model, x, own, surface, placed) if judge else gap_share(placed, surface)
+    change, shown = np.zeros(len(own)), np.zeros(len(own))
+    if on_scan:  # after the checks: the scan's paths cost seconds on a dense scan
+        change, shown = scan_offsets(model.definition, np.asarray(fitted, np.float64), faces,
+                                     many @ rot.T + np.asarray(t, np.float64))
+        terms = (*terms[:4], np.asarray(shown, np.float64), terms[5])
+    values = own + change
     unc = measurement_std(terms, *calibration(model.sex), mismatch(model.sex))
     scan_frame = (np.asarray(fitted, np.float64) - t) @ rot + offset  # inverse rigid motion, back to the scan
     fit = ScanFit(

@@ -25,7 +25,9 @@ reads so. After the full fit, :func:`check_spread` refuses a scan that
 leaves the body's lengths nearly as uncertain as people vary
 (:func:`jaxbody.inverse.uncertainty.spread_left` over MAX_SPREAD_LEFT): a strip
 that placed a body the wrong way round fits its points worse and shows too
-little to pin the lengths down, which one that placed it rightly does not.
+little to pin the lengths down, which one that placed it rightly does not (a
+scan sparser than the fit's point budget is counted as if sampled to it: the
+rule judges coverage and fit, not density).
 These are reasons the fit measures, the same for every kind of scan; how much
 of the surface it shows is not a rule (``seen_share`` is reported, and each
 measurement's uncertainty follows what the scan shows).
@@ -78,7 +80,7 @@ def read_thresholds(path: str | Path | None = None) -> tuple[float, float, float
     path: default THRESHOLDS_FILE (read when called).
 
     Raises:
-        ValueError: the file is missing or unreadable, not JSON, or lacks either value in its range.
+        ValueError: the file is missing or unreadable, not JSON, or lacks any of the three values in its range.
     """
     path = THRESHOLDS_FILE if path is None else path
     try:
@@ -152,19 +154,20 @@ def check_placed(margin: float) -> float:
     return margin
 
 
-def check_spread(spread: float) -> float:
+def check_spread(spread: float, residual_mm: float | None = None) -> float:
     """Refuse (ScanError) a fit that leaves the body's lengths nearly as uncertain as people vary: ``spread``
-    (``ScanFit.spread_left``, :func:`jaxbody.inverse.uncertainty.spread_left`) over MAX_SPREAD_LEFT or NaN.
-    Returns the spread."""
+    (``ScanFit.spread_left``, :func:`jaxbody.inverse.uncertainty.spread_left`) over MAX_SPREAD_LEFT or NaN;
+    ``residual_mm`` (the fit's, named in the message when given). Returns the spread."""
     most = _shipped()[2]
     if not spread <= most:
-        left = ("no posterior could be formed of the fit" if np.isnan(spread) else
-                f"fitted, it leaves {spread:.3f} of people's spread in the body's lengths (the median over them; a "
-                f"scan that measures a body leaves at most {most:.3f})")
-        raise ScanError(f"the scan does not measure the body: {left}. Too little of the person is in it, or too "
-                        "few points, or the body was placed the wrong way round on a strip of one side: scan more "
-                        "of the person (one whole side from the front or the back, or all round). Or "
-                        + SCAN_CONTENTS_HINT)
+        left = ("its posterior could not be formed (NaN)" if np.isnan(spread) else
+                f"the fitted body's lengths keep {100 * spread:.1f} % of people's spread (the median of the 18; a "
+                f"scan that measures a body leaves at most {100 * most:.1f} %)")
+        fit = "" if residual_mm is None else f", or fits the body poorly (residual {residual_mm:.1f} mm)"
+        raise ScanError(f"the scan does not measure the body: {left}. It shows too little of the person{fit}, or "
+                        "it is a strip of one side that placed the body the wrong way round: scan more of the person "
+                        "(one whole side from the front or the back, or all round); is it a person, standing, in "
+                        "close-fitting clothes? Or " + SCAN_CONTENTS_HINT)
     return spread
 
 

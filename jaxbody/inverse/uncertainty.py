@@ -98,18 +98,23 @@ def measurement_std(terms: tuple, kappa: float, floor: np.ndarray, unseen_term: 
     return np.sqrt(body + np.asarray(floor) ** 2 + (np.asarray(unseen_term) * unseen) ** 2 + far)
 
 
-def spread_left(terms: tuple) -> float:
+def spread_left(terms: tuple, density: float = 1.0) -> float:
     """How much of people's spread the scan leaves in the body's lengths: per length, the std of the body's
-    Laplace posterior (:func:`posterior_terms`, the fit's own residual variance, no calibration) over the
-    population's (the prior alone); the median over the 18 lengths. 0: the scan fixes them; 1: it says nothing.
+    Laplace posterior (:func:`posterior_terms`, the fit's own residual variance; not divided by the calibration's
+    kappa, as :func:`measurement_std` does) over the population's (the prior alone); the median over the 18
+    lengths. 0: the scan fixes them; 1: it says nothing.
 
-    A scan that places the body rightly narrows most lengths to a tenth of people's spread or less; a strip fitted
-    as the wrong side of a body fits its points worse and covers little, and leaves more
+    density: the data term's weight; ``fit_scan`` counts a scan sparser than its point budget (MAX_POINTS) as if
+    it had that many points (budget / points), so the figure judges what the scan covers and how well it fits,
+    not how densely it was sampled (the threshold was chosen on scans thinned to the budget).
+
+    Bodies placed rightly leave about 0.06 (the model's own) to 0.12 (another body model's, fitted worse); a strip
+    fitted as the wrong side of a body fits its points worse and covers little, and leaves more
     (:func:`jaxbody.inverse.is_body.check_spread`, ``docs/scan_thresholds.md``).
     """
     data, prior, dm = (np.asarray(t, np.float64) for t in terms[:3])
     people = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(prior), dm)
-    body = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(data + prior), dm)
+    body = np.einsum("mi,ij,mj->m", dm, np.linalg.inv(density * data + prior), dm)
     return float(np.median(np.sqrt(np.maximum(body, 0.0) / np.maximum(people, 1e-30))[1:]))  # [0]: the weight
 
 
