@@ -311,8 +311,9 @@ def _report(results, kinds, args, outside):
     lines += _goals(summary)
     small = [r for r in summary if r[1].startswith("small share")]
     answered = [r for r in small if r[2] is not None]
-    strips = (f" Of the {sum(r[7] for r in small)} small-share scans above they refused "
-              f"{sum(r[7] - r[6] for r in small)}; {sum(r[6] for r in answered)} passed them and were answered"
+    strips = (f" Of the {sum(r[7] for r in small)} small-share scans above, {sum(r[7] - r[6] for r in small)} "
+              f"were refused (by these rules or another: the first refusal of each kind is quoted above); "
+              f"{sum(r[6] for r in answered)} passed every rule and were answered"
               + (f" (length MAE up to {max(r[2] for r in answered):.0f} mm, vertex p95 up to "
                  f"{max(r[3] for r in answered):.0f} mm): the two rules do not catch every strip." if answered else
                  ".") if small else "")
