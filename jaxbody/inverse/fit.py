@@ -201,7 +201,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
     theta0 = jnp.zeros((len(LIMBS), 3), jnp.float32)
-    sub, thinned_from = even_subsample(points, MAX_POINTS, rng), len(points)
+    sub = even_subsample(points, MAX_POINTS, rng)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
     d = len(MEASUREMENT_NAMES)
     x0 = np.zeros(d, np.float32)
@@ -272,8 +272,9 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
                             n[inliers], plane[inliers],
                             unseen_shares(model.definition, np.asarray(fitted), dense, seen), np.zeros(len(own)),
                             pad_to=bucket(len(sub)))
-    # A scan sparser than the point budget counts as if sampled to it: the rule judges coverage and fit, not density.
-    spread = spread_left(terms, density=MAX_POINTS / len(sub) if thinned_from <= MAX_POINTS else 1.0)
+    # A scan sparser than the point budget (not thinned: sub is all of it) counts as if sampled to it: the rule
+    # judges coverage and fit, not density.
+    spread = spread_left(terms, density=max(1.0, MAX_POINTS / len(points)))
     if judge:  # the order the thresholds are chosen in: placement (above), spread, then gaps
         check_spread(spread, residual_mm)
     gaps = check_is_body(model, x, own, surface, placed) if judge else gap_share(placed, surface)
