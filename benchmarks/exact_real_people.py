@@ -132,7 +132,7 @@ def main() -> None:
         batch = people[:256]
         t_batch = best_time(lambda: exact_vertices(model, batch, throw=False), repeat=2)  # the lift kept
         space = model.exact_spaces[DEFAULT_METHOD]
-        t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=2)
+        t_lift = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=5)
         t_read = stored_lift_read_time(space)  # as every batch's call reads it
         worst = (np.abs(np.asarray(out.measured) - people) / UNITS).max(1)
         choice = _tuning_choice(model, sex, crease_scores, CREASE_LIMIT)
@@ -180,16 +180,19 @@ def main() -> None:
     lines += ["", "The fields start from the method's own body (`jaxbody.online.exact`).", "",
               "## Time (this 2-core CPU, noisy: read the ratios, not the digits)", "",
               "| sex | one person (ms) | a batch of 256 (bodies/s; the lift read, ms of it) | the same, the lift "
-              "built instead (the machine's first batch) | goals |", "|---|---|---|---|---|"]
+              "built in the call instead (a model the cache holds no lift of) | goals |", "|---|---|---|---|---|"]
     for r in rows_out:
         lines.append(f"| {r['sex']} | {1000 * r['t_one']:.1f} | {r['per_s']:.0f} ({1000 * r['t_read']:.0f}) | "
                      f"{r['built_per_s']:.0f} | 20 ms: {'met' if r['t_one'] <= 0.02 else 'missed'}; 500/s: "
-                     f"{'met' if r['per_s'] >= 500 else 'missed'} (the machine's first batch: "
+                     f"{'met' if r['per_s'] >= 500 else 'missed'} (the lift built in the call: "
                      f"{'met' if r['built_per_s'] >= 500 else 'missed'}) |")
     lines += ["", "A batch of 128 or more is measured in the body space's lift (`jaxbody.model.space_measure`): "
-              "`kept_lift` builds it once a machine for each model and method (0.3 s) and stores it in the cache, "
-              "and every such batch reads it. The machine's first batch is the batch's time with the read replaced "
-              "by the build, timed warm (compilation and the build's 7 MB write left out)."]
+              "`kept_lift` builds it once a machine for each model and method and stores it in the cache, and every "
+              "such batch reads it. `jaxbody train` stores the default method's lift with the default models it "
+              "writes, so the machine's first batch after training reads it too. A model the cache holds no lift "
+              "of (a model file from another machine, another method, the shipped compact models' first batch) "
+              "builds it once, in its first large batch: the last column, the batch's time with the read "
+              "replaced by the build, timed warm (compilation and the build's write left out)."]
     goal_met = all(r["met"] >= 0.99 * r["n"] and r["sub_met"] >= 0.99 * r["sub_n"] for r in rows_out)
     refused = sum(r["n"] - r["met"] + r["sub_n"] - r["sub_met"] for r in rows_out)
     lines += ["", f"Goal, the given values met for at least 99 % of people, all 19 or any subset: "

@@ -238,7 +238,7 @@ def main():
     space = model.exact_spaces[DEFAULT_METHOD]
     lift_time = best_time(lambda: jax.block_until_ready(lift(space).volume), repeat=3)
     read_time = stored_lift_read_time(space)
-    # Every large call reads the stored lift (kept_lift): the machine's first call builds it instead.
+    # Every large call reads the stored lift (kept_lift): a model the cache holds none of builds it instead.
     exact_built = 1000 / (1000 / exact_batch - read_time + lift_time)
     few = {k: v[:LIFT_FROM - 1] for k, v in people.items()}
     exact_few = (LIFT_FROM - 1) / best_time(lambda: model.reshape(few, exact=True), repeat=2)
@@ -317,12 +317,13 @@ def main():
         f"| exact mode, one person, 3 given | {exact_single * 1e3:.1f} ms | <= 20 ms: {g(exact_single <= 0.02)} |",
         f"| exact mode, 1000 people in one call (the body space's lift read from the cache, {read_time * 1e3:.0f} "
         f"ms of it) | {exact_batch:,.0f} bodies/s | >= 500: {g(exact_batch >= 500)} |",
-        f"| the same, the lift built instead (the machine's first call for the model; compilation and the 7 MB "
-        f"write aside) | {exact_built:,.0f} bodies/s | >= 500: {g(exact_built >= 500)} |",
+        f"| the same, the lift built in the call instead (a model the cache holds no lift of; `jaxbody train` "
+        f"stores the default method's; compilation and the write aside) | {exact_built:,.0f} bodies/s | "
+        f">= 500: {g(exact_built >= 500)} |",
         f"| exact mode, {LIFT_FROM - 1} people in one call (fewer than LIFT_FROM: measured as meshes) | "
         f"{exact_few:,.0f} bodies/s | |",
-        f"| lifting the body space (`jaxbody.model.space_measure.lift`, a machine's first call of {LIFT_FROM} or "
-        "more for the model) | "
+        f"| lifting the body space (`jaxbody.model.space_measure.lift`, a model's first call of {LIFT_FROM} or "
+        "more on a machine, unless `jaxbody train` stored it) | "
         f"{lift_time * 1e3:.0f} ms | |",
         "",
         f"Exact mode on the {len(all19)} held-out bodies (all 19 of each given, the paper's protocol): vertex error "
@@ -361,7 +362,8 @@ def main():
         f"{measure_each * 1e3:.2f} ms a body here (mostly the volume over every triangle); a call of "
         f"{LIFT_FROM} or more measures in the lifted body space instead (path points and heights linear in the "
         "coordinates, the volume a cubic form: `jaxbody.model.space_measure`), after building it "
-        f"({lift_time * 1e3:.0f} ms, once a machine: `kept_lift` stores it, and each call reads it in "
+        f"({lift_time * 1e3:.0f} ms, once a machine, at training for the default models: `kept_lift` stores "
+        "it, and each call reads it in "
         f"{read_time * 1e3:.0f} ms); fewer requests run "
         f"{exact_few:,.0f} bodies/s.",
         "",

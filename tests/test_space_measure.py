@@ -239,3 +239,34 @@ def test_no_cache_folder_to_name_builds_the_lift_and_writes_nothing(mini_model, 
     got = space_measure.kept_lift(space)
     np.testing.assert_array_equal(np.asarray(got.volume), np.asarray(lift(space).volume))
     assert not (tmp_path / "relative").exists()
+
+
+def test_training_stores_the_default_lift_that_later_loads_read(mini_model_path, monkeypatch, tmp_path):
+    from jaxbody.model.file import load_model
+    from jaxbody.training.pipeline import store_default_lift
+
+    monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
+    stored = store_default_lift(mini_model_path)
+    assert stored is not None and stored.parent == tmp_path / "lifts" and stored.exists()
+    calls = []
+    monkeypatch.setattr(space_measure, "lift", lambda s: calls.append(1) or lift(s))
+    model = load_model(mini_model_path)  # a later process: the model assembled again from its file
+    read = space_measure.kept_lift(model.exact_spaces["local_all"])
+    assert calls == []  # read, not built
+    np.testing.assert_allclose(np.asarray(read.volume), np.asarray(lift(model.exact_spaces["local_all"]).volume),
+                               rtol=0, atol=1e-9)
+
+
+def test_only_the_default_models_store_their_lift(monkeypatch, tmp_path):
+    from jaxbody.training import pipeline
+
+    monkeypatch.setattr(pipeline, "config_dataset", lambda cfg, sex, **kw: (None, None, None))
+    monkeypatch.setattr(pipeline, "train", lambda *a, **kw: "model")
+    monkeypatch.setattr(pipeline, "save_model", lambda model, path: None)
+    monkeypatch.setattr(pipeline, "default_model_path", lambda sex: tmp_path / f"model-{sex}.npz")
+    stored = []
+    monkeypatch.setattr(pipeline, "store_default_lift", stored.append)
+    pipeline.train_from_config("quick", tmp_path / "elsewhere", progress=False, log=lambda *a: None)
+    assert stored == []  # a model written to a folder of the user's: its first large batch builds the lift
+    pipeline.train_from_config("quick", progress=False, log=lambda *a: None)
+    assert stored == [tmp_path / "model-female.npz", tmp_path / "model-male.npz"]

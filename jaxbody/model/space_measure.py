@@ -19,7 +19,8 @@ volume faces close); in float32 the lifted values agree with
 0.01 mm and 0.002 kg (tested; about 1e-3 mm seen). Building S costs about
 N^2 (N + 1) / 2 F multiply-adds (0.3 s for K = 64 on two cores), so exact
 mode lifts a space only for batches that pay for it, once a machine for
-each model and method (:func:`kept_lift` stores it; later calls read it). The products run at
+each model and method (:func:`kept_lift` stores it; later calls read it; ``jaxbody train`` stores the default
+method's with the default models). The products run at
 full float32 precision (``HIGHEST``): the offset's absolute coordinates pass
 through them, which an accelerator's reduced-precision matmul would blur by
 millimetres.
@@ -27,6 +28,7 @@ millimetres.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import os
@@ -45,7 +47,7 @@ from jaxbody.precision import device_array
 __all__ = ["SpaceMeasure", "lift", "kept_lift", "lift_path", "check_lift", "lifted_values", "lifted_jacobian",
            "lifted_values_and_jacobian"]
 
-_FACE_BLOCK = 1024  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time)
+_FACE_BLOCK = 2048  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time, 29 MB)
 _EXACT = jax.lax.Precision.HIGHEST
 _FORMAT = b"jaxbody lift 1"  # in the stored lift's key: a change of what lift computes must change it
 _STORED = 16  # lifts kept on disk, the most recently used (the default models have 10 spaces; retraining adds)
@@ -66,16 +68,18 @@ class SpaceMeasure(eqx.Module):
     volume: Float[Array, "N N N"]
 
 
-@jax.jit
 def _cubic(dirs, faces):
     # vol = sum_f zbar_f * (projected xy area)_f (the divergence theorem along z): zbar is linear in w and the
     # signed area quadratic, so the tensor is sum_f Z_if A_jkf, A the area's symmetric quadratic form; only its
     # pairs j <= k are summed (half the product), in face blocks, then made symmetric in all three indices.
     n = dirs.shape[0]
     centred = dirs - dirs.mean(1, keepdims=True)  # as enclosed_volume centres a body
-    a, b, c = centred[:, faces[:, 0]], centred[:, faces[:, 1]], centred[:, faces[:, 2]]
-    parts = ((a[..., 2] + b[..., 2] + c[..., 2]) / 3.0, b[..., 0] - a[..., 0], c[..., 1] - a[..., 1],
-             c[..., 0] - a[..., 0], b[..., 1] - a[..., 1])
+    # A face's corners gathered as whole rows of a (V, 3, N) layout: gathering along the vertex axis of (N, V, 3)
+    # copies three floats at a time, a third of the build's time.
+    rows = centred.transpose(1, 2, 0)
+    a, b, c = rows[faces[:, 0]], rows[faces[:, 1]], rows[faces[:, 2]]  # (F, 3, N)
+    parts = tuple(p.T for p in ((a[:, 2] + b[:, 2] + c[:, 2]) / 3.0, b[:, 0] - a[:, 0], c[:, 1] - a[:, 1],
+                                c[:, 0] - a[:, 0], b[:, 1] - a[:, 1]))  # each (N, F)
     j, k = np.triu_indices(n)
 
     def block(parts):
@@ -98,17 +102,31 @@ def lift(space: ExactSpace) -> SpaceMeasure:
     A pure function of the space: build it once and pass it to every exact-mode call that shares the space
     (:func:`jaxbody.online.exact.exact_vertices`'s ``lifted``)."""
     d = space.definition
-    faces = np.asarray(d.volume_faces)
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    key = lambda e: np.unique(e[:, 0].astype(np.int64) * d.n_vertices + e[:, 1])  # noqa: E731
-    forward, backward = key(directed), key(directed[:, ::-1])
-    if len(forward) != len(directed) or not np.array_equal(forward, backward):
+    faces = np.ascontiguousarray(np.asarray(d.volume_faces))
+    if not _closes(faces.tobytes(), faces.dtype.str, d.n_vertices):
         raise ValueError("the definition's volume faces do not close into one consistently wound surface: the "
                          "lifted volume would not be the mesh's")
-    n_v = space.directions.shape[1]
-    dirs = jnp.concatenate([jnp.reshape(space.offset, (1, n_v, 3)), space.directions])  # (N, V, 3)
-    points = jnp.einsum("pk,npkd->npd", d.point_weights, dirs[:, d.point_vertices], precision=_EXACT)
-    return SpaceMeasure(points, dirs[..., 2], _cubic(dirs, d.volume_faces))
+    return SpaceMeasure(*_lift_arrays(space.offset, space.directions, d.point_weights, d.point_vertices,
+                                      d.volume_faces))
+
+
+@functools.lru_cache(maxsize=8)
+def _closes(faces: bytes, dtype: str, n_vertices: int) -> bool:
+    """Whether the faces (index triples as bytes, of ``dtype``) close into one consistently wound surface: every
+    directed edge once, and its reverse too. Kept per faces: a model's every lift asks of the same ones."""
+    faces = np.frombuffer(faces, dtype).reshape(-1, 3)
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    key = lambda e: np.unique(e[:, 0].astype(np.int64) * n_vertices + e[:, 1])  # noqa: E731
+    forward, backward = key(directed), key(directed[:, ::-1])
+    return len(forward) == len(directed) and np.array_equal(forward, backward)
+
+
+@jax.jit
+def _lift_arrays(offset, directions, point_weights, point_vertices, faces):
+    n_v = directions.shape[1]
+    dirs = jnp.concatenate([jnp.reshape(offset, (1, n_v, 3)), directions])  # (N, V, 3)
+    points = jnp.einsum("pk,npkd->npd", point_weights, dirs[:, point_vertices], precision=_EXACT)
+    return points, dirs[..., 2], _cubic(dirs, faces)
 
 
 def kept_lift(space: ExactSpace) -> SpaceMeasure:

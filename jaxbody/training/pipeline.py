@@ -41,7 +41,7 @@ from jaxbody.training.residual import residual_modes
 from jaxbody.training.selector import rfe_masks
 
 __all__ = ["train", "train_from_config", "split", "load_config", "config_path", "imputer_for", "SHIPPED_CONFIGS",
-           "SMOOTH_MODES"]
+           "SMOOTH_MODES", "store_default_lift"]
 
 SHIPPED_CONFIGS = ("default", "quick", "spring")
 
@@ -262,6 +262,9 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
     """Synthesize or load the data of a config (a shipped name or a path), train each sex, write the model files.
 
     The files go to out_dir, or to the cache (:func:`jaxbody.model.default_model_path`). Returns their paths.
+    A default model (written to the cache) also stores its default method's exact-mode lift there
+    (:func:`jaxbody.model.space_measure.kept_lift`, 0.3 s a sex), so the machine's first large exact batch
+    reads it instead of building it.
     """
     cfg = load_config(config)
     tcfg = {**DEFAULTS, **cfg.get("train", {})}
@@ -272,5 +275,26 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
         path = Path(out_dir) / f"model-{sex}.npz" if out_dir else default_model_path(sex)
         save_model(model, path)
         log(f"[{sex}] wrote {path}")
+        if not out_dir:
+            store_default_lift(path)
         paths.append(path)
     return paths
+
+
+def store_default_lift(path: str | Path) -> Path | None:
+    """Build and store the exact-mode lift of the default method of the model file at ``path``; its stored path.
+
+    Read back from the file, as every later call assembles the model (the lift is keyed by the space's
+    content), so the stored lift is the one those calls read. None where the cache cannot hold it.
+    """
+    from jaxbody.model.file import load_model
+    from jaxbody.model.maps import DEFAULT_METHOD
+    from jaxbody.model.space_measure import kept_lift, lift_path
+
+    model = load_model(path)
+    if DEFAULT_METHOD not in model.exact_spaces:
+        return None
+    space = model.exact_spaces[DEFAULT_METHOD]
+    kept_lift(space)
+    stored = lift_path(space)
+    return stored if stored is not None and stored.exists() else None
