@@ -270,3 +270,38 @@ def test_only_the_default_models_store_their_lift(monkeypatch, tmp_path):
     assert stored == []  # a model written to a folder of the user's: its first large batch builds the lift
     pipeline.train_from_config("quick", progress=False, log=lambda *a: None)
     assert stored == [tmp_path / "model-female.npz", tmp_path / "model-male.npz"]
+
+
+def test_the_lift_keeps_the_heights_of_the_candidate_extremes(mini_model):
+    space = mini_model.exact_spaces["local_all"]
+    lifted = lift(space)
+    ends = np.asarray(lifted.extremes)
+    z = np.asarray(space.offset).reshape(-1, 3)[:, 2]
+    assert 0 < len(ends) < len(z) // 2
+    assert z.argmax() in ends and z.argmin() in ends
+    assert z[ends].min() == z.min() and np.all((z[ends] >= z.max() - space_measure.EXTREME_BAND)
+                                               | (z[ends] <= z.min() + space_measure.EXTREME_BAND))
+    np.testing.assert_array_equal(np.asarray(lifted.heights[1]), np.asarray(space.directions[0, ends, 2]))
+
+
+def test_an_answer_whose_top_left_the_candidates_is_judged_by_its_built_height(mini_model):
+    # A lift whose candidates miss the crown (the top band swapped for the waist's vertices) reads every body
+    # too short; the answer's height and residual come from the built body all the same.
+    space = mini_model.exact_spaces["local_all"]
+    full = lift(space)
+    z = np.asarray(space.offset).reshape(-1, 3)[:, 2]
+    wrong = np.nonzero((z <= z.min() + space_measure.EXTREME_BAND) | (np.abs(z - np.median(z)) < 0.02))[0]
+    n_v = space.directions.shape[1]
+    heights = np.concatenate([np.asarray(space.offset).reshape(1, n_v, 3),
+                              np.asarray(space.directions)])[:, wrong, 2]
+    blind = space_measure.SpaceMeasure(full.points, jnp.asarray(heights), full.volume, jnp.asarray(wrong))
+    rows = np.asarray(mini_model.test_measurements)[:4]
+    out = exact.exact_vertices(mini_model, rows, lifted=blind, local=False, throw=False)
+    built = measure_batch(mini_model.definition, np.asarray(out.vertices))
+    height = list(space.definition.kinds).index("vertical_extent")
+    np.testing.assert_allclose(np.asarray(out.measured)[:, height], built[:, height], atol=0.01)  # mm
+    miss = np.abs(built[:, height] - rows[:, height])
+    assert miss.min() > 10 * exact.TOLERANCE  # it aimed the waist at the crown's height: far off, and said so
+    assert np.all(np.asarray(out.residual) >= miss - 1e-3)
+    with pytest.raises(exact.ConvergenceError, match="could not be met"):
+        exact.exact_vertices(mini_model, rows, lifted=blind, local=False)

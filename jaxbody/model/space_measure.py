@@ -8,7 +8,11 @@ Lifted to the coordinates, every part is a small dense product instead:
 
 - the path points are linear in w (a GEMM against each direction's points);
 - the height is the extent (max - min) of the vertices' z, which are linear
-  in w;
+  in w, taken over the candidate extremes: the vertices within EXTREME_BAND of
+  the offset body's top or bottom (a sixth of them; a body's crown and soles
+  stay among them), and exact mode takes its answer's height from the built
+  mesh (:func:`jaxbody.online.exact.exact_vertices`), so a body whose top left
+  them is judged by its true height;
 - the enclosed volume is a homogeneous cubic in w, ``vol = S(w, w, w)``,
   S the symmetric (N, N, N) tensor of the directions' face terms
   (N = 20 + K); its gradient is ``3 S(., w, w)``.
@@ -38,34 +42,37 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, Int
 
 from jaxbody.measurements.measure import by_kind, path_lengths
 from jaxbody.model.exact_space import ExactSpace, height_jacobian, path_jacobian, segment_tangents
 from jaxbody.precision import device_array
 
-__all__ = ["SpaceMeasure", "lift", "kept_lift", "lift_path", "check_lift", "lifted_values", "lifted_jacobian",
-           "lifted_values_and_jacobian"]
+__all__ = ["SpaceMeasure", "lift", "extremes", "kept_lift", "lift_path", "check_lift", "lifted_values",
+           "lifted_jacobian", "lifted_values_and_jacobian", "EXTREME_BAND"]
 
 _FACE_BLOCK = 2048  # faces per step of the tensor's product (memory: N^2 / 2 pairs of them at a time, 29 MB)
 _EXACT = jax.lax.Precision.HIGHEST
-_FORMAT = b"jaxbody lift 1"  # in the stored lift's key: a change of what lift computes must change it
+_FORMAT = b"jaxbody lift 2"  # in the stored lift's key: a change of what lift computes must change it
 _STORED = 16  # lifts kept on disk, the most recently used (the default models have 10 spaces; retraining adds)
+EXTREME_BAND = 0.08  # metres: the height's candidate vertices lie this near the offset body's top or bottom
 
 
 class SpaceMeasure(eqx.Module):
     """A body space's measurements as functions of its coordinates w (:func:`lift`).
 
     points: (N, P, 3) each direction's path points (metres per unit);
-    heights: (N, V) each direction's vertex heights; volume: (N, N, N) the
+    heights: (N, C) each direction's heights of the C candidate extremes; extremes: (C,) those vertices
+    (:func:`extremes`); volume: (N, N, N) the
     symmetric cubic of the signed enclosed volume (m^3; its sign is the faces' winding), directions centred on their
     vertex mean as :func:`~jaxbody.measurements.measure.enclosed_volume`
     centres a body.
     """
 
     points: Float[Array, "N P 3"]
-    heights: Float[Array, "N V"]
+    heights: Float[Array, "N C"]
     volume: Float[Array, "N N N"]
+    extremes: Int[Array, " C"]
 
 
 def _cubic(dirs, faces):
@@ -106,8 +113,15 @@ def lift(space: ExactSpace) -> SpaceMeasure:
     if not _closes(faces.tobytes(), faces.dtype.str, d.n_vertices):
         raise ValueError("the definition's volume faces do not close into one consistently wound surface: the "
                          "lifted volume would not be the mesh's")
+    ends = extremes(space)
     return SpaceMeasure(*_lift_arrays(space.offset, space.directions, d.point_weights, d.point_vertices,
-                                      d.volume_faces))
+                                      d.volume_faces, ends), device_array(ends))
+
+
+def extremes(space: ExactSpace) -> np.ndarray:
+    """(C,) the vertices whose heights the lift keeps: within EXTREME_BAND of the offset body's top or bottom."""
+    z = np.asarray(space.offset).reshape(-1, 3)[:, 2]
+    return np.nonzero((z >= z.max() - EXTREME_BAND) | (z <= z.min() + EXTREME_BAND))[0].astype(np.int32)
 
 
 @functools.lru_cache(maxsize=8)
@@ -122,11 +136,11 @@ def _closes(faces: bytes, dtype: str, n_vertices: int) -> bool:
 
 
 @jax.jit
-def _lift_arrays(offset, directions, point_weights, point_vertices, faces):
+def _lift_arrays(offset, directions, point_weights, point_vertices, faces, ends):
     n_v = directions.shape[1]
     dirs = jnp.concatenate([jnp.reshape(offset, (1, n_v, 3)), directions])  # (N, V, 3)
     points = jnp.einsum("pk,npkd->npd", point_weights, dirs[:, point_vertices], precision=_EXACT)
-    return points, dirs[..., 2], _cubic(dirs, faces)
+    return points, dirs[:, ends, 2], _cubic(dirs, faces)
 
 
 def kept_lift(space: ExactSpace) -> SpaceMeasure:
@@ -167,8 +181,9 @@ def lift_path(space: ExactSpace) -> Path | None:
 
 
 def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
-    n, (v, p) = 1 + space.directions.shape[0], (space.directions.shape[1], space.definition.point_weights.shape[0])
-    shapes = {"points": (n, p, 3), "heights": (n, v), "volume": (n, n, n)}
+    ends = extremes(space)  # not stored: the space's own (its offset is in the file's key)
+    n, p = 1 + space.directions.shape[0], space.definition.point_weights.shape[0]
+    shapes = {"points": (n, p, 3), "heights": (n, len(ends)), "volume": (n, n, n)}
     try:
         with np.load(path, allow_pickle=False) as z:  # the archive's CRCs catch a damaged member
             arrays = {k: z[k] for k in shapes}
@@ -180,7 +195,7 @@ def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
         os.utime(path)  # recently used: the last to go
     except OSError:
         pass
-    return SpaceMeasure(**{k: device_array(a) for k, a in arrays.items()})
+    return SpaceMeasure(**{k: device_array(a) for k, a in arrays.items()}, extremes=device_array(ends))
 
 
 def _store(path: Path, lifted: SpaceMeasure) -> None:
@@ -210,9 +225,10 @@ def _store(path: Path, lifted: SpaceMeasure) -> None:
 
 def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:
     """Refuse a :class:`SpaceMeasure` that is not :func:`lift` of ``space`` (another method's or model's)."""
-    shape = (1 + space.directions.shape[0], space.directions.shape[1])
-    if lifted.heights.shape != shape or not np.allclose(np.asarray(lifted.heights[1]),
-                                                        np.asarray(space.directions[0, :, 2]), atol=1e-7):
+    ends = np.asarray(lifted.extremes)
+    if (lifted.heights.shape != (1 + space.directions.shape[0], len(ends)) or len(ends) == 0
+            or ends.max() >= space.directions.shape[1]
+            or not np.allclose(np.asarray(lifted.heights[1]), np.asarray(space.directions[0, ends, 2]), atol=1e-7)):
         raise ValueError(f"lifted is not the lift of this model's {method!r} space: pass "
                          f"jaxbody.model.space_measure.lift(model.exact_spaces[{method!r}])")
 
@@ -240,7 +256,8 @@ def _jacobian(lifted, space, points, z, grad, height_softness):
 
 
 def lifted_values(lifted: SpaceMeasure, space: ExactSpace, w: Float[Array, " N"]) -> Float[Array, "19"]:
-    """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them."""
+    """The 19 measurements (mm, kg) of the body ``sum_i w_i D_i``, as :func:`measure` would give them (the height
+    over the lift's candidate extremes: the body's own wherever its crown and soles stay among them)."""
     vol, _ = _signed_volume_parts(lifted, w)
     return _values(space, _points(lifted, w), jnp.dot(w, lifted.heights, precision=_EXACT), vol)
 

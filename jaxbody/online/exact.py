@@ -172,8 +172,12 @@ def _solve_one(space: ExactSpace, target, meet, schedule, lifted: SpaceMeasure |
         du = jac.T @ jax.scipy.linalg.cho_solve(factor, r)
         u = u - du * jnp.minimum(1.0, MAX_STEP / jnp.maximum(jnp.linalg.norm(du), 1e-12))
     # The best body seen (the last one unless the request is out of reach), its measurements from its round.
-    return ExactResult(place_on_floor(body(best_u)), x0 + best_u[:19], best_u[19:], jnp.zeros(19, u.dtype), best_m,
-                       best)
+    vertices = place_on_floor(body(best_u))
+    if lifted is not None:  # the lift's height is over its candidate extremes: the built body's is the answer's
+        extent = (jnp.max(vertices[:, 2]) - jnp.min(vertices[:, 2])) * 1000.0
+        best_m = jnp.where(jnp.asarray([k == "vertical_extent" for k in d.kinds]), extent, best_m)
+        best = jnp.max(jnp.abs((best_m - target) / units * h))
+    return ExactResult(vertices, x0 + best_u[:19], best_u[19:], jnp.zeros(19, u.dtype), best_m, best)
 
 
 def _polish_one(space: ExactSpace, start: ExactResult, target, meet):
