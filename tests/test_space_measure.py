@@ -192,7 +192,8 @@ def test_reading_a_stored_lift_marks_it_recently_used(mini_model, monkeypatch, t
     assert path.stat().st_mtime > 1e9
 
 
-@pytest.mark.parametrize("damage", ["truncated", "a flipped byte", "wrong shape", "a bare array", "not an archive"])
+@pytest.mark.parametrize("damage", ["truncated", "a flipped byte", "wrong shape", "a bare array", "not an archive",
+                                    "other extremes"])
 def test_a_damaged_stored_lift_is_built_again(mini_model, monkeypatch, tmp_path, damage):
     monkeypatch.setenv("JAXBODY_CACHE", str(tmp_path))
     space_measure.kept_lift(_with_fresh_space(mini_model).exact_spaces["local_all"])
@@ -206,6 +207,10 @@ def test_a_damaged_stored_lift_is_built_again(mini_model, monkeypatch, tmp_path,
     elif damage == "a bare array":  # a .npy under the name: np.load returns an array, not an archive
         with open(path, "wb") as fh:
             np.save(fh, np.zeros(3, np.float32))
+    elif damage == "other extremes":  # the right shapes, the heights of other vertices (another band's rule)
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+        np.savez(path, **(arrays | {"extremes": arrays["extremes"] + 1}))
     elif damage == "wrong shape":
         np.savez(path, points=np.zeros((2, 3, 3), np.float32), heights=np.zeros((2, 3), np.float32),
                  volume=np.zeros((2, 2, 2), np.float32))
@@ -305,3 +310,21 @@ def test_an_answer_whose_top_left_the_candidates_is_judged_by_its_built_height(m
     assert np.all(np.asarray(out.residual) >= miss - 1e-3)
     with pytest.raises(exact.ConvergenceError, match="could not be met"):
         exact.exact_vertices(mini_model, rows, lifted=blind, local=False)
+
+
+def test_a_lift_that_cannot_be_stored_does_not_stop_training(monkeypatch, tmp_path):
+    from jaxbody.training import pipeline
+
+    monkeypatch.setattr(pipeline, "config_dataset", lambda cfg, sex, **kw: (None, None, None))
+    monkeypatch.setattr(pipeline, "train", lambda *a, **kw: "model")
+    monkeypatch.setattr(pipeline, "save_model", lambda model, path: None)
+    monkeypatch.setattr(pipeline, "default_model_path", lambda sex: tmp_path / f"model-{sex}.npz")
+
+    def fails(path):
+        raise ValueError("the definition's volume faces do not close")
+
+    monkeypatch.setattr(pipeline, "store_default_lift", fails)
+    said = []
+    paths = pipeline.train_from_config("quick", progress=False, log=said.append)
+    assert paths == [tmp_path / "model-female.npz", tmp_path / "model-male.npz"]  # both sexes trained
+    assert sum("lift not stored (the definition's volume faces do not close)" in s for s in said) == 2

@@ -181,15 +181,18 @@ def lift_path(space: ExactSpace) -> Path | None:
 
 
 def _read_stored(path: Path, space: ExactSpace) -> SpaceMeasure | None:
-    ends = extremes(space)  # not stored: the space's own (its offset is in the file's key)
+    ends = extremes(space)  # the heights' columns: the file's must be these (another band's would pair wrongly)
     n, p = 1 + space.directions.shape[0], space.definition.point_weights.shape[0]
     shapes = {"points": (n, p, 3), "heights": (n, len(ends)), "volume": (n, n, n)}
     try:
         with np.load(path, allow_pickle=False) as z:  # the archive's CRCs catch a damaged member
             arrays = {k: z[k] for k in shapes}
+            stored_ends = z["extremes"]
     except Exception:  # noqa: BLE001 - a cache: whatever cannot be read as the lift (missing, damaged, another
         return None  # format, a bare .npy) is built again
     if any(a.shape != shapes[k] or a.dtype != np.float32 or not np.isfinite(a).all() for k, a in arrays.items()):
+        return None
+    if not np.array_equal(stored_ends, ends):
         return None
     try:
         os.utime(path)  # recently used: the last to go
@@ -203,7 +206,7 @@ def _store(path: Path, lifted: SpaceMeasure) -> None:
 
     buffer = io.BytesIO()
     np.savez(buffer, points=np.asarray(lifted.points), heights=np.asarray(lifted.heights),
-             volume=np.asarray(lifted.volume))
+             volume=np.asarray(lifted.volume), extremes=np.asarray(lifted.extremes))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(path, buffer.getvalue())
@@ -227,7 +230,7 @@ def check_lift(lifted: SpaceMeasure, space: ExactSpace, method: str) -> None:
     """Refuse a :class:`SpaceMeasure` that is not :func:`lift` of ``space`` (another method's or model's)."""
     ends = np.asarray(lifted.extremes)
     if (lifted.heights.shape != (1 + space.directions.shape[0], len(ends)) or len(ends) == 0
-            or ends.max() >= space.directions.shape[1]
+            or ends.min() < 0 or ends.max() >= space.directions.shape[1] or len(np.unique(ends)) != len(ends)
             or not np.allclose(np.asarray(lifted.heights[1]), np.asarray(space.directions[0, ends, 2]), atol=1e-7)):
         raise ValueError(f"lifted is not the lift of this model's {method!r} space: pass "
                          f"jaxbody.model.space_measure.lift(model.exact_spaces[{method!r}])")

@@ -25,7 +25,8 @@ measurements are near-linear in the body, so one Jacobian serves a few chord
 steps (SCHEDULE), and what those leave short is solved again with a fresh one
 every step. The last residual is checked, never assumed (for a batch measured
 in the lifted space, :mod:`jaxbody.model.space_measure`, on its lifted
-measurements: the mesh's to within 0.01 mm and 0.002 kg).
+measurements: the mesh's to within 0.01 mm and 0.002 kg; the height from the
+built body itself).
 
 With ``meet`` only some values are constraints (the ones a user gave); the
 others follow the body, which moves as little as it can.

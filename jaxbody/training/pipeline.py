@@ -263,8 +263,8 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
 
     The files go to out_dir, or to the cache (:func:`jaxbody.model.default_model_path`). Returns their paths.
     A default model (written to the cache) also stores its default method's exact-mode lift there
-    (:func:`jaxbody.model.space_measure.kept_lift`, 0.3 s a sex), so the machine's first large exact batch
-    reads it instead of building it.
+    (:func:`jaxbody.model.space_measure.kept_lift`: the model read back and its lift built, a few seconds a
+    sex), so the machine's first large exact batch reads it instead of building it.
     """
     cfg = load_config(config)
     tcfg = {**DEFAULTS, **cfg.get("train", {})}
@@ -276,7 +276,10 @@ def train_from_config(config: str | Path = "default", out_dir: str | Path | None
         save_model(model, path)
         log(f"[{sex}] wrote {path}")
         if not out_dir:
-            store_default_lift(path)
+            try:  # a cache's convenience: a lift that cannot be built or stored costs the first batch, not training
+                store_default_lift(path)
+            except (ValueError, OSError) as e:
+                log(f"[{sex}] exact mode's lift not stored ({e}): the first large exact batch builds it")
         paths.append(path)
     return paths
 
@@ -285,7 +288,8 @@ def store_default_lift(path: str | Path) -> Path | None:
     """Build and store the exact-mode lift of the default method of the model file at ``path``; its stored path.
 
     Read back from the file, as every later call assembles the model (the lift is keyed by the space's
-    content), so the stored lift is the one those calls read. None where the cache cannot hold it.
+    content), so the stored lift is the one those calls read. None where the model has no default method or the
+    cache cannot hold the lift.
     """
     from jaxbody.model.file import load_model
     from jaxbody.model.maps import DEFAULT_METHOD
