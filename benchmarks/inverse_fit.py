@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 
 from jaxbody.errors import ConvergenceError, ScanError
 from jaxbody.evaluation.experiments import test_split
-from jaxbody.evaluation.poses import POSES, posed_bodies
+from jaxbody.evaluation.poses import POSES, posed_bodies, rig_posed
 from jaxbody.evaluation.scans import KINDS, scan_body
 from jaxbody.inverse.fit import fit_scan
 from jaxbody.inverse.is_body import MAX_SPREAD_LEFT, MIN_PLACEMENT_MARGIN
@@ -161,13 +161,21 @@ def main():
             print(f"  {sex}: kappa {calibrated[sex][0]:g}, floors {np.round(calibrated[sex][1], 1).tolist()}, "
                   f"unseen terms {np.round(calibrated[sex][2], 1).tolist()}")
         results[sex] = fits(model, bodies[:n], truth[:n], kinds, rng, sex)
-        # Other poses: the same people's Anny bodies posed by Anny's skeleton; the truth is the same body in the
-        # rest pose (the dataset's vertices carry the real-people correction, which posing does not).
+        # Other poses: the same people's Anny bodies posed by Anny's own code; the truth is the same body in the
+        # rest pose (the dataset's vertices carry the real-people correction, which Anny's posing does not), and
+        # that body unposed is fitted too, so the pose's own cost shows.
         people = test.parameters[: args.pose_bodies]
-        rest = np.asarray(measure_batch(model.definition, posed_bodies(people, None).astype(np.float32)))
+        anny_rest = posed_bodies(people, None)
+        rest = np.asarray(measure_batch(model.definition, anny_rest.astype(np.float32)))
+        for pose in (None, *POSES):
+            what = f"Anny's own body, {pose or 'rest pose'}"
+            outside[(sex, what)] = fits(model, anny_rest if pose is None else posed_bodies(people, pose), rest,
+                                        ["whole", "single view"], rng, f"{sex} {what}")
+        # The held-out bodies themselves (the correction included) posed through the shipped rig, as the fit poses.
         for pose in POSES:
-            outside[(sex, pose)] = fits(model, posed_bodies(people, pose), rest, ["whole", "single view"], rng,
-                                        f"{sex} {pose}")
+            what = f"held-out body, {pose} (the rig)"
+            outside[(sex, what)] = fits(model, rig_posed(bodies[: args.pose_bodies], pose), truth[: args.pose_bodies],
+                                        ["whole"], rng, f"{sex} {what}")
     spring = Path(args.spring_dir) / "female_mean.obj"
     if "female" in args.sexes.split(",") and spring.exists():
         outside[("female", "SPRING mean female")] = _spring_fits(spring, rng)
@@ -214,14 +222,20 @@ NOT_CARRIED = ("wrist", "neck_shoulder_elbow_wrist", "shoulder_to_midhand")
 
 def _outside_rows(outside):
     lines = ["## Out of the population", "",
-             "The same fit on bodies the training poses and body model never showed it. *Other poses*: Anny's "
-             "own bodies of the first evaluation people (their phenotypes, without the real-people correction, "
-             "which posing would not carry) posed by Anny's skeleton (`jaxbody.evaluation.poses`: arms raised 20 "
-             "degrees, elbows bent 30 degrees, legs 8 degrees apart), scanned whole and by one camera; the truth "
-             "is the same body's measurements in the rest pose (a tailor's), the vertex error is against the posed "
-             "body. "
-             "The fit turns each arm about its shoulder and each leg about its hip, but bends no elbow or knee. "
-             "*SPRING mean "
+             "The same fit on bodies the training poses and body model never showed it. *Anny's own body*: the "
+             "first evaluation people's phenotypes made by Anny itself, without the real-people correction (which "
+             "Anny's posing would not carry), in the rest pose and posed by Anny's own code (`jaxbody.evaluation."
+             "poses`: " + ", ".join(POSES) + "), scanned whole and by one camera; the truth is the same body's "
+             "measurements in the rest pose (a tailor's), the vertex error is against the posed body. These "
+             "bodies lie outside the calibrated population the model learned (the correction moves men's crotch "
+             "height by centimetres), so compare each pose with the same bodies' rest-pose row: the difference is "
+             "what the pose costs. *Held-out body, (the rig)*: the held-out bodies of the main table (correction "
+             "included, the truth their own measurements) posed through the shipped rig "
+             "(`jaxbody.evaluation.poses.rig_posed`: the joints regressed from the body, Anny's 4 largest weights "
+             "a vertex; within about a millimetre of Anny's own posing, `tests/test_inverse.py`), whole scans: the "
+             "fit poses with the same rig, so these rows are a best case for its pose freedom. The fit turns each "
+             "shoulder, elbow, hip and knee of Anny's skeleton (`jaxbody.inverse.skeleton`), not the wrists, "
+             "spine or neck. *SPRING mean "
              "female*: the release's mean mesh (another body model, its own topology and arm pose, read from "
              "`../shared/spring`), truth its own control-point values; lengths compared: all but "
              + ", ".join(NOT_CARRIED) + " (not carried onto Anny, so their paths differ); vertex error: distance "
@@ -309,6 +323,8 @@ def _report(results, kinds, args, outside):
             lines.append(f"- {label}, {kind}: {len(messages)} refused: \"{messages[0]}\"")
     lines += ["", "## Goals (the scan kinds above)", ""]
     lines += _goals(summary)
+    lines += ["", "Other poses (goal: whole scans at most 3 mm, none refused; the rest-pose row of Anny's own "
+              "bodies is their reference):", ""] + _pose_goals(outside)
     small = [r for r in summary if r[1].startswith("small share")]
     answered = [r for r in small if r[2] is not None]
     strips = (f" Of the {sum(r[7] for r in small)} small-share scans above, {sum(r[7] - r[6] for r in small)} "
@@ -326,20 +342,17 @@ def _report(results, kinds, args, outside):
               "median over the 18 lengths: `is_body.check_spread`; a strip placed the wrong way round fits its "
               "points worse and shows little, so it leaves more); both thresholds chosen on other scans "
               "(`docs/scan_thresholds.md`), the rules the same for every kind of scan."
-              f"{strips} *Other "
-              "poses*: the "
-              "model's pose freedom is one rigid turn per limb, each arm about its shoulder and each leg about its "
-              "hip; Anny's skinning also moves the joints' surface when it turns a limb, and the fit has no elbow "
-              "or knee, so the measurements whose paths cross those regions (across the back, the sleeves, the "
-              "thigh, the crotch) carry the difference. *Uncertainty*: the calibration is one floor and one unseen "
+              f"{strips} *Other poses* (whole scans, length MAE): " + _pose_summary(outside, results)
+              + " *Uncertainty*: the calibration is one floor and one unseen "
               "term per measurement, shared by every scan kind; a kind whose errors are smaller or larger than the "
               "pooled ones lands above or below 95 %."]
     lines += ["", "How the fit works: `jaxbody/inverse/fit.py`'s docstring. The scan is thinned evenly (a voxel "
               "grid), stood up both ways, placed by a batched rigid search of the mean body (`jaxbody.inverse."
               "placement`: 12 turns, 5 horizontal offsets), the three best distinct placements fitted briefly with "
               "shape and the best kept, then an ICP loop of Optimistix Levenberg-Marquardt solves over pose, the 19 "
-              "features, the population's residual modes and each limb's rotation about its joint (a stiff "
-              "prior holds a limb the scan has no points of), and the body is conformed to the scan along its "
+              "features, the population's residual modes and the turns of Anny's shoulders, elbows, hips and "
+              "knees (linear blend skinning, `jaxbody.inverse.skeleton`; a stiff prior holds a bone whose part "
+              "the scan has no points of), and the body is conformed to the scan along its "
               "normals, and measured (`fit_scan(..., on_scan=True)` takes each measurement on the scan where it "
               "shows the path instead, `jaxbody.inverse.on_scan`: off by default and in these rows). The "
               "uncertainty is a Laplace posterior "
@@ -352,6 +365,46 @@ def _report(results, kinds, args, outside):
               "scans."]
     (ROOT / "docs" / "inverse.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+def _whole_mae(rs):
+    ok = [r for r in rs if r]
+    return float(np.mean([np.abs(r["error"][1:]).mean() for r in ok])) if ok else float("nan")
+
+
+def _pose_summary(outside, results):
+    """What the pose costs, in words from the rows: each posed row against its unposed reference."""
+    parts = []
+    for sex in results:
+        anny = {w: _whole_mae(k["whole"]) for (s_, w), k in outside.items() if s_ == sex and w.startswith("Anny")}
+        rig = [_whole_mae(k["whole"]) for (s_, w), k in outside.items() if s_ == sex and w.endswith("(the rig)")]
+        rest = anny.pop("Anny's own body, rest pose", float("nan"))
+        posed = list(anny.values())
+        if posed and rig:
+            parts.append(f"{sex}: Anny's own bodies {rest:.1f} mm in the rest pose, {min(posed):.1f}-"
+                         f"{max(posed):.1f} posed; the held-out bodies {_whole_mae(results[sex]['whole']):.1f} "
+                         f"standing (the main table), {min(rig):.1f}-{max(rig):.1f} posed through the rig")
+    return ("; ".join(parts) + ". Where a posed row reads as its rest-pose reference, the pose costs nothing and "
+            "what is left is the body: Anny's own bodies are not the calibrated ones the model learned (the "
+            "real-people correction moves them by centimetres in places).") if parts else ""
+
+
+def _pose_goals(outside):
+    out = []
+    for (sex, what), per_kind in outside.items():
+        rs = per_kind.get("whole")
+        if rs is None or "SPRING" in what:
+            continue
+        ok = [r for r in rs if r]
+        if not ok:
+            out.append(f"- {sex}, {what}, whole: **no body fitted** (0/{len(rs)}): goal missed.")
+            continue
+        mae = float(np.mean([np.abs(r["error"][1:]).mean() for r in ok]))
+        misses = ([f"length MAE {mae:.2f} mm over 3 by {mae - 3:.2f}"] if mae > 3 else []) + (
+            [f"{len(rs) - len(ok)} of {len(rs)} refused"] if len(ok) < len(rs) else [])
+        out.append(f"- {sex}, {what}, whole: " + ("met" if not misses else "**missed**: " + "; ".join(misses))
+                   + f" (length MAE {mae:.2f} mm).")
+    return out
 
 
 def _goals(summary):

@@ -258,8 +258,8 @@ def _cmd_fit_scan(args) -> int:
            for name in ("measurements", "uncertainty", "model_measurements", "shown")}
     out.update({"residual_mm": round(fit.residual_mm, 3), "inlier_fraction": round(fit.inlier_fraction, 3),
                 "rotation": np.round(fit.rotation, 6).tolist(), "translation_m": np.round(fit.translation, 6).tolist(),
-                "arm_rotation_rad": np.round(fit.arm_rotation, 4).tolist(),
-                "leg_rotation_rad": np.round(fit.leg_rotation, 4).tolist(),
+                **{f"{k}_rotation_rad": np.round(getattr(fit, f"{k}_rotation"), 4).tolist() for k in ("arm", "leg")},
+                "joint_rotations_rad": {k: np.round(r, 4).tolist() for k, r in fit.joint_rotations.items()},
                 "clutter_points_removed": fit.clutter.on_planes + fit.clutter.detached, "seen_share": fit.seen_share,
                 "checks": {k: float(getattr(fit, k)) if np.isfinite(getattr(fit, k)) else None  # JSON has no inf
                            for k in ("placement_margin", "spread_left", "gap_share", "body_distance")}})

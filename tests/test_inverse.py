@@ -151,6 +151,9 @@ def test_fit_scan_cli(scanned, mini_model_path, tmp_path, capsys):
         assert res["checks"][key] == (pytest.approx(value, rel=1e-6, abs=1e-9) if np.isfinite(value) else None)
     assert 0.0 <= res["checks"]["spread_left"] <= is_body.MAX_SPREAD_LEFT
     assert np.asarray(res["arm_rotation_rad"]).shape == np.asarray(res["leg_rotation_rad"]).shape == (2, 3)
+    assert set(res["joint_rotations_rad"]) == set(fit.joint_rotations)  # each shoulder, elbow, hip and knee
+    np.testing.assert_allclose(res["joint_rotations_rad"]["left elbow"], fit.joint_rotations["left elbow"], atol=1e-4)
+    np.testing.assert_allclose(res["arm_rotation_rad"][0], fit.joint_rotations["left shoulder"], atol=1e-4)
     assert abs(res["measurements"]["height"] - truth[1]) < 15.0
     assert main(["fit-scan", str(tmp_path / "missing.ply"), "--model", str(mini_model_path)]) == 2
 
@@ -169,12 +172,26 @@ def test_fit_scan_any_up_axis(scanned):
     assert d.mean() < 25.0
 
 
+def _rig_posed(v, turns):
+    """The body v posed by Anny's skeleton through the export's skinning (not the fit's code): ``turns`` maps a
+    bone of the rig to a rotation vector (radians)."""
+    import jax.numpy as jnp
+
+    from jaxbody.data.rig import load_rig, regress_joints
+    from jaxbody.deformation.articulation import rotation_matrix
+    from jaxbody.deformation.skinning import identity_pose, skin
+
+    rig = load_rig()
+    local = identity_pose(rig)
+    for bone, w in turns.items():
+        local = local.at[rig.index(bone)].set(rotation_matrix(jnp.asarray(w, jnp.float32)))
+    u = jnp.asarray(v, jnp.float32)
+    return np.asarray(skin(rig, u, regress_joints(rig, u), local), np.float64)
+
+
 @pytest.mark.slow
 def test_fit_scan_follows_turned_arms(scanned):
     """A scan whose arms are held at another angle: the fit turns the model's arms to match."""
-    import jax.numpy as jnp
-
-    from jaxbody.deformation.articulation import articulate
     from jaxbody.evaluation.experiments import test_split
     from tests.conftest import quick_dataset
 
@@ -182,45 +199,70 @@ def test_fit_scan_follows_turned_arms(scanned):
 
     v = test_split(model, quick_dataset("female")).vertices[0]
     theta = np.array([[0.0, -0.3, 0.0], [0.0, 0.3, 0.0]])  # both arms turned 17 degrees, mirror-symmetrically
-    posed = np.asarray(articulate(jnp.asarray(v), model.arm_shares, model.shoulder_rings,
-                                  jnp.asarray(theta, jnp.float32)), np.float64)
+    posed = _rig_posed(v, {"upperarm01.L": theta[0], "upperarm01.R": theta[1]})
     scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
     fit = fit_scan(model, scan)
     np.testing.assert_allclose(fit.rotation @ fit.rotation.T, np.eye(3), atol=1e-5)
     turned = np.einsum("ij,sj->si", fit.rotation.T, fit.arm_rotation)  # rotation vectors in the scan's frame
-    np.testing.assert_allclose(turned, theta, atol=0.08)
+    np.testing.assert_allclose(turned, theta, atol=0.05)
     d = np.linalg.norm(fit.vertices - posed, axis=1) * 1000
-    assert d.mean() < 15.0
+    assert d.mean() < 3.0
     est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
-    assert abs(est[1] - truth[1]) < 15.0
+    assert abs(est[1] - truth[1]) < 3.0 and np.abs(est - truth)[1:].mean() < 6.0  # as the standing scan
 
 
 @pytest.mark.slow
 def test_fit_scan_follows_spread_legs(scanned):
     """A scan standing with the legs 8 degrees apart: the fit turns the model's legs about the hips to match,
     and measures the body back in the training pose."""
-    import jax.numpy as jnp
-
-    from jaxbody.deformation.articulation import articulate
     from jaxbody.evaluation.experiments import test_split
-    from jaxbody.inverse.body import limbs
     from tests.conftest import quick_dataset
 
     model, _, _, truth = scanned
     v = test_split(model, quick_dataset("female")).vertices[0]
-    theta = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, -0.14, 0.0], [0.0, 0.14, 0.0]])  # left leg at +x
-    posed = np.asarray(articulate(jnp.asarray(v), *limbs(model), jnp.asarray(theta, jnp.float32)), np.float64)
-    feet = np.asarray(model.leg_shares).max(0) > 0.999
-    feet &= np.asarray(v)[:, 2] < np.asarray(v)[:, 2].min() + 0.05
+    spread = np.array([[0.0, -0.14, 0.0], [0.0, 0.14, 0.0]])  # the left leg at +x
+    posed = _rig_posed(v, {"upperleg01.L": spread[0], "upperleg01.R": spread[1]})
+    feet = np.asarray(v)[:, 2] < np.asarray(v)[:, 2].min() + 0.05
     apart = lambda u: np.ptp(u[feet, 0])  # noqa: E731 (the feet's spread across)
     assert apart(posed) > apart(np.asarray(v)) + 0.05  # spread, not crossed
     scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
     fit = fit_scan(model, scan)
     turned = np.einsum("ij,sj->si", fit.rotation.T, fit.leg_rotation)  # rotation vectors in the scan's frame
-    np.testing.assert_allclose(turned[:, 1], theta[2:, 1], atol=0.04)  # the spread, within 2.3 degrees
-    assert np.linalg.norm(fit.vertices - posed, axis=1).mean() * 1000 < 5.0
+    np.testing.assert_allclose(turned[:, 1], spread[:, 1], atol=0.03)  # the spread, within 1.7 degrees
+    assert np.linalg.norm(fit.vertices - posed, axis=1).mean() * 1000 < 3.0
     est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
     assert np.abs(est - truth)[1:].mean() < 6.0  # as the standing scan (test_fit_scan_end_to_end)
+
+
+@pytest.mark.slow
+def test_fit_scan_bends_elbows_and_knees(scanned):
+    """Elbows bent 30 degrees and knees 10: the fit bends the model's elbows and knees to match (Anny's
+    skeleton), and measures the arms and legs straight again, in the training pose."""
+    from jaxbody.evaluation.experiments import test_split
+    from tests.conftest import quick_dataset
+
+    model, _, _, truth = scanned
+    v = test_split(model, quick_dataset("female")).vertices[0]
+    elbow, knee = np.radians([-30.0, 0.0, 0.0]), np.radians([10.0, 0.0, 0.0])
+    posed = _rig_posed(v, {"lowerarm01.L": elbow, "lowerarm01.R": elbow, "lowerleg01.L": knee,
+                           "lowerleg01.R": knee})
+    scan = posed + np.random.default_rng(1).normal(size=posed.shape) * 0.002
+    fit = fit_scan(model, scan)
+    got = {k: fit.rotation.T @ r for k, r in fit.joint_rotations.items()}  # in the scan's frame
+    for side in ("left", "right"):
+        np.testing.assert_allclose(got[f"{side} elbow"], elbow, atol=0.05)
+        np.testing.assert_allclose(got[f"{side} knee"], knee, atol=0.05)
+    assert np.linalg.norm(fit.vertices - posed, axis=1).mean() * 1000 < 3.0
+    est = np.array([fit.measurements[k] for k in MEASUREMENT_NAMES])
+    # Measured as the same body standing in the training pose is (the small test model's own limit: its arm
+    # lengths read about 10 mm off there), not worse.
+    standing = _rig_posed(v, {}) + np.random.default_rng(1).normal(size=posed.shape) * 0.002
+    rest = np.array([fit_scan(model, standing).measurements[k] for k in MEASUREMENT_NAMES])
+    assert np.abs(est - truth)[1:].max() < np.abs(rest - truth)[1:].max() + 2.0
+    assert np.abs(est - truth)[1:].mean() < np.abs(rest - truth)[1:].mean() + 1.0
+    arms = [MEASUREMENT_NAMES.index(k) for k in ("neck_shoulder_elbow_wrist", "shoulder_to_midhand")]
+    assert (np.abs(est - truth)[arms] < np.abs(rest - truth)[arms] + 2.0).all()  # measured on the straight arm
+
 
 
 def test_posed_bodies_rest_and_spread_legs():
@@ -240,6 +282,27 @@ def test_posed_bodies_rest_and_spread_legs():
     assert np.ptp(apart[0, feet, 0]) > np.ptp(rest[0, feet, 0]) + 0.05
     with pytest.raises(ValueError, match="unknown pose"):
         posed_bodies(people, "cartwheel")
+
+
+@pytest.mark.parametrize("pose", ["arms raised 20 deg", "arms lowered 15 deg", "elbows bent 30 deg",
+                                  "legs apart 8 deg", "knees bent 15 deg"])
+def test_the_rig_poses_as_anny_does(pose):
+    """The fit's posing (the shipped rig: regressed joints, 4 weights a vertex) against Anny's own code on the same
+    bodies, every evaluation pose: within about a millimetre (docs/rig.md's figure for the named poses)."""
+    from jaxbody.evaluation.poses import POSES, posed_bodies, rig_posed
+    from tests.conftest import quick_dataset
+
+    assert pose in POSES
+    people = quick_dataset("male").parameters[:2]
+    rest, anny = posed_bodies(people, None), posed_bodies(people, pose)
+    ours = rig_posed(rest, pose)
+    shift = (ours - anny).mean(1, keepdims=True)  # where each sets the body on the floor (bent knees: the lowest
+    assert np.abs(shift).max() < 0.004  # point differs by 2 mm): a translation, which no fit or measurement sees
+    d = np.linalg.norm(ours - anny - shift, axis=2) * 1000
+    assert np.linalg.norm(anny - rest, axis=2).max() > 0.1  # posed: a limb moved over 10 cm
+    assert np.percentile(d, 99) < 2.5 and np.median(d) < 1.5 and d.max() < 10.0
+    with pytest.raises(ValueError, match="unknown pose"):
+        rig_posed(rest, "cartwheel")
 
 
 @pytest.mark.slow

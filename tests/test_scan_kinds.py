@@ -97,18 +97,19 @@ def test_surface_points_are_uniform_and_checked():
         surface_points(np.zeros((3, 3)), np.array([[0, 1, 2]]), 10, np.random.default_rng(0))
 
 
-def _plain_residuals(paired, points, normals, weights, whitening, prior, pose_prior):
+def _plain_residuals(sk, paired, points, normals, weights, whitening, prior, pose_prior):
     """The residual written directly (no closed form): what Optimistix would differentiate by itself."""
-    from jaxbody.deformation.articulation import articulate_about, rotation_matrix
+    from jaxbody.deformation.articulation import rotation_matrix
     from jaxbody.inverse.body import rows_body
     from jaxbody.inverse.residual import POINT_WEIGHT, TILT_PRIOR
+    from jaxbody.inverse.skeleton import blend
 
-    rows, shares, ring_rows, ring_weights = paired
+    rows, skin_index, skin_weights, joint_rows = paired
 
     def residuals(y):
         w, t, x, z, theta = y
-        centres = ring_weights @ rows_body(ring_rows, x, z)
-        d = points @ rotation_matrix(w).T + t - articulate_about(rows_body(rows, x, z), shares, centres, theta)
+        a = blend(sk, skin_index, skin_weights, rows_body(rows, x, z), rows_body(joint_rows, x, z), theta)
+        d = points @ rotation_matrix(w).T + t - a
         r = weights * jnp.concatenate([jnp.sum(d * normals, axis=1), POINT_WEIGHT * d.ravel()])
         return jnp.concatenate([r, prior * (whitening @ x), prior * z, TILT_PRIOR * w[:2],
                                 jnp.repeat(pose_prior, 3) * theta.ravel()])
@@ -116,28 +117,34 @@ def _plain_residuals(paired, points, normals, weights, whitening, prior, pose_pr
     return residuals
 
 
-def test_closed_form_jacobian_matches_autodiff(mini_model):
-    from jaxbody.inverse.body import joint_rows, limbs, paired, population_whitening
+@pytest.mark.parametrize("kind", ["anny", "limbs"])
+def test_closed_form_jacobian_matches_autodiff(mini_model, kind):
+    from jaxbody.inverse.body import joint_rows, paired, population_whitening
     from jaxbody.inverse.residual import make_residuals
+    from jaxbody.inverse.skeleton import anny_skeleton, limb_skeleton
 
     model = mini_model
+    sk = anny_skeleton() if kind == "anny" else limb_skeleton(model.arm_shares, model.shoulder_rings,
+                                                                model.leg_shares, model.hip_rings)
+    n_bones = len(sk.names)
+    assert n_bones == (8 if kind == "anny" else 4)
     rng = np.random.default_rng(3)
     arm = np.flatnonzero(np.asarray(model.arm_shares).max(0) > 0.3)
     leg = np.flatnonzero(np.asarray(model.leg_shares).max(0) > 0.3)
     idx = np.concatenate([rng.choice(model.n_vertices, 150), rng.choice(arm, 30), rng.choice(leg, 20)])  # limbs too
-    pair = paired(model, "rfe", idx, joint_rows(model, "rfe"))
-    assert pair[1].shape == (4, 200) and np.asarray(limbs(model)[0]).shape == (4, model.n_vertices)
+    pair = paired(model, "rfe", idx, sk, joint_rows(model, "rfe", sk))
+    assert pair[1].shape[0] == 200 and pair[3][1].shape == (len(sk.parents), 3)
     points = jnp.asarray(rng.normal(size=(200, 3)) * 0.3, jnp.float32)
     normals = rng.normal(size=(200, 3))
     normals = jnp.asarray(normals / np.linalg.norm(normals, axis=1, keepdims=True), jnp.float32)
     weights = jnp.asarray(rng.uniform(0.2, 1.0, 800), jnp.float32)
     whitening = jnp.asarray(population_whitening(model), jnp.float32)
-    pose = jnp.asarray([0.02, 2.0, 0.02, 0.5], jnp.float32)
-    args = (pair, points, normals, weights, whitening, jnp.float32(0.03), pose)
+    pose = jnp.asarray(rng.uniform(0.02, 2.0, n_bones), jnp.float32)
+    args = (sk, pair, points, normals, weights, whitening, jnp.float32(0.03), pose)
     k = model.residual_modes.shape[0]
     y = (jnp.asarray(rng.normal(size=3) * 0.3, jnp.float32), jnp.asarray(rng.normal(size=3), jnp.float32),
          jnp.asarray(rng.normal(size=19), jnp.float32), jnp.asarray(rng.normal(size=k), jnp.float32),
-         jnp.asarray(rng.normal(size=(4, 3)) * 0.4, jnp.float32))
+         jnp.asarray(rng.normal(size=(n_bones, 3)) * 0.4, jnp.float32))
     fast, plain = make_residuals(*args), _plain_residuals(*args)
     np.testing.assert_allclose(fast(y, None), plain(y), atol=1e-5)
     flat = lambda jac: np.concatenate([np.asarray(j).reshape(len(np.asarray(j)), -1) for j in jac], axis=1)  # noqa: E731
@@ -176,22 +183,31 @@ def test_rigid_search_finds_a_known_turn(mini_model):
 def test_limb_prior_stiffens_where_the_scan_has_no_limb(body):
     from jaxbody.inverse.icp import pair as _pair
     from jaxbody.inverse.residual import POSE_PRIOR, UNSEEN_POSE_PRIOR, limb_pose_priors, limb_visibility
+    from jaxbody.inverse.skeleton import skeleton
 
     model, v = body
+    sk = skeleton(model)
+    assert sk.names == ("left shoulder", "right shoulder", "left elbow", "right elbow", "left hip", "right hip",
+                        "left knee", "right knee")  # Anny's topology: Anny's skeleton
     params = (jnp.zeros(3), jnp.zeros(3), jnp.asarray((np.zeros(19)), jnp.float32),
-              jnp.zeros(model.residual_modes.shape[0]), jnp.zeros((4, 3)))
+              jnp.zeros(model.residual_modes.shape[0]), jnp.zeros((len(sk.names), 3)))
     arm, leg = np.asarray(model.arm_shares), np.asarray(model.leg_shares)
     whole = surface_points(v, np.asarray(model.faces), 3000, np.random.default_rng(0))
 
     def priors(points):
-        idx, _, dist, _ = _pair(model, "rfe", params, points)
-        return limb_pose_priors(limb_visibility(model), idx, dist)
+        idx, _, dist, _ = _pair(model, "rfe", sk, params, points)
+        return dict(zip(sk.names, limb_pose_priors(limb_visibility(model, sk), idx, dist)))
 
-    np.testing.assert_allclose(priors(whole), [POSE_PRIOR] * 4)
+    seen = dict.fromkeys(sk.names, POSE_PRIOR)
+    assert priors(whole) == pytest.approx(seen)
     no_left = whole[cKDTree(v[arm[0] > 0.5]).query(whole)[0] > 0.03]  # the left arm cut away
-    np.testing.assert_allclose(priors(no_left), [UNSEEN_POSE_PRIOR, POSE_PRIOR, POSE_PRIOR, POSE_PRIOR])
+    assert priors(no_left) == pytest.approx(seen | {"left shoulder": UNSEEN_POSE_PRIOR,
+                                                    "left elbow": UNSEEN_POSE_PRIOR})
     no_right_leg = whole[cKDTree(v[leg[1] > 0.5]).query(whole)[0] > 0.03]
-    np.testing.assert_allclose(priors(no_right_leg), [POSE_PRIOR, POSE_PRIOR, POSE_PRIOR, UNSEEN_POSE_PRIOR])
+    assert priors(no_right_leg) == pytest.approx(seen | {"right hip": UNSEEN_POSE_PRIOR,
+                                                         "right knee": UNSEEN_POSE_PRIOR})
+    no_left_forearm = whole[cKDTree(v[np.asarray(sk.reach)[sk.row("left elbow")] > 0.5]).query(whole)[0] > 0.03]
+    assert priors(no_left_forearm) == pytest.approx(seen | {"left elbow": UNSEEN_POSE_PRIOR})  # the upper arm shows
 
 
 def test_measurement_std_is_the_gaussian_posterior():

@@ -61,7 +61,7 @@ def test_the_placement_margin_refuses_every_wrongly_placed_body(tool):
     gap, least, _, _ = tool.choose(records)
     assert least == pytest.approx(1.70)  # midway from the largest margin of a fit over FAILED_MM off to the next
     counts = tool.verdicts(records, gap, ("margin", least))
-    assert counts["bodies placed wrongly (unposed, over 20 mm at the median)"] == 2
+    assert counts["bodies placed wrongly (Anny bodies, over 20 mm at the median)"] == 2
     assert counts["of those, accepted by every rule"] == 0
     assert counts["bodies not placed wrongly"] == 5
     assert counts["of those, refused by the placement rule"] == 1  # the placed strip at 1.2 goes with the wrong ones
@@ -122,11 +122,15 @@ def test_the_spread_rule_refuses_every_wrongly_placed_body(tool):
         tool.choose([_body(0.0, 3.0, 2.0, spread=float("nan")), _shape(0.3)])
 
 
-def test_a_posed_body_is_not_judged_for_its_placement(tool):
-    posed = _body(0.0, 3.0, 30.0) | {"group": "Anny body, elbows bent 30 deg"}  # the fit does not bend elbows
-    assert not tool._failed(posed)
+def test_a_posed_body_is_judged_for_its_placement_and_a_spring_one_is_not(tool):
+    """The fit poses shoulders, elbows, hips and knees: a posed Anny body completed centimetres off at the median
+    was placed wrongly, as a standing one; a SPRING mesh has no vertex-to-vertex truth."""
+    posed = _body(0.0, 1.5, 30.0) | {"group": "Anny body, elbows bent 30 deg"}
+    assert tool._failed(posed) and not tool._failed(posed | {"vertex_median_mm": 4.0})
+    spring = {k: v for k, v in _body(0.0, 1.5).items() if k != "vertex_median_mm"} | {"group": "SPRING mean, warped"}
+    assert not tool._failed(spring)
     _, least, _, _ = tool.choose([posed, _body(0.0, 2.0, 2.0), _shape(0.2)])
-    assert least == 2.0
+    assert least == pytest.approx((1.5 + 2.0) / 2)  # midway between the wrongly placed posed body and the next
 
 
 def test_a_fit_missing_its_arms_is_not_a_wrong_placement(tool):

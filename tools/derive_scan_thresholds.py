@@ -23,24 +23,24 @@ seed (``--seed`` chooses, ``--seed + 1`` checks):
 
 Every scan is fitted unjudged (``fit_scan(..., judge=False)``), so each fit's
 placement margin, spread left, gap share, seen share and distance from real
-people are known. MIN_PLACEMENT_MARGIN is set first, midway between the largest margin
-of a wrongly placed body (an unposed Anny body whose completed body lies over
-FAILED_MM from its own vertices at the median: those have a vertex-to-vertex
-truth in the model's own pose, and a median that large is a placement, not a
-shape the model cannot take) and the smallest margin above it of a body not
-placed wrongly; with none, at the smallest margin of a body (below it there
-is no evidence). MAX_SPREAD_LEFT (how much of people's spread the fitted scan
-leaves in the body's lengths, :func:`jaxbody.inverse.uncertainty.spread_left`)
-is set the same way mirrored, between the smallest spread of a wrongly placed
-body and the largest below it of a body not placed wrongly: each of the two
-rules refuses every wrongly placed body on its own. Of the scans both let
-through, MAX_GAP_SHARE is then set between the bodies' largest gap share and
-the shapes' smallest (their geometric mean: the shares span decades); where
-they overlap, in the middle of the band of values that misjudge the fewest
-scans, refusing the fewest bodies among equals; where the two rules let no
-shape through, GAP_HEADROOM times the bodies' largest. The check split
-reports what the chosen thresholds and the hand-set ones do to scans neither
-was set on.
+people are known. MIN_PLACEMENT_MARGIN is set first, midway between the largest
+margin of a wrongly placed body (an Anny body, standing or posed, whose
+completed body lies over FAILED_MM from its own vertices at the median: those
+have a vertex-to-vertex truth, the fit poses their shoulders, elbows, hips and
+knees, and a median that large is a placement, not a shape the model cannot
+take) and the smallest margin above it of a body not placed wrongly; with none,
+at the smallest margin of a body (below it there is no evidence).
+MAX_SPREAD_LEFT (how much of people's spread the fitted scan leaves in the
+body's lengths, :func:`jaxbody.inverse.uncertainty.spread_left`) is set the same
+way mirrored, between the smallest spread of a wrongly placed body and the
+largest below it of a body not placed wrongly: each of the two rules refuses
+every wrongly placed body on its own. Of the scans both let through,
+MAX_GAP_SHARE is then set between the bodies' largest gap share and the shapes'
+smallest (their geometric mean: the shares span decades); where they overlap, in
+the middle of the band of values that misjudge the fewest scans, refusing the
+fewest bodies among equals; where the two rules let no shape through,
+GAP_HEADROOM times the bodies' largest. The check split reports what the chosen
+thresholds and the hand-set ones do to scans neither was set on.
 
     python tools/derive_scan_thresholds.py [--bodies 3] [--seed 500]
     # writes jaxbody/inverse/scan_thresholds.json and docs/scan_thresholds.md
@@ -176,10 +176,9 @@ def _is_shape(r) -> bool:
 
 
 def _failed(r) -> bool:
-    """A wrong placement: an unposed Anny body (its pose is the model's) completed over FAILED_MM off at the
-    median. Posed bodies are not judged: the fit does not bend elbows or knees, which leaves them centimetres off
-    wherever they are placed."""
-    return r["group"] == "Anny body" and r.get("vertex_median_mm", 0.0) > FAILED_MM
+    """A wrong placement: an Anny body, standing or posed (the fit poses its shoulders, elbows, hips and knees),
+    completed over FAILED_MM off at the median."""
+    return r["group"].startswith("Anny body") and r.get("vertex_median_mm", 0.0) > FAILED_MM
 
 
 def choose(records) -> tuple[float, float, float, str]:
@@ -311,7 +310,7 @@ def verdicts(records, gap: float, rule: tuple[str, float], spread: float | None 
     ("margin", MIN_PLACEMENT_MARGIN) or the former hand-set ("seen", 0.30) (HAND_SET); spread: MAX_SPREAD_LEFT,
     None for no spread rule (the hand-set rules had none)."""
     fitted = [r for r in records if "gap" in r]
-    right = [r for r in fitted if not _is_shape(r) and not _failed(r)]  # posed and SPRING ones are not judged
+    right = [r for r in fitted if not _is_shape(r) and not _failed(r)]  # SPRING ones are not judged
     wrong = [r for r in fitted if _failed(r)]
     shapes = [r for r in fitted if _is_shape(r)]
     return {
@@ -320,7 +319,7 @@ def verdicts(records, gap: float, rule: tuple[str, float], spread: float | None 
         "of those, refused by the placement rule": sum(not _placed(r, rule) for r in right),
         "of those, refused by the spread rule": sum(not _spread_ok(r, spread) for r in right),
         "of those, refused as far from real people": sum(r["distance"] > REFUSE_DISTANCE for r in right),
-        f"bodies placed wrongly (unposed, over {FAILED_MM:g} mm at the median)": len(wrong),
+        f"bodies placed wrongly (Anny bodies, over {FAILED_MM:g} mm at the median)": len(wrong),
         "of those, refused by the placement rule (wrongly placed)": sum(not _placed(r, rule) for r in wrong),
         "of those, refused by the spread rule (wrongly placed)": sum(not _spread_ok(r, spread) for r in wrong),
         "of those, accepted by every rule": sum(_accepts(r, gap, rule, spread) for r in wrong),
@@ -362,7 +361,7 @@ def _rows(records) -> list[str]:
         mae = [r["length_mae"] for r in ok if "length_mae" in r]
         vert = [r["vertex_mm"] for r in ok if "vertex_mm" in r]
         err, verr = (f"{np.median(x):.1f} / {max(x):.1f}" if x else "-" for x in (mae, vert))
-        bad = sum(_failed(r) for r in ok) if group == "Anny body" else "-"
+        bad = sum(_failed(r) for r in ok) if group.startswith("Anny body") else "-"
         margin, spread = np.array([r["margin"] for r in ok]), np.array([r["spread"] for r in ok])
         lines.append(f"| {group} | {kind} | {len(ok)}/{len(rs)} | {margin.min():.2f} / {np.median(margin):.2f} | "
                      f"{np.median(spread):.3f} / {spread.max():.3f} | {100 * max(r['gap'] for r in ok):.2f} | "
@@ -429,8 +428,9 @@ def _write_doc(path, args, picked, checked, chosen, has_spring, seconds):
         "(starts turned by more than a quarter turn from each other) with shape; a scan whose best fit turned by "
         "over a quarter turn from the best one costs under this many times the best's could be the body placed "
         "either way and is refused (a margin of inf: every start settled on one placement). Chosen on the "
-        f"split of seed {args.seed}: midway between the largest margin of a wrongly placed body (an unposed Anny "
-        f"body whose completed body lies over {FAILED_MM:g} mm from its vertices at the median) and the next "
+        f"split of seed {args.seed}: midway between the largest margin of a wrongly placed body (an Anny body, "
+        f"standing or posed, whose completed body lies over {FAILED_MM:g} mm from its vertices at the median) and "
+        "the next "
         "margin of a body not placed wrongly, or with none the smallest margin of a body. The rule is the fit's "
         "own evidence, the same for every kind of scan; the share of the surface seen is no longer judged.",
         f"- **MAX_SPREAD_LEFT = {most:.3f}**: after the full fit, a scan that leaves the body's lengths over this "

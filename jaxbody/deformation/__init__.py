@@ -3,8 +3,9 @@
 Per-facet deformation gradients (Sumner and Popovic 2004, :mod:`.gradients`)
 say how each triangle of a body differs from the template's; the vertex solve
 (:mod:`.vertex_solve`, a conjugate-gradient solve in ``jax.scipy``) turns
-deformation gradients back into vertices; :mod:`.articulation` turns an arm
-about its shoulder, the one pose freedom the inverse fit needs; :mod:`.skinning`
+deformation gradients back into vertices; :mod:`.articulation` turns a limb
+about its joint ring (the inverse fit's pose freedom on a topology without
+Anny's skeleton, :mod:`jaxbody.inverse.skeleton`); :mod:`.skinning`
 and :mod:`.named_poses` pose a finished body with Anny's skeleton
 (:mod:`jaxbody.data.rig`) for writing it.
 """

@@ -2,8 +2,9 @@
 
 A scan (:mod:`.scan`: checked, thinned evenly, stood up) is fitted by
 :func:`fit_scan` (:mod:`.fit`, Optimistix Levenberg-Marquardt in an ICP loop
-over pose, the 19 features, the population's residual modes and the arms'
-rotations, moving the body of :mod:`.body`), conformed to the scan surface
+over placement, the 19 features, the population's residual modes and the turns
+of the skeleton's shoulders, elbows, hips and knees, :mod:`.skeleton`, moving the
+body of :mod:`.body`), conformed to the scan surface
 (:mod:`.conform`) and measured, with a per-measurement uncertainty
 (:mod:`.uncertainty`).
 """

@@ -1,13 +1,12 @@
 """The body the inverse fit moves, evaluated only where it is needed.
 
-v(x, z, theta) = A(x @ linear + offset + z @ modes; theta): the method's
-collapsed map of the 19 standardized features x, the population's residual
-modes z (in population standard deviations) and each limb turned about its
-joint by rotation vector theta (LIMBS: the arms about the shoulders, the legs
-about the hips; :mod:`jaxbody.deformation.articulation`). The
-Levenberg-Marquardt steps evaluate it only at the scan's paired vertices and
-the joint rings (a few thousand of 13 718), which makes each step several
-times cheaper; :func:`population_whitening` is the fit's prior on x.
+v(x, z) = x @ linear + offset + z @ modes: the method's collapsed map of the
+19 standardized features x and the population's residual modes z (in
+population standard deviations), then posed by the fit's skeleton
+(:mod:`jaxbody.inverse.skeleton`). The Levenberg-Marquardt steps evaluate it
+only at the scan's paired vertices and the skeleton's joints (a few thousand
+of 13 718 vertices, and 104 joints), which makes each step several times
+cheaper; :func:`population_whitening` is the fit's prior on x.
 """
 
 from __future__ import annotations
@@ -15,27 +14,17 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxbody.deformation.articulation import articulate
+from jaxbody.inverse.skeleton import Skeleton, joint_matrix
 from jaxbody.online.maps import features_of
 
-__all__ = ["body", "limbs", "rows", "rows_body", "joint_rows", "paired", "population_whitening", "LIMBS"]
-
-LIMBS = ("left arm", "right arm", "left leg", "right leg")  # the rows of theta
+__all__ = ["body", "rows", "rows_body", "joint_rows", "paired", "population_whitening"]
 
 
-def limbs(model) -> tuple:
-    """(4, V) limb shares and (4, V) joint-ring weights of the model, in LIMBS order."""
-    return (jnp.concatenate([model.arm_shares, model.leg_shares]),
-            jnp.concatenate([model.shoulder_rings, model.hip_rings]))
-
-
-def body(model, method, x, z=None, theta=None):
-    """The fitted body (V, 3) at features x, residual modes z and limb rotations theta (4, 3) radians."""
+def body(model, method, x, z=None):
+    """The fitted body (V, 3), metres, in the training pose, at features x and residual modes z."""
     mm = model.methods[method]
     v = (x @ mm.linear + mm.offset).reshape(-1, 3)
-    if z is not None:
-        v = v + jnp.tensordot(z, model.residual_modes, axes=1)
-    return v if theta is None else articulate(v, *limbs(model), theta)
+    return v if z is None else v + jnp.tensordot(z, model.residual_modes, axes=1)
 
 
 def rows(model, method, idx):
@@ -51,20 +40,31 @@ def rows_body(rows, x, z):
     return jnp.einsum("d,dnk->nk", x, linear) + offset + jnp.tensordot(z, modes, axes=1)
 
 
-def joint_rows(model, method):
-    """The body's map and ring weights at the joint-ring vertices only (they do not change with the pairing)."""
-    rings = limbs(model)[1]
-    ring = jnp.asarray(np.nonzero(np.asarray(rings).sum(0) > 0)[0])
-    return rows(model, method, ring), rings[:, ring]
+def joint_rows(model, method, sk: Skeleton):
+    """The body's affine map carried to the skeleton's joints: (D, J, 3), (J, 3), (K, J, 3), as :func:`rows`
+    (the joints are a fixed linear function of the vertices, so of x and z; formed on the host, once a fit)."""
+    mm = model.methods[method]
+    heads = joint_matrix(sk, model.n_vertices)
+
+    def at_joints(a):
+        a = np.asarray(a, np.float64)
+        flat = a.reshape(-1, a.shape[-2], 3).transpose(1, 0, 2).reshape(a.shape[-2], -1)
+        out = (heads @ flat).reshape(heads.shape[0], -1, 3).transpose(1, 0, 2)
+        return jnp.asarray(out.reshape(*a.shape[:-2], heads.shape[0], 3), jnp.float32)
+
+    return (at_joints(np.asarray(mm.linear).reshape(mm.linear.shape[0], -1, 3)), at_joints(
+        np.asarray(mm.offset).reshape(-1, 3)), at_joints(model.residual_modes))
 
 
-def paired(model, method, pairs, ring):
-    """What a solve needs of the body: its map at the paired vertices and at the joint rings.
+def paired(model, method, pairs, sk: Skeleton, joints):
+    """What a solve needs of the body: its map at the paired vertices, their skin rows, and the map at the joints
+    (``joints``: :func:`joint_rows`, which do not change with the pairing).
 
     Evaluating the body at the few thousand paired vertices instead of all of them
     makes each Levenberg-Marquardt step several times cheaper.
     """
-    return (rows(model, method, pairs), limbs(model)[0][:, jnp.asarray(pairs)], *ring)
+    pairs = jnp.asarray(pairs)
+    return rows(model, method, pairs), sk.skin_index[pairs], sk.skin_weights[pairs], joints
 
 
 def population_whitening(model) -> np.ndarray:

@@ -5,10 +5,11 @@ brought into the model's frame by a rigid motion (rotation vector w,
 translation t), and the model body v(x, z, theta) = A(x @ linear + offset +
 z @ modes; theta) (affine in the 19 standardized features x, plus the
 population's residual shape modes of :mod:`jaxbody.training.residual`, z their
-coefficients in population standard deviations, with each arm then turned
-about its shoulder and each leg about its hip by rotation vector theta_l,
-:mod:`jaxbody.deformation.articulation`: scans do not hold their limbs at the
-training pose's angle) is fitted:
+coefficients in population standard deviations, then posed by linear blend
+skinning, A, turning bone l by rotation vector theta_l: on Anny's topology
+Anny's skeleton with each shoulder, elbow, hip and knee free, else each arm
+about its shoulder and each leg about its hip, :mod:`jaxbody.inverse.skeleton`:
+scans do not hold their limbs at the training pose's angle) is fitted:
 
     min_{w, t, x, z, theta}  sum_i rho( n_i . (R(w) p_i + t - v_{j_i}(x, z, theta)) )
                              + lam^2 (x^T C^-1 x + ||z||^2) + tau^2 ||w_xy||^2 + kappa^2 ||theta||^2
@@ -51,7 +52,7 @@ steps on the normal equations, with the residual's Jacobian in closed form
 :mod:`jaxbody.inverse.placement`. Point counts are padded to fixed sizes, so
 one process compiles once.
 
-Outputs: the 19 measurements (the conformed body's with its limbs turned back to
+Outputs: the 19 measurements (the conformed body's turned back to
 the training pose, as a tape measures a person standing so; with ``on_scan``
 changed by what the scan shows of each path, the body's own beside them), the
 completed mesh
@@ -69,9 +70,8 @@ import numpy as np
 
 from jaxbody.data.topology import centred
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
-from jaxbody.deformation.articulation import unarticulate
 from jaxbody.errors import ConvergenceError, ScanError
-from jaxbody.inverse.body import LIMBS, body, limbs, population_whitening
+from jaxbody.inverse.body import body, population_whitening
 from jaxbody.inverse.clutter import Clutter, remove_clutter
 from jaxbody.inverse.conform import conform
 from jaxbody.inverse.icp import COARSE_POINTS, HUBER_M, MAX_POINTS, PRIOR, RIGID_POINTS, SETTLED, bucket, icp, pair
@@ -87,6 +87,7 @@ from jaxbody.inverse.is_body import (
 from jaxbody.inverse.on_scan import scan_offsets
 from jaxbody.inverse.placement import distinct, placement_margin, rigid_starts
 from jaxbody.inverse.scan import check_scan, even_subsample, surface_points, upright_rotations
+from jaxbody.inverse.skeleton import joints, posed, skeleton, unpose
 from jaxbody.inverse.uncertainty import (
     calibration,
     measurement_std,
@@ -101,6 +102,7 @@ from jaxbody.model.body_model import BodyModel
 
 __all__ = ["fit_scan", "ScanFit"]
 
+SIDES = ("left", "right")
 SHORTLIST = 3  # distinct coarse placements fitted with shape before one is chosen
 SHORTLIST_ROUNDS = 6
 SHORTLIST_STEPS = 12  # per round of the shortlist's fits (600 points: cheap, and far from the answer)
@@ -124,6 +126,7 @@ class ScanFit:
     converged: bool
     arm_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the arms about their shoulders
     leg_rotation: np.ndarray  # (2, 3) rotation vectors (radians, model frame) of the legs about their hips
+    joint_rotations: dict  # each bone the fit turns ("left elbow", ...; jaxbody.inverse.skeleton) -> (3,) as above
     posterior_terms: tuple  # what the uncertainty is made of (jaxbody.inverse.uncertainty.posterior_terms)
     clutter: Clutter  # what was removed from the scan before the fit: floors, walls, detached things
     gap_share: float  # share of scan points in the fitted body's gaps (jaxbody.inverse.is_body.gap_share)
@@ -200,7 +203,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
                                                                               replace=False)]
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
-    theta0 = jnp.zeros((len(LIMBS), 3), jnp.float32)
+    sk = skeleton(model)
+    theta0 = jnp.zeros((len(sk.names), 3), jnp.float32)
     sub = even_subsample(points, MAX_POINTS, rng)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
     d = len(MEASUREMENT_NAMES)
@@ -218,7 +222,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     best, costs, turns = None, [], []
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
-        params, cost, _, _ = icp(model, method, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
+        params, cost, _, _ = icp(model, method, sk, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
                                   steps=SHORTLIST_STEPS)
         # Chosen by the fit's own objective, prior included: a wrong placement of a partial
         # scan can fit its points nearly as well, but only as a body nobody has.
@@ -236,8 +240,8 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     sub = sub @ upright.T
 
     # Full fit: pose and shape, re-pairing each round.
-    params, _, converged, change = icp(model, method, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
-    idx, n, dist, plane = pair(model, method, params, sub)
+    params, _, converged, change = icp(model, method, sk, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
+    idx, n, dist, plane = pair(model, method, sk, params, sub)
     w, t, x, z, theta = (np.asarray(p) for p in params)
     inliers = plane < 3 * HUBER_M
     residual_mm = float(np.sqrt(np.mean(plane[inliers] ** 2)) * 1000) if inliers.any() else float("inf")
@@ -255,19 +259,19 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
             f"{residual_mm:.1f} mm): the scan may not be a body in the model's pose (standing, arms lowered), or "
             "it is of another sex; or " + SCAN_CONTENTS_HINT
         )
-    fitted = body(model, method, jnp.asarray(x), jnp.asarray(z), jnp.asarray(theta))
+    shape = body(model, method, jnp.asarray(x), jnp.asarray(z))  # in the training pose
+    fitted = posed(sk, shape, jnp.asarray(theta))
     rot = np.asarray(_rotation(jnp.asarray(w)), np.float64) @ upright  # scan -> model frame, all of it
     dense = even_subsample(points, CONFORM_POINTS, rng) @ rot.T + np.asarray(t, np.float64)
     if conform_surface:
         fitted, _ = conform(np.asarray(fitted, np.float64), faces, dense, pad_to=int(1.05 * CONFORM_POINTS))
         fitted = jnp.asarray(fitted, jnp.float32)
-    # Measured in the training pose, as a tape measures a person standing so: limbs turned back.
-    shares, rings = limbs(model)
-    standing = unarticulate(fitted, shares, rings @ body(model, method, x, z), theta)
+    # Measured in the training pose, as a tape measures a person standing so: turned back.
+    standing = unpose(sk, fitted, joints(sk, shape), jnp.asarray(theta))
     own = np.asarray(measure(model.definition, standing))
     placed, surface = sub @ np.asarray(_rotation(jnp.asarray(w)), np.float64).T + t, np.asarray(fitted, np.float64)
     seen = seen_share(surface, faces, dense)
-    terms = posterior_terms(model, method, x, z, theta, np.asarray(whitening, np.float64),
+    terms = posterior_terms(model, method, x, z, sk, theta, np.asarray(whitening, np.float64),
                             sub[inliers] @ np.asarray(_rotation(jnp.asarray(w))).T + t, idx[inliers],
                             n[inliers], plane[inliers],
                             unseen_shares(model.definition, np.asarray(fitted), dense, seen), np.zeros(len(own)),
@@ -293,8 +297,10 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
         uncertainty={k: float(v) for k, v in zip(MEASUREMENT_NAMES, unc)},
         vertices=scan_frame, faces=np.asarray(model.faces), residual_mm=residual_mm,
         inlier_fraction=float(inliers.mean()), rotation=rot, translation=np.asarray(t, np.float64) - rot @ offset,
-        converged=bool(converged), arm_rotation=np.asarray(theta[:2], np.float64),
-        leg_rotation=np.asarray(theta[2:], np.float64), posterior_terms=terms, clutter=clutter, gap_share=gaps,
+        converged=bool(converged), arm_rotation=theta[[sk.row(f"{s} shoulder") for s in SIDES]].astype(np.float64),
+        leg_rotation=theta[[sk.row(f"{s} hip") for s in SIDES]].astype(np.float64),
+        joint_rotations={k: np.asarray(r, np.float64) for k, r in zip(sk.names, theta)}, posterior_terms=terms,
+        clutter=clutter, gap_share=gaps,
         seen_share=seen, placement_margin=margin, body_distance=body_distance(model, x, own), spread_left=spread,
     )
     return fit

@@ -22,6 +22,7 @@ from jaxbody.data.mesh_graph import vertex_normals
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
 from jaxbody.inverse.body import body, joint_rows, paired
 from jaxbody.inverse.residual import limb_pose_priors, limb_visibility, make_residuals
+from jaxbody.inverse.skeleton import posed
 
 __all__ = ["icp", "pair", "bucket", "pad", "HUBER_M", "PRIOR", "SETTLED", "RIGID_POINTS", "COARSE_POINTS",
            "MAX_POINTS"]
@@ -43,25 +44,25 @@ RIGID_POINTS = 300  # of the rigid search's many starts
 
 
 @eqx.filter_jit
-def _solve(paired, params, points, normals, weights, whitening, prior, pose_prior, max_steps):
+def _solve(sk, paired, params, points, normals, weights, whitening, prior, pose_prior, max_steps):
     # Normal equations by Cholesky: the residual has ~4 P rows and ~95 columns, and XLA's QR of
     # that is ten times the cost of forming and factoring the 95 x 95 Gram matrix.
-    residuals = make_residuals(paired, points, normals, weights, whitening, prior, pose_prior)
+    residuals = make_residuals(sk, paired, points, normals, weights, whitening, prior, pose_prior)
     solver = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-7, linear_solver=lx.Normal(lx.Cholesky()))
     return optx.least_squares(residuals, solver, params, max_steps=max_steps, throw=False)
 
 
 @eqx.filter_jit
-def _posed_body(model, method, params):
+def _posed_body(model, method, sk, params):
     w, t, x, z, theta = params
-    v = body(model, method, x, z, theta)
-    return v, _rotation(w), t
+    return posed(sk, body(model, method, x, z), theta), _rotation(w), t
 
 
-def pair(model, method, params, points):
-    """Each scan point (P, 3) paired with its nearest body vertex at params: (idx, normals there, distance,
-    point-to-plane distance), metres, the points moved by the params' rigid motion first."""
-    v, rot, t = (np.asarray(a) for a in _posed_body(model, method, params))
+def pair(model, method, sk, params, points):
+    """Each scan point (P, 3) paired with its nearest body vertex at params, the body posed by skeleton ``sk``:
+    (idx, normals there, distance, point-to-plane distance), metres, the points moved by the params' rigid motion
+    first."""
+    v, rot, t = (np.asarray(a) for a in _posed_body(model, method, sk, params))
     n = vertex_normals(v, np.asarray(model.faces)).astype(np.float32)
     q = points @ rot.T + t
     dist, idx = cKDTree(v).query(q)
@@ -87,8 +88,9 @@ def _huber_weights(r, delta):
     return np.sqrt(np.minimum(1.0, delta / np.maximum(r, 1e-12)))
 
 
-def icp(model, method, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
-    """ICP rounds from params: re-pair, reweight, solve. Returns (params, robust cost, converged, last change).
+def icp(model, method, sk, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
+    """ICP rounds from params (the body posed by skeleton ``sk``): re-pair, reweight, solve. Returns (params,
+    robust cost, converged, last change).
 
     The prior and the robust kernel start wide and halve each round (to PRIOR and
     HUBER_M). Each round takes at most ``steps`` Levenberg-Marquardt steps (the
@@ -103,18 +105,19 @@ def icp(model, method, params, points, whitening, rounds, start=0, steps=STEPS_P
     """
     size = bucket(len(points))
     pts = jnp.asarray(pad(points, size), jnp.float32)
-    ring = joint_rows(model, method)
-    visibility = limb_visibility(model)  # host arrays, once: nothing leaves the device for them inside the loop
+    heads = joint_rows(model, method, sk)
+    visibility = limb_visibility(model, sk)  # host arrays, once: nothing leaves the device for them inside the loop
     converged, prev, change = False, np.inf, np.inf
     for k in range(start, start + rounds):
-        idx, n, dist, plane = pair(model, method, params, points)
+        idx, n, dist, plane = pair(model, method, sk, params, points)
         cost = float(np.mean(np.minimum(plane, HUBER_M) ** 2))
         prior = max(PRIOR, PRIOR_START * 0.5**k)
         change = abs(prev - cost) / prev if np.isfinite(prev) and prev > 0 else np.inf
         settled = k >= start + 2 and prior == PRIOR and change <= SETTLED
         prev = cost
         wts = jnp.asarray(pad(_huber_weights(plane, max(HUBER_M, HUBER_START * 0.5**k)), size), jnp.float32)
-        sol = _solve(paired(model, method, pad(idx, size), ring), params, pts, jnp.asarray(pad(n, size), jnp.float32),
+        sol = _solve(sk, paired(model, method, pad(idx, size), sk, heads), params, pts,
+                     jnp.asarray(pad(n, size), jnp.float32),
                      jnp.concatenate([wts, jnp.repeat(wts, 3)]), whitening, jnp.float32(prior),
                      jnp.asarray(limb_pose_priors(visibility, idx, dist), jnp.float32),
                      FINAL_STEPS if settled else steps)
@@ -123,5 +126,5 @@ def icp(model, method, params, points, whitening, rounds, start=0, steps=STEPS_P
             ended = sol.result in (optx.RESULTS.successful, optx.RESULTS.nonlinear_max_steps_reached)
             converged = bool(ended) and all(bool(jnp.all(jnp.isfinite(p))) for p in params)
             break
-    _, _, _, plane = pair(model, method, params, points)
+    _, _, _, plane = pair(model, method, sk, params, points)
     return params, float(np.mean(np.minimum(plane, HUBER_M) ** 2)), converged, float(change)

@@ -6,14 +6,16 @@ weight u_i) the residual of y = (w, t, x, z, theta) is
     d_i = R(w) p_i + t - a_i(s, theta),   s = (x, z)
     r   = [u_i n_i . d_i ;  0.1 u_i d_i ;  priors]
 
-with a_i the articulated body (:mod:`jaxbody.deformation.articulation`) at
-vertex j_i. The body is affine in s and, given theta, so is the articulation,
-so the Jacobian in s is the paired rows of the body's map turned by each limb's
-rotation: one small einsum. Forward-mode differentiation through the body
-would push all ~95 tangents through the (83, P, 3) map instead, about ten
-times the cost of the whole Levenberg-Marquardt step it serves; a
-``jax.custom_jvp`` hands Optimistix the closed form. :func:`limb_pose_priors`
-sets each limb's rotation prior from what the scan shows of it.
+with a_i the body posed by the fit's skeleton (:mod:`jaxbody.inverse.skeleton`)
+at vertex j_i. The body and its joints are affine in s and, given theta, posing
+is linear in the two together, so the Jacobian in s is the paired rows of the
+body's map and the joints' map posed as theta poses the body: one batched
+blend. Forward-mode differentiation through the body would push all ~95
+tangents through the (83, P, 3) map instead, about ten times the cost of the
+whole Levenberg-Marquardt step it serves; a ``jax.custom_jvp`` hands Optimistix
+the closed form (theta's few columns are forward-mode through the blend
+alone). :func:`limb_pose_priors` sets each bone's rotation prior from what the
+scan shows of it.
 """
 
 from __future__ import annotations
@@ -25,18 +27,18 @@ from jaxtyping import Array, Float
 
 from jaxbody.data.mesh_graph import vertex_areas
 from jaxbody.deformation.articulation import rotation_matrix
-from jaxbody.inverse.body import limbs
+from jaxbody.inverse.skeleton import Skeleton, blend
 from jaxbody.model.body_model import BodyModel
 
 __all__ = ["make_residuals", "limb_pose_priors", "limb_visibility", "TILT_PRIOR", "POSE_PRIOR", "UNSEEN_POSE_PRIOR",
            "POINT_WEIGHT"]
 
 TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
-POSE_PRIOR = 0.02  # weight of each limb's rotation (radians) about its joint, where the scan shows the limb
+POSE_PRIOR = 0.02  # weight of each bone's rotation (radians) about its joint, where the scan shows what it moves
 POINT_WEIGHT = 0.1  # of the point-to-point term beside the point-to-plane one (keeps sliding in check)
-LIMB_NEAR = 0.1  # metres: a scan point paired with a limb vertex this close is the limb's
-LIMB_SEEN = 0.3  # of the points a limb's area would get, below which its pose is not fitted
-UNSEEN_POSE_PRIOR = 2.0  # a limb's rotation prior where the scan does not show it: held at the training pose
+LIMB_NEAR = 0.1  # metres: a scan point paired with a vertex a bone moves, this close, is the bone's
+LIMB_SEEN = 0.3  # of the points what a bone moves would get by its area, below which its turn is not fitted
+UNSEEN_POSE_PRIOR = 2.0  # a bone's rotation prior where the scan does not show what it moves: held at rest
 
 _d_rotation = jax.jacfwd(rotation_matrix)  # (3, 3, 3): d R_ij / d w_k
 
@@ -48,28 +50,24 @@ def _basis(rows) -> tuple[Float[Array, "P 3 S"], Float[Array, "P 3"]]:
 
 def _value_and_jacobian(y, data):
     w, t, x, z, theta = y
-    rows, shares, ring_rows, ring_weights, points, normals, weights, whitening, prior, pose_prior = data
+    sk, rows, skin_index, skin_weights, joint_rows, points, normals, weights, whitening, prior, pose_prior = data
     basis, offset = _basis(rows)  # (P, 3, S)
-    ring_basis, ring_offset = _basis(ring_rows)
+    joint_basis, joint_offset = _basis(joint_rows)  # (J, 3, S)
     s = jnp.concatenate([x, z])
-    b = basis @ s + offset
-    centre_basis = jnp.einsum("kr,rjs->kjs", ring_weights, ring_basis)  # (L, 3, S)
-    centres = centre_basis @ s + ring_weights @ ring_offset  # (L, 3)
-    a, jac_s, jac_theta = b, basis, []
-    n_limbs = shares.shape[0]
-    for k in range(n_limbs):
-        rot, d_rot = rotation_matrix(theta[k]), _d_rotation(theta[k])
-        u = b - centres[k]
-        h = shares[k][:, None]
-        a = a + h * (u @ rot.T + centres[k] - b)
-        turned = jnp.einsum("ij,pjs->pis", rot - jnp.eye(3), basis - centre_basis[k])
-        jac_s = jac_s + h[:, :, None] * turned
-        jac_theta.append(h[:, :, None] * jnp.einsum("ijm,pj->pim", d_rot, u))
+
+    def pose(vertices, heads, th):
+        return blend(sk, skin_index, skin_weights, vertices, heads, th)
+
+    b, heads = basis @ s + offset, joint_basis @ s + joint_offset
+    a = pose(b, heads, theta)
+    n_points, n_limbs = points.shape[0], theta.shape[0]
+    # Linear in (vertices, heads) for this theta: each column of s posed on its own.
+    jac_s = jax.vmap(lambda bv, hv: pose(bv, hv, theta), in_axes=2, out_axes=2)(basis, joint_basis)
+    jac_theta = jax.jacfwd(lambda th: pose(b, heads, th))(theta).reshape(n_points, 3, 3 * n_limbs)
     rw, d_rw = rotation_matrix(w), _d_rotation(w)
     d = points @ rw.T + t - a
-    n_points = points.shape[0]
     jac_d = jnp.concatenate([jnp.einsum("ijm,pj->pim", d_rw, points), jnp.broadcast_to(jnp.eye(3), (n_points, 3, 3)),
-                             -jac_s, -jnp.concatenate(jac_theta, axis=2)], axis=2)  # (P, 3, 6 + S + 3 L)
+                             -jac_s, -jac_theta], axis=2)  # (P, 3, 6 + S + 3 L)
     plane = jnp.sum(d * normals, axis=1)
     jac_plane = jnp.einsum("pi,pim->pm", normals, jac_d)
     u_plane, u_point = weights[:n_points], weights[n_points:].reshape(n_points, 3)
@@ -106,32 +104,40 @@ def _residuals_jvp(primals, tangents):
     return value, jac @ _flat(dy)
 
 
-def make_residuals(paired, points, normals, weights, whitening, prior, pose_prior):
+def make_residuals(sk: Skeleton, paired, points, normals, weights, whitening, prior, pose_prior):
     """The residual function r(y, args) of one ICP round's pairing, for ``optimistix.least_squares``.
 
-    paired: :func:`jaxbody.inverse.body.paired`'s (rows, shares, ring rows, ring
-    weights); points (P, 3) metres in the model frame before the rigid motion;
-    normals (P, 3) of the paired vertices; weights (4P,) robust weights of the
-    plane then point rows; whitening (19, 19); prior the shape prior's weight;
-    pose_prior (L,) each limb's rotation prior weight.
+    sk: the fit's skeleton; paired: :func:`jaxbody.inverse.body.paired`'s (rows,
+    skin index, skin weights, joint rows); points (P, 3) metres in the model frame
+    before the rigid motion; normals (P, 3) of the paired vertices; weights (4P,)
+    robust weights of the plane then point rows; whitening (19, 19); prior the
+    shape prior's weight; pose_prior (L,) each posed bone's rotation prior weight.
     """
-    rows, shares, ring_rows, ring_weights = paired
-    data = (rows, shares, ring_rows, ring_weights, points, normals, weights, whitening, prior, pose_prior)
-    data = jax.lax.stop_gradient(data)
+    data = jax.lax.stop_gradient((sk, *paired, points, normals, weights, whitening, prior, pose_prior))
     return lambda y, _: _residuals(y, data)
 
 
-def limb_visibility(model: BodyModel) -> tuple[np.ndarray, np.ndarray]:
+def limb_visibility(model: BodyModel, sk: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """What :func:`limb_pose_priors` needs of the model, on the host, made once a fit:
-    ``(on_limb (L, V) bool, area_share (L,))``, each limb's vertices and its share of the surface's area."""
-    shares = np.asarray(limbs(model)[0])
+    ``(on_limb (L, V) bool, area_share (L,))``, the vertices each posed bone moves (nearly wholly) and no posed
+    bone below it does (the upper arm for the shoulder: it shows the shoulder's turn when the forearm is out of
+    view), and their share of the surface's area."""
     vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
-    on_limb = shares > 0.9
+    reach = np.asarray(sk.reach)
+    below = np.zeros_like(reach)
+    for row, bone in enumerate(sk.posed):
+        for other, b in enumerate(sk.posed):
+            while b > 0 and b != bone:
+                b = sk.parents[b]
+            if other != row and b == bone:  # a posed bone below this one
+                below[row] = np.maximum(below[row], reach[other])
+    on_limb = reach - below > 0.9
     return on_limb, (on_limb * vertex_area).sum(1) / vertex_area.sum()
 
 
 def limb_pose_priors(visibility: tuple[np.ndarray, np.ndarray], idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """(L,) each limb's rotation prior weight: POSE_PRIOR where the scan shows the limb, stiff where it does not.
+    """(L,) each posed bone's rotation prior weight: POSE_PRIOR where the scan shows what it moves, stiff where
+    it does not.
 
     visibility: :func:`limb_visibility` of the model; idx (P,) the vertex each (evenly
     thinned) scan point is paired with, dist (P,) its distance (metres).

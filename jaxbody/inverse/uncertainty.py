@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxbody.inverse.body import body
+from jaxbody.inverse.skeleton import posed
 from jaxbody.measurements.measure import measure
 
 __all__ = ["posterior_terms", "measurement_std", "spread_left", "unseen_shares", "calibration", "mismatch",
@@ -138,8 +139,9 @@ def unseen_shares(definition, vertices: np.ndarray, points: np.ndarray, body_see
     return share
 
 
-def posterior_terms(model, method, x, z, limbs, whitening, q, idx, normals, plane, unseen, shown, pad_to=0):
-    """(J^T J / sigma^2, P, dm, unseen, shown, excess): the uncertainty's ingredients at the fit (limbs as fitted).
+def posterior_terms(model, method, x, z, sk, theta, whitening, q, idx, normals, plane, unseen, shown, pad_to=0):
+    """(J^T J / sigma^2, P, dm, unseen, shown, excess): the uncertainty's ingredients at the fit (the body posed
+    by skeleton ``sk`` at theta, as fitted).
 
     q (n, 3) the inlier scan points in the model frame, idx their paired
     vertices, normals there, plane their point-to-plane distances (metres);
@@ -151,8 +153,8 @@ def posterior_terms(model, method, x, z, limbs, whitening, q, idx, normals, plan
     size = -(-max(len(idx), pad_to) // PAD) * PAD
     live = np.zeros(size, np.float32)
     live[: len(idx)] = 1.0
-    j, dm = _jacobians(model, method, jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32),
-                       jnp.asarray(limbs, jnp.float32), jnp.asarray(_pad(q, size), jnp.float32),
+    j, dm = _jacobians(model, method, jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32), sk,
+                       jnp.asarray(theta, jnp.float32), jnp.asarray(_pad(q, size), jnp.float32),
                        jnp.asarray(_pad(idx, size)), jnp.asarray(_pad(normals, size), jnp.float32), jnp.asarray(live))
     j, dm = np.asarray(j, np.float64), np.asarray(dm, np.float64)
     d = len(x)
@@ -171,17 +173,17 @@ def _pad(a, size):
 
 
 @eqx.filter_jit
-def _jacobians(model, method, x, z, limbs, q, idx, normals, live):
+def _jacobians(model, method, x, z, sk, pose, q, idx, normals, live):
     """The point-to-plane residuals' and the 19 measurements' Jacobians in theta = (x, z)."""
     theta = jnp.concatenate([x, z])
     d = x.shape[0]
 
     def body_of(th):
-        return body(model, method, th[:d], th[d:], limbs)
+        return posed(sk, body(model, method, th[:d], th[d:]), pose)
 
     def resid(th):
         return live * jnp.sum((q - body_of(th)[idx]) * normals, axis=1)
 
-    # The measurements are taken with the limbs turned back to the training pose (see fit_scan).
+    # The measurements are taken with the body turned back to the training pose (see fit_scan).
     standing = lambda th: measure(model.definition, body(model, method, th[:d], th[d:]))  # noqa: E731
     return jax.jacfwd(resid)(theta), jax.jacfwd(standing)(theta)
