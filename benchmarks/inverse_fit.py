@@ -167,10 +167,16 @@ def main():
         people = test.parameters[: args.pose_bodies]
         anny_rest = posed_bodies(people, None)
         rest = np.asarray(measure_batch(model.definition, anny_rest.astype(np.float32)))
+        gap = np.abs(truth[: args.pose_bodies] - rest)[:, 1:].mean(0)  # what the correction moves, per length
+        POSE_FACTS[sex] = {"correction": (float(gap.max()), MEASUREMENT_NAMES[1 + int(gap.argmax())])}
         for pose in (None, *POSES):
             what = f"Anny's own body, {pose or 'rest pose'}"
-            outside[(sex, what)] = fits(model, anny_rest if pose is None else posed_bodies(people, pose), rest,
-                                        ["whole", "single view"], rng, f"{sex} {what}")
+            posed = anny_rest if pose is None else posed_bodies(people, pose)
+            if pose is not None:  # the rig's posing of the same bodies against Anny's own, a translation aside
+                d = rig_posed(anny_rest, pose) - posed
+                d = np.linalg.norm(d - d.mean(1, keepdims=True), axis=2) * 1000
+                POSE_FACTS[sex].setdefault("rig_p99", []).append(float(np.percentile(d, 99)))
+            outside[(sex, what)] = fits(model, posed, rest, ["whole", "single view"], rng, f"{sex} {what}")
         # The held-out bodies themselves (the correction included) posed through the shipped rig, as the fit poses.
         for pose in POSES:
             what = f"held-out body, {pose} (the rig)"
@@ -180,6 +186,9 @@ def main():
     if "female" in args.sexes.split(",") and spring.exists():
         outside[("female", "SPRING mean female")] = _spring_fits(spring, rng)
     _report(results, kinds, args, outside)
+
+
+POSE_FACTS: dict = {}  # per sex: how far the correction moves the posed people's lengths, the rig's agreement
 
 
 def _spring_fits(path, rng):
@@ -227,13 +236,18 @@ def _outside_rows(outside):
              "Anny's posing would not carry), in the rest pose and posed by Anny's own code (`jaxbody.evaluation."
              "poses`: " + ", ".join(POSES) + "), scanned whole and by one camera; the truth is the same body's "
              "measurements in the rest pose (a tailor's), the vertex error is against the posed body. These "
-             "bodies lie outside the calibrated population the model learned (the correction moves men's crotch "
-             "height by centimetres), so compare each pose with the same bodies' rest-pose row: the difference is "
-             "what the pose costs. *Held-out body, (the rig)*: the held-out bodies of the main table (correction "
-             "included, the truth their own measurements) posed through the shipped rig "
+             "bodies lie outside the calibrated population the model learned (the real-people correction moves "
+             "these people's lengths most at " + "; ".join(
+                 f"{f['correction'][1]}, by {f['correction'][0]:.0f} mm on average ({sex})"
+                 for sex, f in POSE_FACTS.items()) + "), so compare each pose with the same bodies' rest-pose row: "
+             "the difference is what the pose costs. *Held-out body, (the rig)*: the held-out bodies of the main "
+             "table (correction included, the truth their own measurements) posed through the shipped rig "
              "(`jaxbody.evaluation.poses.rig_posed`: the joints regressed from the body, Anny's 4 largest weights "
-             "a vertex; within about a millimetre of Anny's own posing, `tests/test_inverse.py`), whole scans: the "
-             "fit poses with the same rig, so these rows are a best case for its pose freedom. The fit turns each "
+             "a vertex; on the posed Anny bodies above it lies within " + "; ".join(
+                 f"{max(f['rig_p99']):.1f} mm ({sex})" for sex, f in POSE_FACTS.items() if f.get("rig_p99"))
+             + " of Anny's own posing at the 99th percentile of vertices, the worst pose, a translation aside), "
+             "whole scans: the fit poses with the same rig, so these rows are a best case for its pose freedom. "
+             "On Anny's topology the fit turns each "
              "shoulder, elbow, hip and knee of Anny's skeleton (`jaxbody.inverse.skeleton`), not the wrists, "
              "spine or neck. *SPRING mean "
              "female*: the release's mean mesh (another body model, its own topology and arm pose, read from "
@@ -323,8 +337,8 @@ def _report(results, kinds, args, outside):
             lines.append(f"- {label}, {kind}: {len(messages)} refused: \"{messages[0]}\"")
     lines += ["", "## Goals (the scan kinds above)", ""]
     lines += _goals(summary)
-    lines += ["", "Other poses (goal: whole scans at most 3 mm, none refused; the rest-pose row of Anny's own "
-              "bodies is their reference):", ""] + _pose_goals(outside)
+    lines += ["", "Other poses (goal: whole scans at most 3 mm, none refused; Anny's own bodies in the rest pose "
+              "are listed under the same goal as the posed rows' reference):", ""] + _pose_goals(outside)
     small = [r for r in summary if r[1].startswith("small share")]
     answered = [r for r in small if r[2] is not None]
     strips = (f" Of the {sum(r[7] for r in small)} small-share scans above, {sum(r[7] - r[6] for r in small)} "
@@ -342,7 +356,8 @@ def _report(results, kinds, args, outside):
               "median over the 18 lengths: `is_body.check_spread`; a strip placed the wrong way round fits its "
               "points worse and shows little, so it leaves more); both thresholds chosen on other scans "
               "(`docs/scan_thresholds.md`), the rules the same for every kind of scan."
-              f"{strips} *Other poses* (whole scans, length MAE): " + _pose_summary(outside, results)
+              f"{strips} *Other poses* (whole scans, length MAE): " + _pose_summary(outside, results,
+                                                                                       args.pose_bodies)
               + " *Uncertainty*: the calibration is one floor and one unseen "
               "term per measurement, shared by every scan kind; a kind whose errors are smaller or larger than the "
               "pooled ones lands above or below 95 %."]
@@ -372,21 +387,24 @@ def _whole_mae(rs):
     return float(np.mean([np.abs(r["error"][1:]).mean() for r in ok])) if ok else float("nan")
 
 
-def _pose_summary(outside, results):
+def _pose_summary(outside, results, pose_bodies):
     """What the pose costs, in words from the rows: each posed row against its unposed reference."""
     parts = []
     for sex in results:
-        anny = {w: _whole_mae(k["whole"]) for (s_, w), k in outside.items() if s_ == sex and w.startswith("Anny")}
-        rig = [_whole_mae(k["whole"]) for (s_, w), k in outside.items() if s_ == sex and w.endswith("(the rig)")]
-        rest = anny.pop("Anny's own body, rest pose", float("nan"))
-        posed = list(anny.values())
-        if posed and rig:
-            parts.append(f"{sex}: Anny's own bodies {rest:.1f} mm in the rest pose, {min(posed):.1f}-"
-                         f"{max(posed):.1f} posed; the held-out bodies {_whole_mae(results[sex]['whole']):.1f} "
-                         f"standing (the main table), {min(rig):.1f}-{max(rig):.1f} posed through the rig")
-    return ("; ".join(parts) + ". Where a posed row reads as its rest-pose reference, the pose costs nothing and "
-            "what is left is the body: Anny's own bodies are not the calibrated ones the model learned (the "
-            "real-people correction moves them by centimetres in places).") if parts else ""
+        rows = {w: k["whole"] for (s_, w), k in outside.items() if s_ == sex and "whole" in k}
+        rest = _whole_mae(rows.pop("Anny's own body, rest pose", []))
+        anny = [_whole_mae(r) for w, r in rows.items() if w.startswith("Anny")]
+        rig = [_whole_mae(r) for w, r in rows.items() if w.endswith("(the rig)")]
+        standing = _whole_mae(results[sex].get("whole", [])[:pose_bodies])
+        if anny and rig and np.isfinite([rest, standing]).all():
+            parts.append(f"{sex}: Anny's own bodies {rest:.1f} mm in the rest pose, {np.nanmin(anny):.1f}-"
+                         f"{np.nanmax(anny):.1f} posed (posed minus rest {np.nanmin(anny) - rest:+.1f} to "
+                         f"{np.nanmax(anny) - rest:+.1f}); the same held-out bodies {standing:.1f} standing (the "
+                         f"first {pose_bodies} of the main table), {np.nanmin(rig):.1f}-{np.nanmax(rig):.1f} posed "
+                         f"through the rig ({np.nanmin(rig) - standing:+.1f} to {np.nanmax(rig) - standing:+.1f})")
+    return ("; ".join(parts) + ". The difference from each reference is what the pose costs; what the reference "
+            "itself reads is the body: Anny's own bodies are not the calibrated ones the model learned.") \
+        if parts else "no rows to compare (whole scans not run)."
 
 
 def _pose_goals(outside):

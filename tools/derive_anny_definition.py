@@ -11,8 +11,10 @@ surfaces put the same control point at different places of Anny's body.
 
 1. Registration: the release's mean mesh of the sex (SPRING topology) is
    sampled as 30000 surface points and fitted by ``fit_scan`` with the trained
-   default model of that sex (Anny topology; arms about the shoulders, legs
-   about the hips, then the body conformed onto the points). Needs the default
+   default model of that sex (Anny topology, posed by Anny's skeleton: each
+   shoulder, elbow, hip and knee, then the body conformed onto the points; the
+   shipped definitions were registered when the fit turned only the arms about
+   the shoulders and the legs about the hips). Needs the default
    models, and the result depends on them: they were trained with the previous
    definitions (a cycle, see benchmarks/regenerate.py), so after this script
    the shipped real-people fit (``tools/derive_real_people.py``), the default
@@ -197,9 +199,9 @@ def report(results, bodies_per_sex):
              "(`../shared/spring/female_mean.obj`, `male_mean.obj`, 12500 vertices) was registered on the Anny "
              "topology twice, independently, with the default model of that sex: A (30000 surface points, seed 0, "
              "turned 0.8 rad, the RFE body) and B (other points, seed 5, turned -2.2 rad, the all-measurement "
-             "body); each fit turns the arms about the shoulders and the legs about the hips and conforms the body "
-             "onto the points. Every control point of `body_control_points.txt` then goes to its closest point on "
-             "the registered Anny surface (barycentric weights on that triangle, facing the way the release's "
+             "body); each fit poses the body by Anny's skeleton (each shoulder, elbow, hip and knee) and conforms "
+             "the body onto the points. Every control point of `body_control_points.txt` then goes to its closest "
+             "point on the registered Anny surface (barycentric weights on that triangle, facing the way the release's "
              "surface faces there); loop planes (the tape variant) are taken on Anny's mean adult of the sex. The "
              "wrist loop and the two sleeve lengths are not carried but kept as Anny's own paths, placed on Anny's "
              "mean adult of the sex (`tools/anny_native_paths.py`; why: the last tables). Definition A of each sex "

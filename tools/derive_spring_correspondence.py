@@ -9,7 +9,9 @@ Anny to the mean female give the places:
 - the conformed one of ``tools/derive_anny_definition.py`` (the shipped
   ``tests/data/spring_mean_on_anny.npz``): Anny's surface laid onto SPRING's
   within a millimetre, but crushed on the forearms, where SPRING's mean holds
-  its elbows bent and the fit can only turn a whole arm about its shoulder;
+  its elbows bent and the fit then turned a whole arm about its shoulder only
+  (it bends the elbows now, :mod:`jaxbody.inverse.skeleton`; the shipped file
+  is from before);
 - an unconformed fit (the model's body space only, no crushed triangles,
   about 10 mm from SPRING's surface), computed here.
 

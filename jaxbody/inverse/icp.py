@@ -45,8 +45,8 @@ RIGID_POINTS = 300  # of the rigid search's many starts
 
 @eqx.filter_jit
 def _solve(sk, paired, params, points, normals, weights, whitening, prior, pose_prior, max_steps):
-    # Normal equations by Cholesky: the residual has ~4 P rows and ~95 columns, and XLA's QR of
-    # that is ten times the cost of forming and factoring the 95 x 95 Gram matrix.
+    # Normal equations by Cholesky: the residual has ~4 P rows and ~110 columns, and XLA's QR of
+    # that is ten times the cost of forming and factoring the 110 x 110 Gram matrix.
     residuals = make_residuals(sk, paired, points, normals, weights, whitening, prior, pose_prior)
     solver = optx.LevenbergMarquardt(rtol=1e-5, atol=1e-7, linear_solver=lx.Normal(lx.Cholesky()))
     return optx.least_squares(residuals, solver, params, max_steps=max_steps, throw=False)

@@ -10,7 +10,7 @@ with a_i the body posed by the fit's skeleton (:mod:`jaxbody.inverse.skeleton`)
 at vertex j_i. The body and its joints are affine in s and, given theta, posing
 is linear in the two together, so the Jacobian in s is the paired rows of the
 body's map and the joints' map posed as theta poses the body: one batched
-blend. Forward-mode differentiation through the body would push all ~95
+blend. Forward-mode differentiation through the body would push all ~110
 tangents through the (83, P, 3) map instead, about ten times the cost of the
 whole Levenberg-Marquardt step it serves; a ``jax.custom_jvp`` hands Optimistix
 the closed form (theta's few columns are forward-mode through the blend

@@ -139,9 +139,9 @@ def unseen_shares(definition, vertices: np.ndarray, points: np.ndarray, body_see
     return share
 
 
-def posterior_terms(model, method, x, z, sk, theta, whitening, q, idx, normals, plane, unseen, shown, pad_to=0):
+def posterior_terms(model, method, x, z, sk, pose, whitening, q, idx, normals, plane, unseen, shown, pad_to=0):
     """(J^T J / sigma^2, P, dm, unseen, shown, excess): the uncertainty's ingredients at the fit (the body posed
-    by skeleton ``sk`` at theta, as fitted).
+    by skeleton ``sk`` at ``pose``, its bones' rotation vectors, as fitted).
 
     q (n, 3) the inlier scan points in the model frame, idx their paired
     vertices, normals there, plane their point-to-plane distances (metres);
@@ -154,7 +154,7 @@ def posterior_terms(model, method, x, z, sk, theta, whitening, q, idx, normals, 
     live = np.zeros(size, np.float32)
     live[: len(idx)] = 1.0
     j, dm = _jacobians(model, method, jnp.asarray(x, jnp.float32), jnp.asarray(z, jnp.float32), sk,
-                       jnp.asarray(theta, jnp.float32), jnp.asarray(_pad(q, size), jnp.float32),
+                       jnp.asarray(pose, jnp.float32), jnp.asarray(_pad(q, size), jnp.float32),
                        jnp.asarray(_pad(idx, size)), jnp.asarray(_pad(normals, size), jnp.float32), jnp.asarray(live))
     j, dm = np.asarray(j, np.float64), np.asarray(dm, np.float64)
     d = len(x)
