@@ -121,6 +121,10 @@ STEPS = (
     # input here: the model's own bodies leave no residual beyond its reference (jaxbody.inverse.uncertainty) and
     # the term adds nothing to their rows, but the rows of other poses do, and take the mismatch.npz present when
     # this step runs (docs/inverse.md says which).
+    # How stiffly the fit holds elbows and knees, studied on validation scans fitted unjudged (so no threshold is
+    # read); residual.JOINT_PRIOR holds the chosen value, which a test compares with the doc.
+    Step("joint_prior", "python tools/derive_joint_prior.py", ("docs/joint_prior.md",),
+         MODEL + MEAN + (SPRING + "male_mean.obj",)),
     Step("inverse", "python benchmarks/inverse_fit.py --bodies 10 --calibration-bodies 6 --calibrate",
          ("docs/inverse.md", CALIBRATION), MODEL + MEAN + (THRESHOLDS, REFUSE)),
     Step("inverse_spring", "python benchmarks/inverse_spring.py --seed 0 --calibrate --calibration-seed 100",

@@ -35,6 +35,10 @@ __all__ = ["make_residuals", "limb_pose_priors", "limb_visibility", "TILT_PRIOR"
 
 TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radians) left once stood up
 POSE_PRIOR = 0.02  # weight of each bone's rotation (radians) about its joint, where the scan shows what it moves
+# The same for the elbows and knees (a bone whose name ends so). Standing scans of another body model bend the
+# knees 8-27 degrees at POSE_PRIOR, explaining its leg shape by a pose; tools/derive_joint_prior.py (docs/
+# joint_prior.md) studies a stiffer value on validation scans. Not changed yet: the inverse reports are of this.
+JOINT_PRIOR = POSE_PRIOR
 POINT_WEIGHT = 0.1  # of the point-to-point term beside the point-to-plane one (keeps sliding in check)
 LIMB_NEAR = 0.1  # metres: a scan point paired with a vertex a bone moves, this close, is the bone's
 LIMB_SEEN = 0.3  # of the points what a bone moves would get by its area, below which its turn is not fitted
@@ -119,9 +123,10 @@ def make_residuals(sk: Skeleton, paired, points, normals, weights, whitening, pr
 
 def limb_visibility(model: BodyModel, sk: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """What :func:`limb_pose_priors` needs of the model, on the host, made once a fit:
-    ``(on_limb (L, V) bool, area_share (L,))``, the vertices each posed bone moves (nearly wholly) and no posed
-    bone below it does (the upper arm for the shoulder: it shows the shoulder's turn when the forearm is out of
-    view), and their share of the surface's area."""
+    ``(on_limb (L, V) bool, area_share (L,), seen_prior (L,))``, the vertices each posed bone moves (nearly
+    wholly) and no posed bone below it does (the upper arm for the shoulder: it shows the shoulder's turn when the
+    forearm is out of view), their share of the surface's area, and the bone's prior where the scan shows them
+    (JOINT_PRIOR for an elbow or knee, POSE_PRIOR else, read when called)."""
     vertex_area = vertex_areas(np.asarray(model.template), np.asarray(model.faces))
     reach = np.asarray(sk.reach)
     below = np.zeros_like(reach)
@@ -132,12 +137,13 @@ def limb_visibility(model: BodyModel, sk: Skeleton) -> tuple[np.ndarray, np.ndar
             if other != row and b == bone:  # a posed bone below this one
                 below[row] = np.maximum(below[row], reach[other])
     on_limb = reach - below > 0.9
-    return on_limb, (on_limb * vertex_area).sum(1) / vertex_area.sum()
+    seen_prior = np.array([JOINT_PRIOR if n.endswith(("elbow", "knee")) else POSE_PRIOR for n in sk.names])
+    return on_limb, (on_limb * vertex_area).sum(1) / vertex_area.sum(), seen_prior
 
 
 def limb_pose_priors(visibility: tuple[np.ndarray, np.ndarray], idx: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """(L,) each posed bone's rotation prior weight: POSE_PRIOR where the scan shows what it moves, stiff where
-    it does not.
+    """(L,) each posed bone's rotation prior weight: its seen prior (:func:`limb_visibility`) where the scan
+    shows what it moves, stiff where it does not.
 
     visibility: :func:`limb_visibility` of the model; idx (P,) the vertex each (evenly
     thinned) scan point is paired with, dist (P,) its distance (metres).
@@ -149,6 +155,6 @@ def limb_pose_priors(visibility: tuple[np.ndarray, np.ndarray], idx: np.ndarray,
     least LIMB_SEEN of what the limb's share of the surface would get (the scan is
     thinned evenly, so points go by area).
     """
-    on_limb, area_share = visibility
+    on_limb, area_share, seen_prior = visibility
     paired = (on_limb[:, idx] & (dist < LIMB_NEAR)).sum(1)
-    return np.where(paired >= LIMB_SEEN * len(idx) * area_share, POSE_PRIOR, UNSEEN_POSE_PRIOR)
+    return np.where(paired >= LIMB_SEEN * len(idx) * area_share, seen_prior, UNSEEN_POSE_PRIOR)
