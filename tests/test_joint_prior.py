@@ -33,7 +33,7 @@ def test_the_study_turns_the_elbows_and_knees_prior_and_puts_it_back(tool, monke
     class _Refused(Exception):
         pass
 
-    def fake_fit(model, points, faces=None, judge=True):  # what the fit would read of the prior, refused
+    def fake_fit(model, points, faces=None, judge=True, throw=True):  # what the fit would read of the prior, refused
         seen.append(residual.limb_visibility(model, anny_skeleton())[2])
         raise _Refused()
 

@@ -92,7 +92,8 @@ def errors(validation, prior: float) -> dict:
         out = {"warps": [], "posed": [], "refused": 0}
         for which, _, model, points, truth, faces in validation:
             try:
-                fit = fit_scan(model, points, faces=faces, judge=False)
+                fit = fit_scan(model, points, faces=faces, judge=False, throw=False)  # a fit that did not settle
+                # is still its answer here
             except ScanError:  # the fitted body does not fit the points at all
                 out["refused"] += 1
                 continue
