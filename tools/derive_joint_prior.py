@@ -21,8 +21,9 @@ bend them. Each value of GRID is fitted on:
 Chosen: the value with the lowest warp MAE among those that keep the posed
 bodies within POSED_GOAL (issue 28's goal for posed whole scans). The fits are
 not judged (``judge=False``): the study measures accuracy, not the is-body
-rules. ``jaxbody.inverse.residual.JOINT_PRIOR`` holds the chosen value
-(tests/test_joint_prior.py checks the two agree).
+rules. The doc names the chosen value beside the one the fit uses
+(``jaxbody.inverse.residual.JOINT_PRIOR``), which is set by hand: a choice
+becomes the fit's only with the inverse reports rerun on it.
 
     python tools/derive_joint_prior.py   # needs ../shared/spring and the default models; about 7 min
 """
@@ -134,9 +135,10 @@ def main():
         lines.append(f"| {p:g} | {np.mean(r['warps']):.2f} | {np.mean(r['posed']):.2f} | {r['refused']} |")
     lines += ["", f"Chosen (lowest warp MAE with the posed bodies within {POSED_GOAL:g} mm): "
               + (f"**{chosen:g}**" if chosen is not None else "**none** of the grid keeps the posed bodies in")
-              + ", the value `jaxbody.inverse.residual.JOINT_PRIOR` is to hold (tests/test_joint_prior.py checks "
-              "it does). The fits are unjudged (`judge=False`); the SPRING warps are of the same two means that "
-              "`docs/inverse_spring.md` reports other warps of."]
+              + f". In use (`jaxbody.inverse.residual.JOINT_PRIOR`, set by hand): **{residual.JOINT_PRIOR:g}**"
+              + ("." if chosen == residual.JOINT_PRIOR else " (not the choice: the inverse reports are of the value "
+                 "in use).") + " The fits are unjudged (`judge=False`); the SPRING warps are of the same two means "
+              "that `docs/inverse_spring.md` reports other warps of."]
     (ROOT / "docs" / "joint_prior.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

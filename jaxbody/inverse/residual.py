@@ -37,7 +37,8 @@ TILT_PRIOR = 1.0  # weight of the tilt (rotation about the horizontal axes, radi
 POSE_PRIOR = 0.02  # weight of each bone's rotation (radians) about its joint, where the scan shows what it moves
 # The same for the elbows and knees (a bone whose name ends so). Standing scans of another body model bend the
 # knees 8-27 degrees at POSE_PRIOR, explaining its leg shape by a pose; tools/derive_joint_prior.py (docs/
-# joint_prior.md) studies a stiffer value on validation scans. Not changed yet: the inverse reports are of this.
+# joint_prior.md) studies stiffer values on validation scans. Kept at POSE_PRIOR: its choice (0.2) gains 1.6 mm on
+# warped SPRING scans but leaves posed bodies at 2.9 mm (goal 3) and a 30 degree elbow of the test model bent 17.
 JOINT_PRIOR = POSE_PRIOR
 POINT_WEIGHT = 0.1  # of the point-to-point term beside the point-to-plane one (keeps sliding in check)
 LIMB_NEAR = 0.1  # metres: a scan point paired with a vertex a bone moves, this close, is the bone's
