@@ -71,7 +71,7 @@ import numpy as np
 from jaxbody.data.topology import centred
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
 from jaxbody.errors import ConvergenceError, ScanError
-from jaxbody.inverse.body import body, population_whitening
+from jaxbody.inverse.body import body, joint_rows, population_whitening
 from jaxbody.inverse.clutter import Clutter, remove_clutter
 from jaxbody.inverse.conform import conform
 from jaxbody.inverse.icp import COARSE_POINTS, HUBER_M, MAX_POINTS, PRIOR, RIGID_POINTS, SETTLED, bucket, icp, pair
@@ -204,6 +204,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     faces = np.ascontiguousarray(np.asarray(model.faces, np.int32))
     z0 = jnp.zeros(model.residual_modes.shape[0], jnp.float32)
     sk = skeleton(model)
+    heads = joint_rows(model, method, sk)  # the body's map at the joints: fixed through every solve of the fit
     theta0 = jnp.zeros((len(sk.names), 3), jnp.float32)
     sub = even_subsample(points, MAX_POINTS, rng)
     coarse = even_subsample(sub, COARSE_POINTS, rng)
@@ -222,7 +223,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     best, costs, turns = None, [], []
     for _, w, t, upright, _ in distinct(starts, SHORTLIST):
         params = (jnp.asarray(w), jnp.asarray(t), jnp.asarray(x0), z0, theta0)
-        params, cost, _, _ = icp(model, method, sk, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
+        params, cost, _, _ = icp(model, method, sk, heads, params, coarse @ upright.T, whitening, SHORTLIST_ROUNDS,
                                   steps=SHORTLIST_STEPS)
         # Chosen by the fit's own objective, prior included: a wrong placement of a partial
         # scan can fit its points nearly as well, but only as a body nobody has.
@@ -240,7 +241,7 @@ def fit_scan(model: BodyModel, points: np.ndarray, *, method: str = "rfe", n_yaw
     sub = sub @ upright.T
 
     # Full fit: pose and shape, re-pairing each round.
-    params, _, converged, change = icp(model, method, sk, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
+    params, _, converged, change = icp(model, method, sk, heads, params, sub, whitening, rounds, start=SHORTLIST_ROUNDS)
     idx, n, dist, plane = pair(model, method, sk, params, sub)
     w, t, x, z, theta = (np.asarray(p) for p in params)
     inliers = plane < 3 * HUBER_M

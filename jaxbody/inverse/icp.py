@@ -20,7 +20,7 @@ from scipy.spatial import cKDTree
 
 from jaxbody.data.mesh_graph import vertex_normals
 from jaxbody.deformation.articulation import rotation_matrix as _rotation
-from jaxbody.inverse.body import body, joint_rows, paired
+from jaxbody.inverse.body import body, paired
 from jaxbody.inverse.residual import limb_pose_priors, limb_visibility, make_residuals
 from jaxbody.inverse.skeleton import posed
 
@@ -88,9 +88,10 @@ def _huber_weights(r, delta):
     return np.sqrt(np.minimum(1.0, delta / np.maximum(r, 1e-12)))
 
 
-def icp(model, method, sk, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
-    """ICP rounds from params (the body posed by skeleton ``sk``): re-pair, reweight, solve. Returns (params,
-    robust cost, converged, last change).
+def icp(model, method, sk, heads, params, points, whitening, rounds, start=0, steps=STEPS_PER_ROUND):
+    """ICP rounds from params (the body posed by skeleton ``sk``; ``heads``: the body's map at its joints,
+    :func:`jaxbody.inverse.body.joint_rows`): re-pair, reweight, solve. Returns (params, robust cost, converged,
+    last change).
 
     The prior and the robust kernel start wide and halve each round (to PRIOR and
     HUBER_M). Each round takes at most ``steps`` Levenberg-Marquardt steps (the
@@ -105,7 +106,6 @@ def icp(model, method, sk, params, points, whitening, rounds, start=0, steps=STE
     """
     size = bucket(len(points))
     pts = jnp.asarray(pad(points, size), jnp.float32)
-    heads = joint_rows(model, method, sk)
     visibility = limb_visibility(model, sk)  # host arrays, once: nothing leaves the device for them inside the loop
     converged, prev, change = False, np.inf, np.inf
     for k in range(start, start + rounds):

@@ -28,6 +28,8 @@ vertex by vertex (:func:`unpose`). Every function is pure and jit/vmap-able;
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -123,10 +125,18 @@ def limb_skeleton(arm_shares, shoulder_rings, leg_shares, hip_rings) -> Skeleton
 
 def skeleton(model) -> Skeleton:
     """The skeleton the fit poses ``model``'s body with: Anny's on Anny's topology, else the part-labelled limbs."""
-    anny = topology_faces("anny")
-    if anny is not None and same_up_to_diagonals(np.asarray(model.faces), anny):
+    faces = np.ascontiguousarray(np.asarray(model.faces))
+    if _on_anny(faces.tobytes(), faces.dtype.str, faces.shape):
         return anny_skeleton()
     return limb_skeleton(model.arm_shares, model.shoulder_rings, model.leg_shares, model.hip_rings)
+
+
+@functools.lru_cache(maxsize=8)
+def _on_anny(faces: bytes, dtype: str, shape: tuple[int, ...]) -> bool:
+    """Are these faces Anny's (up to quad diagonals)? Kept per faces: reading and comparing the shipped topology
+    is a tenth of a second, and every fit of a model asks of the same faces."""
+    anny = topology_faces("anny")
+    return anny is not None and same_up_to_diagonals(np.frombuffer(faces, dtype).reshape(shape), anny)
 
 
 def joint_matrix(sk: Skeleton, n_vertices: int) -> sp.csr_matrix:
